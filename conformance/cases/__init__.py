@@ -1,0 +1,1 @@
+"""Conformance cases, one module per section of the spec."""
