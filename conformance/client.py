@@ -1,0 +1,310 @@
+"""The instrumented client: every call the suite makes to an arm goes through it.
+
+A call is made in four steps, always the same:
+
+1. prepare: numpy values become plain lists and floats, and each argument is
+   checked against the operation's IDL type before anything is sent (an
+   argument omniORB would refuse to marshal is the case's mistake, never the
+   arm's, so it raises :class:`ClientUsageError` rather than being recorded as
+   a BAD_PARAM from the arm);
+2. invoke, under the deadline set on the object reference;
+3. classify what came back into a :class:`ReplyClass` (a code, or the kind of
+   exception; a call that outlives its deadline is TIMEOUT);
+4. record the call on the run's :class:`Recorder`.
+
+The arm's behaviour never raises out of :meth:`ArmClient.call`: a CORBA
+exception, a timeout or a malformed reply is a :class:`Reply` like any other.
+The motion envelope (the profile's safety bounds) belongs between steps 1
+and 2, so that no case can send a motion outside it.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import jara_idl
+import omniORB
+from omniORB import CORBA, tcInternal
+
+from conformance.orb import client_orb
+from conformance.records import (
+    CallRecord,
+    Recorder,
+    ReplyClass,
+    classify_code,
+    safe_text,
+    to_jsonable,
+)
+from conformance.rules import COMMON_OPERATIONS, MIDDLE_OPERATIONS
+
+# The base deadline of one call (s) before --timeout-scale: generous for a
+# getter or a motion command that only queues, short enough that an arm that
+# never answers costs a run seconds, not minutes.
+BASE_CALL_DEADLINE_S = 3.0
+# However small the scale, a call gets at least this long (s).
+MIN_CALL_DEADLINE_S = 1.0
+
+_OPERATIONS = {"common": COMMON_OPERATIONS, "middle": MIDDLE_OPERATIONS}
+
+# CORBA system exceptions the spec names, by their IDL name.
+_EXCEPTION_CLASSES = {
+    "NO_IMPLEMENT": ReplyClass.NO_IMPLEMENT,
+    "BAD_PARAM": ReplyClass.BAD_PARAM,
+    "MARSHAL": ReplyClass.MARSHAL,
+    "UNKNOWN": ReplyClass.UNKNOWN,
+    "TRANSIENT": ReplyClass.TRANSIENT,
+    "COMM_FAILURE": ReplyClass.COMM_FAILURE,
+    "OBJECT_NOT_EXIST": ReplyClass.OBJECT_NOT_EXIST,
+    "TIMEOUT": ReplyClass.TIMEOUT,
+}
+
+
+def deadline_s(timeout_scale: float) -> float:
+    """The deadline of one call (s) for a ``--timeout-scale``."""
+    if not (isinstance(timeout_scale, (int, float)) and math.isfinite(timeout_scale)):
+        raise ValueError(f"the timeout scale must be a number, not {timeout_scale!r}")
+    if timeout_scale <= 0:
+        raise ValueError(f"the timeout scale must be positive, not {timeout_scale}")
+    return max(MIN_CALL_DEADLINE_S, BASE_CALL_DEADLINE_S * timeout_scale)
+
+
+class ClientUsageError(TypeError):
+    """A case asked for something no arm could be sent (a bug of the case)."""
+
+
+class NoValueError(LookupError):
+    """``Reply.value`` was read where the reply has no single out-parameter."""
+
+
+@dataclass
+class Reply:
+    """What one call gave back.
+
+    ``code`` is the RETURN_ID's id (None when the call raised or the reply
+    was malformed); ``outs`` the out-parameters as omniORB gave them (CORBA
+    structs and lists), empty when there was no proper reply.
+    """
+
+    code: int | None
+    comment: str
+    outs: tuple
+    reply_class: ReplyClass
+    exception: str | None
+    record: CallRecord
+
+    @property
+    def ok(self) -> bool:
+        return self.code == 0
+
+    @property
+    def is_exception(self) -> bool:
+        return self.exception is not None
+
+    @property
+    def value(self) -> Any:
+        """The one out-parameter of the reply."""
+        if len(self.outs) != 1:
+            why = self.exception or f"it has {len(self.outs)} out-parameters"
+            raise NoValueError(f"{self.record.op} gave no single value: {why}")
+        return self.outs[0]
+
+    def __str__(self) -> str:
+        if self.exception:
+            return f"{self.record.op}: {self.exception}"
+        return f"{self.record.op}: {self.code} ({self.reply_class}) {self.comment!r}"
+
+
+def describe_exception(exc: BaseException) -> str:
+    """A short, stable description: ``CORBA.TIMEOUT(TIMEOUT_CallTimedOutOnClient,
+    COMPLETED_MAYBE)``, or the Python exception's type and message."""
+    if isinstance(exc, CORBA.SystemException):
+        minor = omniORB.minorCodeToString(exc) or f"0x{exc.minor:x}"
+        completed = getattr(exc.completed, "_n", str(exc.completed))
+        return f"CORBA.{_corba_name(exc)}({minor}, {completed})"
+    if isinstance(exc, CORBA.UserException):
+        return f"user exception {getattr(exc, '_NP_RepositoryId', type(exc).__name__)}"
+    return safe_text(f"{type(exc).__name__}: {exc}")
+
+
+def _corba_name(exc: CORBA.SystemException) -> str:
+    # "IDL:omg.org/CORBA/TRANSIENT:1.0" -> "TRANSIENT"
+    repo_id = getattr(exc, "_NP_RepositoryId", "") or type(exc).__name__
+    return repo_id.rsplit("/", 1)[-1].split(":", 1)[0]
+
+
+def classify_exception(exc: BaseException) -> ReplyClass:
+    if isinstance(exc, CORBA.SystemException):
+        name = _corba_name(exc)
+        # omniORB 4.3 raises TIMEOUT; older releases TRANSIENT_CallTimedout.
+        if name == "TRANSIENT" and exc.minor == omniORB.TRANSIENT_CallTimedout:
+            return ReplyClass.TIMEOUT
+        return _EXCEPTION_CLASSES.get(name, ReplyClass.OTHER_EXCEPTION)
+    return ReplyClass.OTHER_EXCEPTION
+
+
+def _plain(value: Any) -> Any:
+    """numpy values (and containers or structs holding them) as plain Python."""
+    if isinstance(value, (bool, int, float, str, bytes)) or value is None:
+        return value
+    if type(value).__module__.startswith("numpy"):
+        return value.tolist()
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    fields = getattr(value, "__dict__", None)
+    if isinstance(fields, dict) and hasattr(value, "_NP_RepositoryId"):
+        plain = copy.copy(value)  # a CORBA struct: convert its fields
+        for key, field_value in fields.items():
+            setattr(plain, key, _plain(field_value))
+        return plain
+    return value
+
+
+@functools.cache
+def _signature(interface: str, op: str) -> tuple[tuple[CORBA.TypeCode, ...], int]:
+    """The TypeCodes of ``op``'s in-arguments and its number of out-parameters."""
+    jara_arm, _ = jara_idl.load()
+    cls = getattr(jara_arm, f"ManipulatorCommonInterface_{interface.capitalize()}")
+    ins, outs, _raises = getattr(cls, f"_d_{op}")
+    return tuple(tcInternal.createTypeCode(d) for d in ins), len(outs) - 1
+
+
+@dataclass(frozen=True)
+class _Outcome:
+    code: int | None
+    comment: str | None
+    outs: tuple
+    reply_class: ReplyClass
+    exception: str | None
+
+
+class ArmClient:
+    """One interface (Common or Middle) of the arm under test, instrumented.
+
+    ``client.call("getState")`` or, the same, ``client.getState()``.
+    """
+
+    def __init__(
+        self, obj: Any, interface: str, recorder: Recorder, deadline_s: float
+    ) -> None:
+        if interface not in _OPERATIONS:
+            raise ValueError(
+                f"interface must be 'common' or 'middle', not {interface!r}"
+            )
+        client_orb()  # argument checks marshal locally: the ORB must exist
+        self.obj = obj
+        self.interface = interface
+        self.recorder = recorder
+        self._deadline_s = 0.0
+        self.deadline_s = deadline_s
+
+    @property
+    def deadline_s(self) -> float:
+        return self._deadline_s
+
+    @deadline_s.setter
+    def deadline_s(self, seconds: float) -> None:
+        if not (math.isfinite(seconds) and seconds > 0):
+            raise ValueError(f"a call deadline must be positive, not {seconds!r}")
+        self._deadline_s = float(seconds)
+        if isinstance(self.obj, CORBA.Object):  # a stand-in object has no ORB side
+            omniORB.setClientCallTimeout(self.obj, max(1, round(seconds * 1000)))
+
+    @property
+    def operations(self) -> tuple[str, ...]:
+        return _OPERATIONS[self.interface]
+
+    def __getattr__(self, op: str) -> Callable[..., Reply]:
+        if op.startswith("_") or op not in _OPERATIONS.get(
+            self.__dict__.get("interface", ""), ()
+        ):
+            raise AttributeError(op)
+        return functools.partial(self.call, op)
+
+    def call(self, op: str, *args: Any) -> Reply:
+        """Call ``op`` on the arm and return what happened; never raises for
+        anything the arm does (see the module docstring)."""
+        args = self._prepare(op, args)
+        seq = self.recorder.next_seq()
+        wall_start = time.time()
+        t_start = time.monotonic()
+        try:
+            result = getattr(self.obj, op)(*args)
+        except Exception as exc:  # noqa: BLE001 - every failure is a reply
+            t_end = time.monotonic()
+            outcome = _Outcome(
+                None, None, (), classify_exception(exc), describe_exception(exc)
+            )
+        else:
+            t_end = time.monotonic()
+            outcome = self._read(op, result)
+        record = CallRecord(
+            seq=seq,
+            interface=self.interface,
+            op=op,
+            args=to_jsonable(args),
+            code=outcome.code,
+            comment=None if outcome.comment is None else safe_text(outcome.comment),
+            outs=to_jsonable(list(outcome.outs)),
+            reply_class=outcome.reply_class,
+            exception=outcome.exception,
+            t_start=t_start,
+            t_end=t_end,
+            wall_start=wall_start,
+            case_id=self.recorder.case_id,
+        )
+        self.recorder.emit(record)
+        return Reply(
+            code=outcome.code,
+            comment=outcome.comment or "",
+            outs=outcome.outs,
+            reply_class=outcome.reply_class,
+            exception=outcome.exception,
+            record=record,
+        )
+
+    def _read(self, op: str, result: Any) -> _Outcome:
+        """Split omniORB's result into the RETURN_ID and the out-parameters."""
+        _ins, n_outs = _signature(self.interface, op)
+        if n_outs:
+            ok_shape = isinstance(result, tuple) and len(result) == n_outs + 1
+            ret, outs = (result[0], tuple(result[1:])) if ok_shape else (None, ())
+        else:
+            ok_shape, ret, outs = True, result, ()
+        if (
+            not ok_shape
+            or not isinstance(getattr(ret, "id", None), int)
+            or not isinstance(getattr(ret, "comment", None), str)
+        ):
+            message = safe_text(f"the reply is not a RETURN_ID: {result!r}"[:500])
+            return _Outcome(None, None, (), ReplyClass.INVALID, message)
+        return _Outcome(ret.id, ret.comment, outs, classify_code(ret.id), None)
+
+    def _prepare(self, op: str, args: tuple) -> list:
+        if op not in self.operations:
+            raise ClientUsageError(
+                f"{op!r} is not an operation of the {self.interface.capitalize()} "
+                f"interface"
+            )
+        types, _n_outs = _signature(self.interface, op)
+        if len(args) != len(types):
+            raise ClientUsageError(
+                f"{op} takes {len(types)} argument(s), {len(args)} given"
+            )
+        plain = [_plain(a) for a in args]
+        for i, (tc, value) in enumerate(zip(types, plain, strict=True)):
+            try:
+                omniORB.cdrMarshal(tc, value)
+            except CORBA.BAD_PARAM as exc:
+                info = getattr(exc, "_info", None) or describe_exception(exc)
+                detail = info if isinstance(info, str) else "; ".join(map(str, info))
+                raise ClientUsageError(
+                    f"{op}: argument {i + 1} cannot be sent as "
+                    f"{tc.name() or tc.id()}: {detail}"
+                ) from None
+        return plain

@@ -1,0 +1,249 @@
+"""The records that flow from the client and the cases to the writers.
+
+Every call the suite makes becomes a :class:`CallRecord`, every sample of a
+moving arm a :class:`SampleRecord`; both go to the one :class:`Recorder` of a
+run, which keeps them and hands each to its subscribers (the trace writer, the
+live progress). Records hold JSON-able values only (:func:`to_jsonable`).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from enum import Enum
+from typing import Any
+
+VENDOR_CODE_MAX = -10000  # codes at or below this are maker-specific
+DEFINED_CODE_MIN = -6  # NOT_IMPLEMENTED, the last code the spec defines
+
+
+class ReplyClass(str, Enum):
+    """What came back from a call: a kind of code, or a kind of failure."""
+
+    OK = "ok"
+    DEFINED = "defined"  # a defined non-zero code, -1 to -6
+    RESERVED = "reserved"  # -7 to -9999: reserved for the system
+    VENDOR = "vendor"  # <= -10000: maker-specific
+    INVALID = "invalid"  # > 0, or a reply that is not a RETURN_ID
+    NO_IMPLEMENT = "no_implement"
+    BAD_PARAM = "bad_param"
+    MARSHAL = "marshal"
+    UNKNOWN = "unknown"
+    TRANSIENT = "transient"
+    COMM_FAILURE = "comm_failure"
+    OBJECT_NOT_EXIST = "object_not_exist"
+    TIMEOUT = "timeout"
+    OTHER_EXCEPTION = "other_exception"
+
+    def __str__(self) -> str:
+        return self.value
+
+    @property
+    def is_code(self) -> bool:
+        """True when the arm answered with a RETURN_ID code."""
+        return self in _CODE_CLASSES
+
+
+_CODE_CLASSES = frozenset(
+    {
+        ReplyClass.OK,
+        ReplyClass.DEFINED,
+        ReplyClass.RESERVED,
+        ReplyClass.VENDOR,
+        ReplyClass.INVALID,
+    }
+)
+
+
+def classify_code(code: int) -> ReplyClass:
+    if code == 0:
+        return ReplyClass.OK
+    if code > 0:
+        return ReplyClass.INVALID
+    if code >= DEFINED_CODE_MIN:
+        return ReplyClass.DEFINED
+    if code > VENDOR_CODE_MAX:
+        return ReplyClass.RESERVED
+    return ReplyClass.VENDOR
+
+
+@dataclass
+class CallRecord:
+    """One call: what was sent, what came back, and when (monotonic clock)."""
+
+    seq: int
+    interface: str  # "common" or "middle"
+    op: str
+    args: list
+    code: int | None
+    comment: str | None
+    outs: list
+    reply_class: ReplyClass
+    exception: str | None
+    t_start: float  # time.monotonic()
+    t_end: float
+    wall_start: float  # time.time(), to place the call in the day
+    case_id: str | None = None
+
+    @property
+    def duration_s(self) -> float:
+        return self.t_end - self.t_start
+
+    def to_json(self) -> dict:
+        return {
+            "type": "call",
+            "seq": self.seq,
+            "interface": self.interface,
+            "op": self.op,
+            "args": self.args,
+            "code": self.code,
+            "comment": self.comment,
+            "outs": self.outs,
+            "reply_class": self.reply_class.value,
+            "exception": self.exception,
+            "t_start": self.t_start,
+            "t_end": self.t_end,
+            "wall_start": self.wall_start,
+            "duration_s": self.duration_s,
+            "case_id": self.case_id,
+        }
+
+
+SAMPLE_KINDS = ("joint", "cartesian", "state")
+
+
+@dataclass
+class SampleRecord:
+    """One sample of the arm taken while observing it (a position or a state)."""
+
+    t: float  # time.monotonic()
+    wall: float  # time.time()
+    kind: str  # "joint", "cartesian" or "state"
+    value: list | int
+    case_id: str | None = None
+
+    def __post_init__(self) -> None:
+        if self.kind not in SAMPLE_KINDS:
+            raise ValueError(
+                f"sample kind must be one of {', '.join(SAMPLE_KINDS)}, "
+                f"not {self.kind!r}"
+            )
+
+    def to_json(self) -> dict:
+        return {
+            "type": "sample",
+            "t": self.t,
+            "wall": self.wall,
+            "kind": self.kind,
+            "value": self.value,
+            "case_id": self.case_id,
+        }
+
+
+Record = CallRecord | SampleRecord
+
+
+class Recorder:
+    """The one stream of records of a run; safe to use from several threads.
+
+    Records are kept in ``records`` in the order they were emitted and handed
+    to every subscriber in that order. A subscriber that raises is reported
+    once on stderr and dropped: a broken writer never breaks a call.
+    """
+
+    def __init__(self) -> None:
+        self._lock = threading.RLock()
+        self._seq = 0
+        self._subscribers: list[Callable[[Record], None]] = []
+        self.records: list[Record] = []
+        self.case_id: str | None = None
+
+    def subscribe(self, fn: Callable[[Record], None]) -> None:
+        with self._lock:
+            self._subscribers.append(fn)
+
+    def next_seq(self) -> int:
+        with self._lock:
+            self._seq += 1
+            return self._seq
+
+    def emit(self, record: Record) -> None:
+        # One lock around keep-and-deliver, so every subscriber sees the same
+        # order as ``records``; re-entrant, so a subscriber may emit.
+        with self._lock:
+            self.records.append(record)
+            for fn in list(self._subscribers):
+                try:
+                    fn(record)
+                except Exception as exc:  # noqa: BLE001 - any writer bug
+                    self._subscribers.remove(fn)
+                    name = getattr(fn, "__qualname__", repr(fn))
+                    print(
+                        f"jara-conformance: record subscriber {name} failed and "
+                        f"was dropped: {type(exc).__name__}: {exc}",
+                        file=sys.stderr,
+                    )
+
+    def calls(self, case_id: str | None = None) -> list[CallRecord]:
+        """The call records, all or those of one case."""
+        with self._lock:
+            return [
+                r
+                for r in self.records
+                if isinstance(r, CallRecord)
+                and (case_id is None or r.case_id == case_id)
+            ]
+
+
+def safe_text(value: str | bytes) -> str:
+    """Text that encodes as UTF-8 whatever it held (lone surrogates, bytes)."""
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value).decode("utf-8", errors="backslashreplace")
+    return value.encode("utf-8", errors="backslashreplace").decode("utf-8")
+
+
+def _float(value: float) -> float | str:
+    # JSON has no NaN or infinity; the suite sends them on purpose, so keep
+    # them readable as the strings Python's json module would have written.
+    if math.isnan(value):
+        return "NaN"
+    if math.isinf(value):
+        return "Infinity" if value > 0 else "-Infinity"
+    return value
+
+
+def to_jsonable(value: Any) -> Any:
+    """Plain JSON types for CORBA values, numpy values and containers.
+
+    Structs become objects of their fields, enum items their name, sequences
+    and arrays lists, numpy scalars and arrays Python numbers and lists, NaN
+    and infinities the strings "NaN", "Infinity", "-Infinity", text safe
+    UTF-8. Anything else becomes its repr, so a record never fails to write.
+    """
+    if value is None or isinstance(value, bool):
+        return value
+    if isinstance(value, Enum):
+        return to_jsonable(value.value)
+    if isinstance(value, int):
+        return value
+    if isinstance(value, float):
+        return _float(value)
+    if isinstance(value, (str, bytes, bytearray)):
+        return safe_text(value)
+    if isinstance(value, Mapping):
+        return {safe_text(str(k)): to_jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [to_jsonable(v) for v in value]
+    tolist = getattr(value, "tolist", None)  # numpy arrays and scalars
+    if callable(tolist) and type(value).__module__.startswith("numpy"):
+        return to_jsonable(tolist())
+    name = getattr(value, "_n", None)  # omniORB.EnumItem
+    if isinstance(name, str) and hasattr(value, "_v"):
+        return name
+    fields = getattr(value, "__dict__", None)  # CORBA structs and exceptions
+    if isinstance(fields, dict) and not callable(value):
+        return {k: to_jsonable(v) for k, v in fields.items() if not k.startswith("_")}
+    return safe_text(repr(value))
