@@ -1,0 +1,456 @@
+"""Bring the arm to a known state before each case, and put back what it changed.
+
+At the start of a run the suite reads the arm's settings (its *baseline*): the
+joint soft limits and the position it stands at, and with a Middle object the
+home, the Cartesian box, the maximum speeds and acceleration times and the base
+offset. Before every case (and every Hypothesis example) :meth:`ArmState.reset`
+stops any motion, clears alarms, switches the servo on, sets the speed ratio,
+restores every baseline setting that differs, and brings the arm back to where
+it started. A reset that cannot be made is an ``error`` of the case: the case
+would otherwise judge an arm in an unknown state.
+
+It also knows how to provoke an alarm the way any Middle arm allows (spec
+COMMON.ALARM.*): a small Cartesian soft-limit box and an arc whose three points
+lie inside it but whose path bulges out of it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from conformance.checks import BROKEN_LINK, OK, describe_reply
+from conformance.client import ArmClient, Reply
+from conformance.tolerances import (
+    ALARM_ARC_RADIUS_M,
+    ALARM_BOX_MARGIN_M,
+    POSE_REACHED_RAD,
+    Timing,
+)
+
+STATE_SERVO = 0x01
+STATE_MOVING = 0x02
+STATE_ALARM = 0x04
+STATE_BUFFER_FULL = 0x08
+STATE_PAUSED = 0x10
+
+
+class ArmStateError(Exception):
+    """The arm could not be brought to a known state."""
+
+
+@dataclass
+class Baseline:
+    soft_limit_joint: list[tuple[float, float]]  # (lower, upper)
+    start_joint: list[float]
+    home: list[float] | None = None
+    soft_limit_cartesian: list[tuple[float, float]] | None = None
+    max_speed_joint: list[float] | None = None
+    max_speed_cartesian: tuple[float, float] | None = None
+    min_accel_time_joint: float | None = None
+    min_accel_time_cartesian: float | None = None
+    base_offset: list[list[float]] | None = None
+
+
+def limits_of(limit_seq) -> list[tuple[float, float]]:
+    return [(float(v.lower), float(v.upper)) for v in limit_seq]
+
+
+def _same(a, b, tol: float = 1e-9) -> bool:
+    if isinstance(a, (list, tuple)):
+        return len(a) == len(b) and all(
+            _same(x, y, tol) for x, y in zip(a, b, strict=True)
+        )
+    return abs(float(a) - float(b)) <= tol
+
+
+@dataclass
+class AlarmAttempt:
+    """What happened when the suite tried to provoke an alarm."""
+
+    outcome: str  # "alarm", "refused", "no_alarm", "impossible"
+    detail: str
+    reply: Reply | None = None
+    alarms: list = field(default_factory=list)
+
+
+class ArmState:
+    def __init__(
+        self,
+        jara,
+        common: ArmClient,
+        middle: ArmClient | None,
+        axis_num: int,
+        timing: Timing,
+        speed_ratio_percent: int,
+    ) -> None:
+        self.jara = jara
+        self.common = common
+        self.middle = middle
+        self.axis_num = axis_num
+        self.timing = timing
+        self.speed_ratio_percent = speed_ratio_percent
+        self.baseline: Baseline | None = None
+        # True while the operator holds an emergency stop pressed for a case.
+        self.operator_engaged = False
+
+    # -- reading ------------------------------------------------------------
+    def _get(self, client: ArmClient, op: str, *args) -> Reply:
+        reply = client.call(op, *args)
+        if reply.reply_class in BROKEN_LINK:
+            raise ArmStateError(f"{op}: {describe_reply(reply)}")
+        return reply
+
+    def _value(self, client: ArmClient, op: str):
+        reply = self._get(client, op)
+        if reply.code != OK:
+            raise ArmStateError(f"{op} answered {describe_reply(reply)}")
+        return reply.outs[0] if len(reply.outs) == 1 else reply.outs
+
+    def read_baseline(self) -> Baseline:
+        c, m = self.common, self.middle
+        base = Baseline(
+            soft_limit_joint=limits_of(self._value(c, "getSoftLimitJoint")),
+            start_joint=[float(x) for x in self._value(c, "getFeedbackPosJoint")],
+        )
+        if m is not None:
+            base.home = self._optional(m, "getHome", lambda v: [float(x) for x in v])
+            base.soft_limit_cartesian = self._optional(
+                m,
+                "getSoftLimitCartesian",
+                lambda v: [(float(x.lower), float(x.upper)) for x in v],
+            )
+            base.max_speed_joint = self._optional(
+                m, "getMaxSpeedJoint", lambda v: [float(x) for x in v]
+            )
+            base.max_speed_cartesian = self._optional(
+                m,
+                "getMaxSpeedCartesian",
+                lambda v: (float(v.translation), float(v.rotation)),
+            )
+            base.min_accel_time_joint = self._optional(m, "getMinAccelTimeJoint", float)
+            base.min_accel_time_cartesian = self._optional(
+                m, "getMinAccelTimeCartesian", float
+            )
+            base.base_offset = self._optional(
+                m, "getBaseOffset", lambda v: [[float(x) for x in row] for row in v]
+            )
+        self.baseline = base
+        return base
+
+    def _optional(self, client: ArmClient, op: str, convert):
+        """A getter's value, or None when the arm does not answer it with OK."""
+        reply = self._get(client, op)
+        if reply.code != OK:
+            return None
+        value = reply.outs[0] if len(reply.outs) == 1 else reply.outs
+        return convert(value)
+
+    def state(self) -> int:
+        return int(self._value(self.common, "getState"))
+
+    def joints(self) -> list[float]:
+        return [float(x) for x in self._value(self.common, "getFeedbackPosJoint")]
+
+    # -- waiting ------------------------------------------------------------
+    def wait_at_rest(self, timeout_s: float | None = None) -> int:
+        """Poll getState until the moving bit clears; returns the last state."""
+        limit = time.monotonic() + (timeout_s or self.timing.settle_s)
+        while True:
+            state = self.state()
+            if not state & STATE_MOVING:
+                return state
+            if time.monotonic() > limit:
+                raise ArmStateError(
+                    f"the arm still reports moving (state 0x{state:08x}) after "
+                    f"{timeout_s or self.timing.settle_s:.1f} s"
+                )
+            time.sleep(self.timing.poll_interval_s)
+
+    def wait_for(self, predicate, timeout_s: float) -> int | None:
+        """Poll getState until ``predicate(state)``; None if it never held."""
+        limit = time.monotonic() + timeout_s
+        while True:
+            state = self.state()
+            if predicate(state):
+                return state
+            if time.monotonic() > limit:
+                return None
+            time.sleep(self.timing.poll_interval_s)
+
+    # -- bringing back --------------------------------------------------------
+    def _must(self, client: ArmClient, op: str, *args) -> None:
+        reply = self._get(client, op, *args)
+        if reply.code != OK:
+            raise ArmStateError(f"{op} answered {describe_reply(reply)}")
+
+    def _restore(self, client: ArmClient, getter: str, setter: str, want, *args):
+        """Set a baseline value back if the arm now reports another one."""
+        if want is None:
+            return
+        reply = self._get(client, getter)
+        if reply.code == OK:
+            now = reply.outs[0] if len(reply.outs) == 1 else reply.outs
+            if _same(self._plain(getter, now), want):
+                return
+        self._must(client, setter, *args)
+
+    def _plain(self, getter: str, value):
+        if getter == "getSoftLimitJoint":
+            return limits_of(value)
+        if getter == "getSoftLimitCartesian":
+            return [(float(x.lower), float(x.upper)) for x in value]
+        if getter == "getMaxSpeedCartesian":
+            return (float(value.translation), float(value.rotation))
+        if getter == "getBaseOffset":
+            return [[float(x) for x in row] for row in value]
+        if isinstance(value, (list, tuple)):
+            return [float(x) for x in value]
+        return float(value)
+
+    def limit_seq(self, limits: list[tuple[float, float]]):
+        return [self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in limits]
+
+    def reset(self) -> None:
+        """Bring the arm to the known state every case starts from."""
+        base = self.baseline
+        assert base is not None, "read_baseline() first"
+        c, m = self.common, self.middle
+        if m is not None:
+            self._get(m, "stop")
+            self.wait_at_rest()
+        self._get(c, "clearAlarms")
+        # Judge "cleared" by what the arm shows; a getActiveAlarm that does not
+        # answer is for the alarm cases to judge, not a reason to stop here.
+        alarms = self._get(c, "getActiveAlarm")
+        listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
+        if listed or self.state() & STATE_ALARM:
+            names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)
+            raise ArmStateError(
+                f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}"
+            )
+        self._must(c, "servoON")
+        self._restore(
+            c,
+            "getSoftLimitJoint",
+            "setSoftLimitJoint",
+            base.soft_limit_joint,
+            self.limit_seq(base.soft_limit_joint),
+        )
+        if m is None:
+            return
+        self._must(m, "setSpeedJoint", self.speed_ratio_percent)
+        self._must(m, "setSpeedCartesian", self.speed_ratio_percent)
+        if base.soft_limit_cartesian is not None:
+            self._restore(
+                m,
+                "getSoftLimitCartesian",
+                "setSoftLimitCartesian",
+                base.soft_limit_cartesian,
+                *(
+                    self.jara.LimitValue(upper=hi, lower=lo)
+                    for lo, hi in base.soft_limit_cartesian
+                ),
+            )
+        self._restore(m, "getHome", "setHome", base.home, base.home)
+        self._restore(
+            m,
+            "getMaxSpeedJoint",
+            "setMaxSpeedJoint",
+            base.max_speed_joint,
+            base.max_speed_joint,
+        )
+        if base.max_speed_cartesian is not None:
+            self._restore(
+                m,
+                "getMaxSpeedCartesian",
+                "setMaxSpeedCartesian",
+                base.max_speed_cartesian,
+                self.jara.CartesianSpeed(*base.max_speed_cartesian),
+            )
+        self._restore(
+            m,
+            "getMinAccelTimeJoint",
+            "setMinAccelTimeJoint",
+            base.min_accel_time_joint,
+            base.min_accel_time_joint,
+        )
+        self._restore(
+            m,
+            "getMinAccelTimeCartesian",
+            "setMinAccelTimeCartesian",
+            base.min_accel_time_cartesian,
+            base.min_accel_time_cartesian,
+        )
+        self._restore(
+            m, "getBaseOffset", "setBaseOffset", base.base_offset, base.base_offset
+        )
+        self.go_to(base.start_joint)
+
+    def go_to(self, joints: list[float]) -> None:
+        """Move (PTP joint) to ``joints`` unless already there, and wait."""
+        assert self.middle is not None
+        now = self.joints()[: self.axis_num]
+        if all(
+            abs(a - b) <= POSE_REACHED_RAD for a, b in zip(now, joints, strict=False)
+        ):
+            return
+        self._must(self.middle, "movePTPJointAbs", list(joints[: self.axis_num]))
+        self.wait_at_rest()
+
+    def finish(self) -> None:
+        """At the end of a run: at rest, baseline settings back."""
+        if self.baseline is not None:
+            self.reset()
+
+    # -- provoking an alarm ---------------------------------------------------
+    def operator_alarm(self, ask) -> AlarmAttempt:
+        """Ask the person at the arm to press its emergency stop, and wait.
+
+        ``ask(prompt) -> bool`` shows the prompt and returns False when the
+        person cannot do it. The stop stays pressed until
+        :meth:`operator_release`.
+        """
+        if not ask(
+            "OPERATOR: press the arm's emergency stop now and keep it pressed, "
+            "then press Enter (type 'no' and Enter if you cannot)"
+        ):
+            return AlarmAttempt("impossible", "the operator could not press the stop")
+        self.operator_engaged = True
+        self.wait_for(lambda s: bool(s & STATE_ALARM), self.timing.settle_s)
+        alarms = list(self._value(self.common, "getActiveAlarm"))
+        if alarms or self.state() & STATE_ALARM:
+            return AlarmAttempt(
+                "alarm", "the operator pressed the emergency stop", alarms=alarms
+            )
+        return AlarmAttempt("no_alarm", "the emergency stop raised no alarm")
+
+    def operator_release(self, ask) -> None:
+        """Ask the person to release the emergency stop pressed before."""
+        if self.operator_engaged:
+            ask("OPERATOR: release the emergency stop now, then press Enter")
+            self.operator_engaged = False
+
+    def provoke_alarm(self) -> AlarmAttempt:
+        """Drive the arm into a Cartesian soft-limit alarm, if it allows it.
+
+        The arc starts at the current pose and runs in the robot's XY plane
+        through a via point and a target chosen so that the arc's crest lies
+        past the bounding box of the three points. The box is set to that
+        bounding box plus a small margin: the points lie inside it, the path
+        does not. The arm must stop with alarm 0x00000005 or refuse the motion
+        (MID.MOVE.6); only a stop gives the alarm a case needs.
+        """
+        m = self.middle
+        if m is None:
+            return AlarmAttempt(
+                "impossible", "a Common-only target: no Middle object to move"
+            )
+        reply = self._get(m, "getFeedbackPosCartesian")
+        if reply.code != OK:
+            return AlarmAttempt(
+                "impossible",
+                f"getFeedbackPosCartesian answered {describe_reply(reply)}",
+            )
+        pose = reply.outs[0]
+        start = [[float(x) for x in row] for row in pose.carPos]
+        p0 = [start[0][3], start[1][3], start[2][3]]
+        radius = ALARM_ARC_RADIUS_M
+        # Start at -60 deg on a circle, via +60 deg, target +120 deg: the crest
+        # (+90 deg) is past the three points by radius * (1 - sin 60 deg).
+        centre = [
+            p0[0] - radius * math.cos(math.radians(-60)),
+            p0[1] - radius * math.sin(math.radians(-60)),
+            p0[2],
+        ]
+
+        def point(deg: float) -> list[float]:
+            return [
+                centre[0] + radius * math.cos(math.radians(deg)),
+                centre[1] + radius * math.sin(math.radians(deg)),
+                centre[2],
+            ]
+
+        via, target = point(60), point(120)
+
+        def with_position(p: list[float]):
+            mat = [row[:3] + [p[i]] for i, row in enumerate(start)]
+            return self.jara.CarPosWithElbow(
+                carPos=mat, elbow=float(pose.elbow), structFlag=int(pose.structFlag)
+            )
+
+        pts = [p0, via, target]
+        box = [
+            (
+                min(p[i] for p in pts) - ALARM_BOX_MARGIN_M,
+                max(p[i] for p in pts) + ALARM_BOX_MARGIN_M,
+            )
+            for i in range(3)
+        ]
+        self._must(
+            m,
+            "setSoftLimitCartesian",
+            *(self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in box),
+        )
+        move = self._get(
+            m, "moveCircularCartesianAbs", with_position(via), with_position(target)
+        )
+        if move.code != OK:
+            return AlarmAttempt(
+                "refused",
+                f"moveCircularCartesianAbs answered {describe_reply(move)}",
+                move,
+            )
+        deadline = self.timing.settle_s
+        state = self.wait_for(
+            lambda s: bool(s & STATE_ALARM) or not s & STATE_MOVING, deadline
+        )
+        state = self.wait_for(lambda s: not s & STATE_MOVING, deadline)
+        alarms = list(self._value(self.common, "getActiveAlarm"))
+        if state is not None and state & STATE_ALARM or alarms:
+            return AlarmAttempt(
+                "alarm", "the arc left the Cartesian box", move, alarms=alarms
+            )
+        return AlarmAttempt(
+            "no_alarm",
+            "the arc that leaves the Cartesian soft-limit box ran without an alarm",
+            move,
+        )
+
+    # -- where the suite may go ------------------------------------------------
+    def joint_box(self, envelope_box=None) -> list[tuple[float, float]]:
+        """The joint soft limits read at the start, narrowed by the envelope."""
+        assert self.baseline is not None
+        box = list(self.baseline.soft_limit_joint)
+        if envelope_box is not None:
+            box = [
+                (max(lo, elo), min(hi, ehi))
+                for (lo, hi), (elo, ehi) in zip(box, envelope_box, strict=False)
+            ]
+        return box
+
+    def step_target(
+        self,
+        step: float,
+        axes: list[int] | None = None,
+        envelope_box=None,
+        start: list[float] | None = None,
+    ) -> list[float]:
+        """A joint target ``step`` away from ``start`` on each of ``axes``.
+
+        Each axis goes toward the side with more room inside the box, and no
+        further than the room there is (less a margin of a tenth of it).
+        """
+        assert self.baseline is not None
+        start = list(start or self.baseline.start_joint[: self.axis_num])
+        box = self.joint_box(envelope_box)
+        axes = list(range(self.axis_num)) if axes is None else axes
+        target = list(start)
+        for i in axes:
+            lo, hi = box[i]
+            up, down = hi - start[i], start[i] - lo
+            room = max(up, down)
+            delta = min(step, 0.9 * room)
+            target[i] = start[i] + (delta if up >= down else -delta)
+        return target

@@ -1,0 +1,138 @@
+"""Small pieces several case files share: reading values, sending motions.
+
+Judgement stays in the cases and in ``conformance.checks``; these only spare
+each case the same few lines of IDL plumbing.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from conformance.arm_state import STATE_MOVING, ArmState
+from conformance.checks import BROKEN_LINK, OK, CaseError, Judge, describe_reply
+from conformance.client import ArmClient, Reply
+
+MOTION_OPERATIONS = (
+    "movePTPJointAbs",
+    "movePTPJointRel",
+    "movePTPCartesianAbs",
+    "movePTPCartesianRel",
+    "moveLinearCartesianAbs",
+    "moveLinearCartesianRel",
+    "moveCircularCartesianAbs",
+    "moveCircularCartesianRel",
+    "goHome",
+    "openGripper",
+    "closeGripper",
+    "moveGripper",
+)
+GRIPPER_OPERATIONS = ("openGripper", "closeGripper", "moveGripper")
+# Spec 3.2: 1-3 axis arms answer NG to linear and PTP Cartesian motions, and
+# a 1-axis arm to circular ones.
+NG_BELOW_FOUR_AXES = (
+    "movePTPCartesianAbs",
+    "movePTPCartesianRel",
+    "moveLinearCartesianAbs",
+    "moveLinearCartesianRel",
+)
+CIRCULAR = ("moveCircularCartesianAbs", "moveCircularCartesianRel")
+
+
+def limits(limit_seq) -> list[tuple[float, float]]:
+    return [(float(v.lower), float(v.upper)) for v in limit_seq]
+
+
+def limit_seq(jara, values) -> list:
+    return [jara.LimitValue(upper=float(hi), lower=float(lo)) for lo, hi in values]
+
+
+def read(judge: Judge, rule_id: str, client: ArmClient, op: str, *args):
+    """A getter's value (a tuple for several out-parameters).
+
+    The case stops if the getter does not answer OK.
+    """
+    reply = client.call(op, *args)
+    judge.expect_code(rule_id, reply, OK, op)
+    return reply.outs[0] if len(reply.outs) == 1 else reply.outs
+
+
+def state_of(judge: Judge, rule_id: str, common: ArmClient) -> int:
+    return int(read(judge, rule_id, common, "getState"))
+
+
+def joints_of(judge: Judge, rule_id: str, common: ArmClient) -> list[float]:
+    return [float(x) for x in read(judge, rule_id, common, "getFeedbackPosJoint")]
+
+
+def max_abs_diff(a, b) -> float:
+    return max(
+        (abs(float(x) - float(y)) for x, y in zip(a, b, strict=False)), default=0.0
+    )
+
+
+def watch_state(
+    common: ArmClient, rule_id: str, predicate, timeout_s: float, poll_s: float
+) -> tuple[int | None, list[int]]:
+    """Poll getState until ``predicate(state)`` or the timeout.
+
+    Returns the state that satisfied it (None if none did) and every state
+    seen. A broken link stops the case as an error.
+    """
+    seen: list[int] = []
+    limit = time.monotonic() + timeout_s
+    while True:
+        reply = common.call("getState")
+        if reply.reply_class in BROKEN_LINK:
+            raise CaseError(rule_id, f"getState: {describe_reply(reply)}")
+        if reply.code == OK:
+            state = int(reply.value)
+            seen.append(state)
+            if predicate(state):
+                return state, seen
+        if time.monotonic() > limit:
+            return None, seen
+        time.sleep(poll_s)
+
+
+def wait_rest(common: ArmClient, rule_id: str, arm: ArmState) -> int | None:
+    state, _ = watch_state(
+        common,
+        rule_id,
+        lambda s: not s & STATE_MOVING,
+        arm.timing.settle_s,
+        arm.timing.poll_interval_s,
+    )
+    return state
+
+
+def motion_args(op: str, jara, joints: list[float], pose, axis_num: int):
+    """Arguments for a motion command that, if it ran, stays near the pose."""
+    if op == "movePTPJointAbs":
+        return (list(joints[:axis_num]),)
+    if op == "movePTPJointRel":
+        return ([0.0] * axis_num,)
+    if op in ("movePTPCartesianAbs", "moveLinearCartesianAbs"):
+        return (pose,)
+    if op in ("movePTPCartesianRel", "moveLinearCartesianRel"):
+        return (zero_delta(jara),)
+    if op == "moveCircularCartesianAbs":
+        return (pose, pose)
+    if op == "moveCircularCartesianRel":
+        return (zero_delta(jara), zero_delta(jara))
+    if op == "moveGripper":
+        return (50,)
+    return ()
+
+
+def zero_delta(jara):
+    identity = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+    return jara.CarPosWithElbow(carPos=identity, elbow=0.0, structFlag=0)
+
+
+def is_finite_seq(values) -> bool:
+    return all(isinstance(v, float) and math.isfinite(v) for v in values)
+
+
+def send(client: ArmClient, op: str, *args) -> Reply:
+    return client.call(op, *args)

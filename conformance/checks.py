@@ -1,0 +1,275 @@
+"""The shared "expected / actual" checkers every case calls.
+
+A case names the rules it checks (``@pytest.mark.rules(...)``) and judges them
+through the ``judge`` fixture, an instance of :class:`Judge`. Each check either
+passes (the rule gets a ``pass`` from this case) or stops the case with a
+message built here, so that every failure in every report reads alike::
+
+    COMMON.SERVO.1: servoOFF, then getState
+      expected: bit 0x01 = 0
+      actual:   state 0x00000003
+
+Stopping at the first failure keeps a case's story short; the rules the case
+had not reached are reported as not judged by it, never as passed.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass, field
+
+from conformance.records import ReplyClass
+from conformance.verdicts import Verdict, worst
+
+# JARA_ARM return codes (spec 1.1). The IDL constants are the same numbers; they
+# are repeated here so that messages can name a code without the stubs.
+CODE_NAMES: dict[int, str] = {
+    0: "OK",
+    -1: "NG",
+    -2: "STATUS_ERR",
+    -3: "VALUE_ERR",
+    -4: "NOT_SV_ON_ERR",
+    -5: "FULL_MOTION_QUEUE_ERR",
+    -6: "NOT_IMPLEMENTED",
+}
+OK = 0
+NG = -1
+STATUS_ERR = -2
+VALUE_ERR = -3
+NOT_SV_ON_ERR = -4
+FULL_MOTION_QUEUE_ERR = -5
+NOT_IMPLEMENTED = -6
+
+# Replies that say the target or the link broke, not the implementation.
+BROKEN_LINK = frozenset(
+    {
+        ReplyClass.TIMEOUT,
+        ReplyClass.TRANSIENT,
+        ReplyClass.COMM_FAILURE,
+        ReplyClass.OBJECT_NOT_EXIST,
+    }
+)
+
+
+def code_name(code: int | None) -> str:
+    if code is None:
+        return "no code"
+    name = CODE_NAMES.get(code)
+    if name:
+        return f"{name} ({code})"
+    if code <= -10000:
+        return f"vendor code {code}"
+    if -9999 <= code <= -7:
+        return f"reserved code {code}"
+    return f"undefined code {code}"
+
+
+def describe_reply(reply) -> str:
+    """One phrase for what an operation answered, for the "actual" line."""
+    if reply.is_exception:
+        text = f"CORBA exception {reply.reply_class.value.upper()}"
+        if reply.exception:
+            text += f" ({reply.exception})"
+        return text
+    text = code_name(reply.code)
+    if reply.comment:
+        text += f' "{reply.comment}"'
+    return text
+
+
+class CaseStop(Exception):
+    """Raised by a check to stop the case; carries the verdict it gives."""
+
+    def __init__(self, rule_id: str, verdict: Verdict, message: str) -> None:
+        super().__init__(message)
+        self.rule_id = rule_id
+        self.verdict = verdict
+        self.message = message
+
+
+class CheckFailed(CaseStop, AssertionError):
+    """A failed check. An AssertionError, so Hypothesis shrinks on it."""
+
+    def __init__(self, rule_id: str, message: str) -> None:
+        super().__init__(rule_id, Verdict.FAIL, message)
+
+
+class CaseError(CaseStop):
+    """The target or the link broke during the case (timeout, dead target)."""
+
+    def __init__(self, rule_id: str, message: str) -> None:
+        super().__init__(rule_id, Verdict.ERROR, message)
+
+
+class NotApplicable(CaseStop):
+    """The rule does not apply to this arm (optional, or cannot be driven)."""
+
+    def __init__(self, rule_id: str, message: str) -> None:
+        super().__init__(rule_id, Verdict.NOT_APPLICABLE, message)
+
+
+@dataclass
+class RuleOutcome:
+    """What one case said of one rule."""
+
+    verdict: Verdict
+    message: str = ""
+
+
+@dataclass
+class Judge:
+    """Collects the verdicts one case gives to the rules it names.
+
+    ``level`` is "strict" or "lenient"; ``optional_operations`` the operations
+    the profile (or an arm without a gripper) makes optional.
+    """
+
+    rule_ids: tuple[str, ...]
+    level: str = "strict"
+    optional_operations: frozenset[str] = frozenset()
+    outcomes: dict[str, RuleOutcome] = field(default_factory=dict)
+    notes: list[str] = field(default_factory=list)
+
+    # -- bookkeeping -------------------------------------------------------
+    def _own(self, rule_id: str) -> str:
+        if rule_id not in self.rule_ids:
+            raise ValueError(
+                f"case judges {rule_id}, which its rules marker does not name"
+            )
+        return rule_id
+
+    def _pass(self, rule_id: str) -> None:
+        current = self.outcomes.get(rule_id)
+        if current is None or current.verdict == Verdict.NOT_APPLICABLE:
+            self.outcomes[rule_id] = RuleOutcome(Verdict.PASS)
+
+    def passed(self, rule_id: str, note: str = "") -> None:
+        """Record a pass for a rule whose check the case made by itself."""
+        self._pass(self._own(rule_id))
+        if note:
+            self.notes.append(f"{rule_id}: {note}")
+
+    def record(self, rule_id: str, verdict: Verdict, message: str) -> None:
+        """Record a verdict without stopping the case (e.g. a warning)."""
+        self._own(rule_id)
+        current = self.outcomes.get(rule_id)
+        if current is None:
+            self.outcomes[rule_id] = RuleOutcome(verdict, message)
+        else:
+            merged = worst([current.verdict, verdict])
+            if merged != current.verdict:
+                self.outcomes[rule_id] = RuleOutcome(merged, message)
+
+    # -- stopping ----------------------------------------------------------
+    def fail(self, rule_id: str, what: str, expected: str, actual: str) -> None:
+        self._own(rule_id)
+        raise CheckFailed(rule_id, format_failure(rule_id, what, expected, actual))
+
+    def not_applicable(self, rule_id: str, reason: str) -> None:
+        self._own(rule_id)
+        raise NotApplicable(rule_id, reason)
+
+    def error(self, rule_id: str, message: str) -> None:
+        self._own(rule_id)
+        raise CaseError(rule_id, message)
+
+    # -- checks ------------------------------------------------------------
+    def check(
+        self, rule_id: str, condition: bool, what: str, expected: str, actual: str
+    ) -> None:
+        """Pass the rule if ``condition`` holds, else stop the case with a failure."""
+        if condition:
+            self._pass(self._own(rule_id))
+        else:
+            self.fail(rule_id, what, expected, actual)
+
+    def lenient(
+        self,
+        rule_id: str,
+        strict_ok: bool,
+        lenient_ok: bool,
+        what: str,
+        expected: str,
+        actual: str,
+        alternative: str,
+    ) -> None:
+        """A Ruling with a lenient alternative (spec section 5).
+
+        Strict reading holds: pass. Only the alternative holds: a warning at
+        the lenient level, a failure at the strict one. Neither: a failure.
+        """
+        if strict_ok:
+            self._pass(self._own(rule_id))
+        elif lenient_ok and self.level == "lenient":
+            self.record(
+                rule_id,
+                Verdict.WARNING,
+                format_failure(rule_id, what, expected, actual)
+                + f"\n  passes leniently: {alternative}",
+            )
+        elif lenient_ok:
+            self.fail(
+                rule_id,
+                what,
+                expected,
+                actual + f" (passes only at --level lenient: {alternative})",
+            )
+        else:
+            self.fail(rule_id, what, expected, actual)
+
+    def usable(self, rule_id: str, reply, op: str | None = None) -> None:
+        """Stop the case unless the reply can be judged at all.
+
+        A broken link is an ``error`` of the case; ``NOT_IMPLEMENTED`` from an
+        operation the profile makes optional makes the rule not applicable; a
+        ``CORBA.NO_IMPLEMENT`` exception is always a failure (RET.1 says so).
+        """
+        self._own(rule_id)
+        op = op or reply.record.op
+        if reply.reply_class in BROKEN_LINK:
+            raise CaseError(
+                rule_id,
+                f"{op}: {describe_reply(reply)}: the target did not answer "
+                "(error of the case, not of the implementation)",
+            )
+        if reply.reply_class == ReplyClass.NO_IMPLEMENT:
+            self.fail(
+                rule_id,
+                op,
+                "a RETURN_ID (NOT_IMPLEMENTED (-6) is the interface's own way "
+                "to say an operation is not provided)",
+                "CORBA exception NO_IMPLEMENT, which is not conformant (RET.1)",
+            )
+        if reply.code == NOT_IMPLEMENTED and op in self.optional_operations:
+            raise NotApplicable(
+                rule_id, f"{op} answered NOT_IMPLEMENTED and is optional here"
+            )
+
+    def expect_code(
+        self,
+        rule_id: str,
+        reply,
+        allowed: int | Iterable[int],
+        what: str | None = None,
+    ) -> None:
+        """The reply's code is one of ``allowed`` (several reasons may apply)."""
+        allowed_set = {allowed} if isinstance(allowed, int) else set(allowed)
+        op = reply.record.op
+        self.usable(rule_id, reply, op)
+        if reply.code in allowed_set:
+            self._pass(rule_id)
+            return
+        expected = " or ".join(code_name(c) for c in sorted(allowed_set, reverse=True))
+        actual = describe_reply(reply)
+        if reply.code == NOT_IMPLEMENTED:
+            actual += f": {op} is required by this profile"
+        self.fail(rule_id, what or op, expected, actual)
+
+    def value(self, rule_id: str, reply, what: str | None = None):
+        """The single out-value of a getter that must answer OK."""
+        self.expect_code(rule_id, reply, OK, what)
+        return reply.value
+
+
+def format_failure(rule_id: str, what: str, expected: str, actual: str) -> str:
+    return f"{rule_id}: {what}\n  expected: {expected}\n  actual:   {actual}"

@@ -1,0 +1,117 @@
+"""One run of the suite: its options, the live target, and what the cases found.
+
+The pytest plugin builds one :class:`Session` per run; the fixtures hand its
+clients to the cases, the cases' results are collected into it, and the report
+writers read it at the end. Nothing here judges a rule.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+
+from conformance.arm_state import ArmState
+from conformance.checks import BROKEN_LINK
+from conformance.client import ArmClient
+from conformance.profile import Profile
+from conformance.records import Recorder
+from conformance.rules import Catalogue
+from conformance.target import Target
+from conformance.tolerances import Timing
+from conformance.verdicts import Summary, Verdict
+
+LEVELS = ("strict", "lenient")
+
+
+@dataclass
+class RunOptions:
+    """What the user asked for (from the command line or pytest options)."""
+
+    common_ref: str
+    middle_ref: str | None
+    level: str = "strict"
+    profile: Profile | None = None
+    include: tuple[str, ...] = ()
+    exclude: tuple[str, ...] = ()
+    seed: int = 0
+    seed_given: bool = False
+    quick: bool = False
+    timeout_scale: float = 1.0
+    report_dir: Path | None = None
+    operator: bool = False
+    # How a person addresses this target again, for the rerun commands.
+    target_args: tuple[str, ...] = ()
+
+    @property
+    def narrowed(self) -> bool:
+        return bool(self.include or self.exclude)
+
+
+@dataclass
+class CaseResult:
+    """One case's verdict on each rule it names."""
+
+    case_id: str
+    nodeid: str
+    rule_ids: tuple[str, ...]
+    outcomes: dict[str, tuple[Verdict, str]]
+    duration_s: float
+    operations: list[str]
+    notes: list[str] = field(default_factory=list)
+
+
+@dataclass
+class Session:
+    options: RunOptions
+    catalogue: Catalogue
+    recorder: Recorder
+    deadline_s: float
+    target: Target | None = None
+    common: ArmClient | None = None
+    middle: ArmClient | None = None
+    manip_info: dict | None = None
+    started_wall: str = field(
+        default_factory=lambda: datetime.now(timezone.utc).isoformat(timespec="seconds")
+    )
+    t0: float = field(default_factory=time.monotonic)
+    results: list[CaseResult] = field(default_factory=list)
+    # Rule ids some collected case names (before any deselection).
+    rules_with_cases: set[str] = field(default_factory=set)
+    # Rule ids the user's selection keeps.
+    selected_rules: set[str] = field(default_factory=set)
+    # Filled in once the target answers (see plugin._open).
+    jara: object = None
+    timing: Timing | None = None
+    arm: ArmState | None = None
+    summary: Summary | None = None
+    completed: bool = True
+    abort_reason: str | None = None
+    target_dead: bool = False
+
+    @property
+    def profile(self) -> Profile:
+        assert self.options.profile is not None
+        return self.options.profile
+
+    def elapsed_s(self) -> float:
+        return time.monotonic() - self.t0
+
+    def optional_operations(self) -> frozenset[str]:
+        """Operations whose NOT_IMPLEMENTED makes their rules not applicable."""
+        ops = set(self.profile.optional_operations)
+        if self.manip_info is not None and not self.manip_info.get("isGripper"):
+            # Spec section 5: an arm without a gripper may answer
+            # NOT_IMPLEMENTED to the gripper operations.
+            ops |= {"openGripper", "closeGripper", "moveGripper"}
+        return frozenset(ops)
+
+    def link_broken(self, case_id: str) -> bool:
+        """Whether the case's calls show the target gone (not just slow)."""
+        for record in reversed(self.recorder.records):
+            if getattr(record, "case_id", None) != case_id:
+                continue
+            if getattr(record, "reply_class", None) in BROKEN_LINK:
+                return True
+        return False

@@ -1,0 +1,122 @@
+"""What a person sees on the terminal during and after a run.
+
+One line per finished case while the run goes (coloured on a terminal, plain
+when the output is a file or a pipe); at the end a table of every rule and its
+verdict, why the run is or is not certifiable, the report paths, and for each
+failure the command that reruns just it.
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+from pathlib import Path
+
+from conformance.verdicts import Verdict
+
+COLOURS = {
+    Verdict.PASS: "32",
+    Verdict.FAIL: "31;1",
+    Verdict.ERROR: "35;1",
+    Verdict.WARNING: "33",
+    Verdict.NOT_APPLICABLE: "36",
+    Verdict.SKIPPED: "2",
+}
+LABEL_WIDTH = 14
+
+
+def _tty(stream) -> bool:
+    return hasattr(stream, "isatty") and stream.isatty()
+
+
+def _label(verdict: Verdict, stream) -> str:
+    text = verdict.value.ljust(LABEL_WIDTH)
+    if _tty(stream):
+        return f"\033[{COLOURS[verdict]}m{text}\033[0m"
+    return text
+
+
+def line(text: str, err: bool = False) -> None:
+    stream = sys.stderr if err else sys.stdout
+    print(text, file=stream, flush=True)
+
+
+def ask(prompt: str) -> bool:
+    """Ask the person at the arm; False when they answer no or cannot answer."""
+    print(prompt, flush=True)
+    try:
+        answer = input()
+    except EOFError:
+        return False
+    return answer.strip().lower() not in ("no", "n")
+
+
+def case_line(result) -> None:
+    """Progress: the verdict this case gave each of its rules."""
+    from conformance.verdicts import worst
+
+    out = sys.stdout
+    verdict = worst(v for v, _ in result.outcomes.values())
+    rules = ", ".join(
+        f"{r}={v.value}" if v != verdict else r for r, (v, _) in result.outcomes.items()
+    )
+    print(
+        f"{_label(verdict, out)}{result.case_id}  [{rules}]  {result.duration_s:.2f}s",
+        file=out,
+        flush=True,
+    )
+
+
+def rerun_command(run, rule_id: str) -> str:
+    options = run.options
+    args = ["jara-conform", "run", *options.target_args, "--rules", rule_id]
+    args += ["--seed", str(options.seed)]
+    if options.level != "strict":
+        args += ["--level", options.level]
+    profile = options.profile
+    if profile is not None and profile.name != "full":
+        built_in = profile.source == "built-in"
+        args += ["--profile", profile.name if built_in else profile.source]
+    if options.timeout_scale != 1.0:
+        args += ["--timeout-scale", str(options.timeout_scale)]
+    return shlex.join(args)
+
+
+def summary(run, table, summary, paths: list[Path]) -> None:
+    out = sys.stdout
+    print("", file=out)
+    print("rules:", file=out)
+    for result in table:
+        rule = run.catalogue.get(result.rule_id)
+        note = result.reason or rule.title
+        print(f"  {_label(result.verdict, out)}{result.rule_id:<18} {note}", file=out)
+    counts = ", ".join(f"{n} {k}" for k, n in summary.counts.items() if n)
+    print("", file=out)
+    print(f"verdicts: {counts}", file=out)
+    if not summary.completed:
+        print(f"the run did not complete: {run.abort_reason}", file=out)
+    if summary.conformant:
+        print("conformant: yes", file=out)
+    else:
+        print("conformant: no", file=out)
+    if summary.certifiable:
+        print("certifiable: yes", file=out)
+    else:
+        print("certifiable: no, because", file=out)
+        for reason in summary.not_certifiable_because:
+            print(f"  - {reason}", file=out)
+    failures = [r for r in table if r.verdict in (Verdict.FAIL, Verdict.ERROR)]
+    if failures:
+        print("", file=out)
+        print("failures (and how to rerun each):", file=out)
+        for result in failures:
+            for case in result.cases:
+                if case.verdict not in (Verdict.FAIL, Verdict.ERROR):
+                    continue
+                print(f"  {result.rule_id} in {case.case_id}:", file=out)
+                for text in case.message.splitlines():
+                    print(f"    {text}", file=out)
+            print(f"    rerun: {rerun_command(run, result.rule_id)}", file=out)
+    for path in paths:
+        print(f"report: {path}", file=out)
+    out.flush()
