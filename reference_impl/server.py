@@ -1,0 +1,437 @@
+"""The ``serve`` program: ORB, POA, corbaloc keys and the process's life.
+
+``serve_in_process`` builds one simulated arm (model, kinematics, engine),
+activates its Common and Middle servants in omniORB's INS POA under fixed keys
+(so ``corbaloc::HOST:PORT/KEY`` reaches them) and returns a handle; ``main`` is
+the command line around it (``python -m reference_impl``, ``jara-conform
+serve``), which prints and writes the two reference lines and runs until
+SIGINT or SIGTERM.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import logging
+import os
+import signal
+import socket
+import sys
+import tempfile
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NoReturn
+
+COMMON_KEY = "JARA_ARM_Common"
+MIDDLE_KEY = "JARA_ARM_Middle"
+LOOPBACK_HOST = "127.0.0.1"
+DEFAULT_CMD_CYCLE_MS = 2.0
+MIN_CMD_CYCLE_MS = 1.0
+MAX_CMD_CYCLE_MS = 10.0
+DEFAULT_QUEUE_DEPTH = 8
+PROG = "jara-conform serve"  # what a user types; it runs python -m reference_impl
+EXIT_USAGE = 2
+# TAG_INTERNET_IOP: the IIOP profile of an IOR, which holds host and port.
+_TAG_INTERNET_IOP = 0
+
+log = logging.getLogger(__name__)
+
+
+class ServeError(Exception):
+    """The arm cannot be served as asked (bad option, port in use, ...)."""
+
+
+@dataclass
+class ServerHandle:
+    """A served arm: its references, its engine, and how to stop it."""
+
+    orb: Any
+    engine: Any
+    common_ref: Any
+    middle_ref: Any
+    common_url: str
+    middle_url: str
+    host: str
+    port: int
+    _poa: Any = field(repr=False)
+    _owns_orb: bool = field(repr=False, default=False)
+    _stopped: bool = field(repr=False, default=False)
+
+    def lines(self) -> str:
+        """The two lines the serve program prints and writes."""
+        return f"common: {self.common_url}\nmiddle: {self.middle_url}\n"
+
+    def shutdown(self) -> None:
+        """Stop the simulated motion, withdraw both objects, end an owned ORB."""
+        if self._stopped:
+            return
+        self._stopped = True
+        self.engine.shutdown()
+        for key in (COMMON_KEY, MIDDLE_KEY):
+            try:
+                self._poa.deactivate_object(key.encode())
+            except Exception:  # already gone: nothing left to withdraw
+                pass
+        if self._owns_orb:
+            self.orb.shutdown(True)
+            self.orb.destroy()
+
+
+def _is_loopback(host: str) -> bool:
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def _endpoint(host: str, port: int) -> str:
+    if host in ("", "0.0.0.0"):
+        return f"giop:tcp::{port or ''}"
+    if ":" in host:
+        return f"giop:tcp:[{host}]:{port or ''}"
+    return f"giop:tcp:{host}:{port or ''}"
+
+
+def _check_port_free(host: str, port: int) -> None:
+    """Refuse a port in use before the ORB tries it (its own log is noisy)."""
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    probe = socket.socket(family, socket.SOCK_STREAM)
+    try:
+        # Same option as omniORB's listener, so a port in TIME_WAIT still passes.
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        probe.bind((host if host != "0.0.0.0" else "", port))
+    except OSError as exc:
+        raise ServeError(
+            f"cannot listen on {host} port {port}: {exc.strerror}"
+        ) from exc
+    finally:
+        probe.close()
+
+
+class _Cdr:
+    """Just enough of a CDR reader to find an IOR's IIOP host and port."""
+
+    def __init__(self, data: bytes) -> None:
+        self.data = data
+        self.pos = 1  # offset 0 holds the byte-order flag
+        self.order = "little" if data[0] & 1 else "big"
+
+    def _align(self, size: int) -> None:
+        self.pos += (-self.pos) % size
+
+    def ulong(self) -> int:
+        self._align(4)
+        value = int.from_bytes(self.data[self.pos : self.pos + 4], self.order)
+        self.pos += 4
+        return value
+
+    def ushort(self) -> int:
+        self._align(2)
+        value = int.from_bytes(self.data[self.pos : self.pos + 2], self.order)
+        self.pos += 2
+        return value
+
+    def octets(self, count: int) -> bytes:
+        value = self.data[self.pos : self.pos + count]
+        self.pos += count
+        return value
+
+    def string(self) -> str:
+        return self.octets(self.ulong()).rstrip(b"\0").decode("latin-1")
+
+
+def iiop_address(ior: str) -> tuple[str, int]:
+    """The (host, port) of the IIOP profile of a stringified ``IOR:``."""
+    outer = _Cdr(bytes.fromhex(ior[len("IOR:") :]))
+    outer.string()  # repository id
+    for _ in range(outer.ulong()):
+        tag = outer.ulong()
+        profile = outer.octets(outer.ulong())
+        if tag == _TAG_INTERNET_IOP:
+            inner = _Cdr(profile)
+            inner.octets(2)  # IIOP version
+            host = inner.string()
+            return host, inner.ushort()
+    raise ServeError("the ORB published no IIOP address")
+
+
+def _corbaloc(host: str, port: int, key: str) -> str:
+    shown = f"[{host}]" if ":" in host else host
+    return f"corbaloc::{shown}:{port}/{key}"
+
+
+def _validate(model: str, cmd_cycle_ms: float, queue_depth: int, port: int) -> None:
+    from reference_impl.models import MODEL_NAMES
+
+    if model not in MODEL_NAMES:
+        raise ServeError(
+            f"unknown model {model!r}; the models are: {', '.join(MODEL_NAMES)}"
+        )
+    if not MIN_CMD_CYCLE_MS <= cmd_cycle_ms <= MAX_CMD_CYCLE_MS:
+        raise ServeError(
+            f"--cmd-cycle-ms {cmd_cycle_ms:g} is outside "
+            f"{MIN_CMD_CYCLE_MS:g} to {MAX_CMD_CYCLE_MS:g} ms"
+        )
+    if queue_depth < 1:
+        raise ServeError(f"--queue-depth {queue_depth} must be at least 1")
+    if not 0 <= port <= 65535:
+        raise ServeError(f"--port {port} is not a TCP port (0 to 65535)")
+
+
+def serve_in_process(
+    model: str | None = None,
+    gripper: bool = True,
+    host: str = LOOPBACK_HOST,
+    port: int = 0,
+    cmd_cycle_ms: float = DEFAULT_CMD_CYCLE_MS,
+    queue_depth: int = DEFAULT_QUEUE_DEPTH,
+    emergency_stop_pressed: bool = False,
+) -> ServerHandle:
+    """Serve one simulated arm from this process and return its handle.
+
+    The process has one ORB: the first call creates it, listening on
+    ``host``:``port`` (0: a port the OS chooses), and the handle's
+    ``shutdown()`` ends it. If this process already has an ORB (a test's
+    client ORB, say), the arm is served on that ORB's endpoint instead, and
+    ``port`` must then be 0. The engine's ``press_emergency_stop()`` and
+    ``release_emergency_stop()`` are the simulated emergency stop.
+    Raises ``ServeError`` for anything that cannot be served as asked.
+    """
+    import omniORB
+    from omniORB import CORBA
+
+    from reference_impl.engine import Engine
+    from reference_impl.kinematics import Kinematics
+    from reference_impl.models import DEFAULT_MODEL, ModelError, load_model
+    from reference_impl.servants import CommonServant, MiddleServant
+
+    model = DEFAULT_MODEL if model is None else model
+    _validate(model, cmd_cycle_ms, queue_depth, port)
+    try:
+        arm = load_model(model, gripper=gripper)
+    except ModelError as exc:
+        raise ServeError(f"model {model!r} cannot be loaded: {exc}") from exc
+
+    owns_orb = omniORB.orb is None
+    if owns_orb:
+        # Also with port 0: it proves the address is this machine's.
+        _check_port_free(host, port)
+        args = [PROG, "-ORBendPoint", _endpoint(host, port)]
+        orb = CORBA.ORB_init(args, CORBA.ORB_ID)
+    elif port:
+        raise ServeError("this process already has an ORB: serve with port 0")
+    else:
+        orb = omniORB.orb
+    try:
+        poa = orb.resolve_initial_references("omniINSPOA")
+        poa._get_the_POAManager().activate()
+    except CORBA.INITIALIZE as exc:
+        raise ServeError(f"cannot listen on {host} port {port}: {exc}") from exc
+
+    engine = Engine(
+        arm, Kinematics(arm), cmd_cycle_s=cmd_cycle_ms / 1000.0, queue_depth=queue_depth
+    )
+    engine.start()
+    if emergency_stop_pressed:
+        engine.press_emergency_stop()
+    try:
+        poa.activate_object_with_id(COMMON_KEY.encode(), CommonServant(engine))
+        poa.activate_object_with_id(MIDDLE_KEY.encode(), MiddleServant(engine))
+    except Exception as exc:
+        engine.shutdown()
+        raise ServeError(f"cannot activate the arm's objects: {exc}") from exc
+    common_ref = poa.id_to_reference(COMMON_KEY.encode())
+    middle_ref = poa.id_to_reference(MIDDLE_KEY.encode())
+    published_host, real_port = iiop_address(orb.object_to_string(common_ref))
+    shown_host = host if host not in ("", "0.0.0.0") else published_host
+    return ServerHandle(
+        orb=orb,
+        engine=engine,
+        common_ref=common_ref,
+        middle_ref=middle_ref,
+        common_url=_corbaloc(shown_host, real_port, COMMON_KEY),
+        middle_url=_corbaloc(shown_host, real_port, MIDDLE_KEY),
+        host=shown_host,
+        port=real_port,
+        _poa=poa,
+        _owns_orb=owns_orb,
+    )
+
+
+def write_atomically(path: Path, text: str) -> None:
+    """Write ``text`` so that ``path`` appears whole or not at all."""
+    folder = path.parent if str(path.parent) else Path(".")
+    fd, temp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    try:
+        with os.fdopen(fd, "w") as stream:
+            stream.write(text)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temp, path)
+    except BaseException:
+        Path(temp).unlink(missing_ok=True)
+        raise
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a usage error is one line on stderr and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        print(f"{self.prog}: {message} (see --help)", file=sys.stderr)
+        raise SystemExit(EXIT_USAGE)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(
+        prog=PROG,
+        description=(
+            "Serve the reference arm: one JARA_ARM::ManipulatorCommonInterface_"
+            "Common and one _Middle object of a simulated arm. When both are "
+            "ready, prints 'common: REF' and 'middle: REF' (corbaloc) and "
+            "writes the same two lines to --out; runs until SIGINT or SIGTERM."
+        ),
+        epilog=(
+            "signals: SIGINT/SIGTERM stop the motion and exit 0; SIGUSR1 presses "
+            "the simulated emergency stop (alarm 0x1, servo off), SIGUSR2 "
+            "releases it (clearAlarms then clears the alarm)."
+        ),
+    )
+    parser.add_argument("--model", help="arm model (see --list-models)")
+    parser.add_argument(
+        "--no-gripper", action="store_true", help="serve the arm without its gripper"
+    )
+    parser.add_argument(
+        "--host",
+        default=LOOPBACK_HOST,
+        help="address to listen on (default %(default)s; anything else is "
+        "reachable from the network)",
+    )
+    parser.add_argument(
+        "--port", type=int, default=0, help="TCP port (default: one the OS chooses)"
+    )
+    parser.add_argument(
+        "--out", type=Path, help="also write the two lines to this file, atomically"
+    )
+    parser.add_argument(
+        "--cmd-cycle-ms",
+        type=float,
+        default=DEFAULT_CMD_CYCLE_MS,
+        help="servo cycle in ms, %(default)g by default "
+        f"({MIN_CMD_CYCLE_MS:g} to {MAX_CMD_CYCLE_MS:g})",
+    )
+    parser.add_argument(
+        "--queue-depth",
+        type=int,
+        default=DEFAULT_QUEUE_DEPTH,
+        help="motion queue depth (default %(default)s)",
+    )
+    parser.add_argument(
+        "--emergency-stop-pressed",
+        action="store_true",
+        help="start with the simulated emergency stop pressed",
+    )
+    parser.add_argument(
+        "--list-models", action="store_true", help="list the models and exit"
+    )
+    parser.add_argument(
+        "--naming", metavar="HOST:PORT", help="register with OpenRTM naming (later)"
+    )
+    parser.add_argument(
+        "--servo", action="store_true", help="serve a servo-level component (later)"
+    )
+    return parser
+
+
+def list_models() -> str:
+    """One line per model: name, axes, gripper, task."""
+    from reference_impl.models import MODEL_NAMES, load_model
+
+    lines = []
+    for name in MODEL_NAMES:
+        arm = load_model(name)
+        gripper = "gripper" if arm.gripper is not None else "no gripper"
+        axes = f"{arm.axis_num} {'axis' if arm.axis_num == 1 else 'axes'}"
+        lines.append(f"{name}\t{axes}\t{gripper}\t{arm.task}")
+    return "".join(line + "\n" for line in lines)
+
+
+def _fail(message: str) -> int:
+    print(f"{PROG}: {message}", file=sys.stderr)
+    return EXIT_USAGE
+
+
+def main(argv: list[str] | None = None) -> int:
+    logging.basicConfig(
+        stream=sys.stderr, format="reference_impl: %(levelname)s: %(message)s"
+    )
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    if args.naming is not None or args.servo:
+        option = "--naming" if args.naming is not None else "--servo"
+        return _fail(f"{option} is not available in this version")
+    if args.list_models:
+        from reference_impl.models import ModelError
+
+        try:
+            listing = list_models()
+        except ModelError as exc:
+            return _fail(str(exc))
+        print(listing, end="", flush=True)
+        return 0
+    if not _is_loopback(args.host):
+        print(
+            f"{PROG}: warning: listening on {args.host}: the arm is reachable "
+            "from the network",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    stop = threading.Event()
+    served: list[ServerHandle] = []
+
+    def emergency_stop(pressed: bool) -> None:
+        for handle in served:
+            if pressed:
+                handle.engine.press_emergency_stop()
+            else:
+                handle.engine.release_emergency_stop()
+
+    # Handlers go in first, so a signal sent as soon as the lines appear is
+    # seen (and an early SIGUSR1 does not kill the process).
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGUSR1, lambda *_: emergency_stop(True))
+    signal.signal(signal.SIGUSR2, lambda *_: emergency_stop(False))
+    try:
+        handle = serve_in_process(
+            model=args.model,
+            gripper=not args.no_gripper,
+            host=args.host,
+            port=args.port,
+            cmd_cycle_ms=args.cmd_cycle_ms,
+            queue_depth=args.queue_depth,
+            emergency_stop_pressed=args.emergency_stop_pressed,
+        )
+    except ServeError as exc:
+        return _fail(str(exc))
+    served.append(handle)
+    try:
+        if args.out is not None:
+            try:
+                write_atomically(args.out, handle.lines())
+            except OSError as exc:
+                return _fail(f"cannot write --out {args.out}: {exc.strerror}")
+        try:
+            print(handle.lines(), end="", flush=True)
+        except BrokenPipeError:
+            pass  # nobody reads stdout: the arm is still served
+        while not stop.wait(timeout=1.0):
+            pass
+    finally:
+        handle.shutdown()
+    return 0
