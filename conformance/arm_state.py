@@ -25,6 +25,7 @@ from conformance.client import ArmClient, Reply
 from conformance.tolerances import (
     ALARM_ARC_RADIUS_M,
     ALARM_BOX_MARGIN_M,
+    ALARM_JOINT_STEP_RAD,
     POSE_REACHED_RAD,
     Timing,
 )
@@ -94,6 +95,10 @@ class ArmState:
         self.baseline: Baseline | None = None
         # True while the operator holds an emergency stop pressed for a case.
         self.operator_engaged = False
+        # How this arm lets the suite provoke an alarm: "arc", "ptp" (then
+        # _alarm_axis), or the attempt that showed that nothing does.
+        self._alarm_way: str | AlarmAttempt | None = None
+        self._alarm_axis: tuple | None = None
 
     # -- reading ------------------------------------------------------------
     def _get(self, client: ArmClient, op: str, *args) -> Reply:
@@ -231,6 +236,19 @@ class ArmState:
                 f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}"
             )
         self._must(c, "servoON")
+        if m is not None:
+            self._must(m, "setSpeedJoint", self.speed_ratio_percent)
+            self._must(m, "setSpeedCartesian", self.speed_ratio_percent)
+        self.restore_settings()
+        if m is not None:
+            self.go_to(base.start_joint)
+
+    def restore_settings(self) -> None:
+        """Put back every baseline setting that differs; moves nothing (also
+        the way out of an interrupted run, which must not move the arm)."""
+        base = self.baseline
+        assert base is not None, "read_baseline() first"
+        c, m = self.common, self.middle
         self._restore(
             c,
             "getSoftLimitJoint",
@@ -240,8 +258,6 @@ class ArmState:
         )
         if m is None:
             return
-        self._must(m, "setSpeedJoint", self.speed_ratio_percent)
-        self._must(m, "setSpeedCartesian", self.speed_ratio_percent)
         if base.soft_limit_cartesian is not None:
             self._restore(
                 m,
@@ -286,7 +302,6 @@ class ArmState:
         self._restore(
             m, "getBaseOffset", "setBaseOffset", base.base_offset, base.base_offset
         )
-        self.go_to(base.start_joint)
 
     def go_to(self, joints: list[float]) -> None:
         """Move (PTP joint) to ``joints`` unless already there, and wait."""
@@ -335,30 +350,81 @@ class ArmState:
     def provoke_alarm(self) -> AlarmAttempt:
         """Drive the arm into a Cartesian soft-limit alarm, if it allows it.
 
-        The arc starts at the current pose and runs in the robot's XY plane
-        through a via point and a target chosen so that the arc's crest lies
-        past the bounding box of the three points. The box is set to that
-        bounding box plus a small margin: the points lie inside it, the path
-        does not. The arm must stop with alarm 0x00000005 or refuse the motion
-        (MID.MOVE.6); only a stop gives the alarm a case needs.
+        Two ways, the first that the arm takes: an arc whose three points lie
+        inside a small box but whose crest does not (see :meth:`_alarm_arc`),
+        then a joint move whose Cartesian path bulges out of the box around
+        its end points (:meth:`_alarm_ptp`). The arm must stop with alarm
+        0x00000005 or refuse the motion (MID.MOVE.6); only a stop gives the
+        alarm a case needs.
         """
         m = self.middle
         if m is None:
             return AlarmAttempt(
                 "impossible", "a Common-only target: no Middle object to move"
             )
-        reply = self._get(m, "getFeedbackPosCartesian")
+        # What worked once works again: the search is made once per run.
+        if self._alarm_way != "ptp":
+            attempt = self._alarm_arc()
+            if attempt.outcome in ("alarm", "no_alarm") or self._alarm_way == "arc":
+                self._alarm_way = "arc"
+                return attempt
+            self.restore_settings()
+        if isinstance(self._alarm_way, AlarmAttempt):
+            return self._alarm_way  # nothing works on this arm: said once
+        fallback = self._alarm_ptp()
+        if fallback.outcome == "impossible":
+            fallback.detail = f"{attempt.detail}; {fallback.detail}"
+            self._alarm_way = fallback
+        else:
+            self._alarm_way = "ptp"
+        return fallback
+
+    def _position(self) -> tuple[list[float], object] | None:
+        reply = self._get(self.middle, "getFeedbackPosCartesian")
         if reply.code != OK:
-            return AlarmAttempt(
-                "impossible",
-                f"getFeedbackPosCartesian answered {describe_reply(reply)}",
-            )
+            return None
         pose = reply.outs[0]
+        return [float(pose.carPos[i][3]) for i in range(3)], pose
+
+    def _set_box(self, points: list[list[float]]) -> Reply:
+        box = [
+            (
+                min(p[i] for p in points) - ALARM_BOX_MARGIN_M,
+                max(p[i] for p in points) + ALARM_BOX_MARGIN_M,
+            )
+            for i in range(3)
+        ]
+        return self._get(
+            self.middle,
+            "setSoftLimitCartesian",
+            *(self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in box),
+        )
+
+    def _await_alarm(self, move: Reply, what: str) -> AlarmAttempt:
+        deadline = self.timing.settle_s
+        self.wait_for(lambda s: bool(s & STATE_ALARM) or not s & STATE_MOVING, deadline)
+        state = self.wait_for(lambda s: not s & STATE_MOVING, deadline)
+        alarms = list(self._value(self.common, "getActiveAlarm"))
+        if state is not None and state & STATE_ALARM or alarms:
+            return AlarmAttempt("alarm", f"{what} left the Cartesian box", move, alarms)
+        return AlarmAttempt(
+            "no_alarm",
+            f"{what} that leaves the Cartesian soft-limit box ran without an alarm",
+            move,
+        )
+
+    def _alarm_arc(self) -> AlarmAttempt:
+        """An arc in the robot's XY plane from the current pose.
+
+        Start at -60 deg on a circle, via +60 deg, target +120 deg: the crest
+        (+90 deg) is past the three points by radius * (1 - sin 60 deg).
+        """
+        found = self._position()
+        if found is None:
+            return AlarmAttempt("impossible", "no Cartesian feedback")
+        p0, pose = found
         start = [[float(x) for x in row] for row in pose.carPos]
-        p0 = [start[0][3], start[1][3], start[2][3]]
         radius = ALARM_ARC_RADIUS_M
-        # Start at -60 deg on a circle, via +60 deg, target +120 deg: the crest
-        # (+90 deg) is past the three points by radius * (1 - sin 60 deg).
         centre = [
             p0[0] - radius * math.cos(math.radians(-60)),
             p0[1] - radius * math.sin(math.radians(-60)),
@@ -380,21 +446,16 @@ class ArmState:
                 carPos=mat, elbow=float(pose.elbow), structFlag=int(pose.structFlag)
             )
 
-        pts = [p0, via, target]
-        box = [
-            (
-                min(p[i] for p in pts) - ALARM_BOX_MARGIN_M,
-                max(p[i] for p in pts) + ALARM_BOX_MARGIN_M,
+        box = self._set_box([p0, via, target])
+        if box.code != OK:
+            return AlarmAttempt(
+                "refused", f"setSoftLimitCartesian answered {describe_reply(box)}"
             )
-            for i in range(3)
-        ]
-        self._must(
-            m,
-            "setSoftLimitCartesian",
-            *(self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in box),
-        )
         move = self._get(
-            m, "moveCircularCartesianAbs", with_position(via), with_position(target)
+            self.middle,
+            "moveCircularCartesianAbs",
+            with_position(via),
+            with_position(target),
         )
         if move.code != OK:
             return AlarmAttempt(
@@ -402,21 +463,83 @@ class ArmState:
                 f"moveCircularCartesianAbs answered {describe_reply(move)}",
                 move,
             )
-        deadline = self.timing.settle_s
-        state = self.wait_for(
-            lambda s: bool(s & STATE_ALARM) or not s & STATE_MOVING, deadline
-        )
-        state = self.wait_for(lambda s: not s & STATE_MOVING, deadline)
-        alarms = list(self._value(self.common, "getActiveAlarm"))
-        if state is not None and state & STATE_ALARM or alarms:
-            return AlarmAttempt(
-                "alarm", "the arc left the Cartesian box", move, alarms=alarms
+        return self._await_alarm(move, "an arc")
+
+    def _alarm_ptp(self) -> AlarmAttempt:
+        """A joint move whose Cartesian path leaves the box of its end points.
+
+        For each axis in turn, the arm is moved to ``start - d`` and sampled on
+        its way to ``start + d``; the first axis whose path bulges out of the
+        end points' box by more than the margins is used: the box is set around
+        the end points and the same move is sent again.
+        """
+        assert self.baseline is not None
+        start = list(self.baseline.start_joint[: self.axis_num])
+        box = self.joint_box()
+        if self._alarm_axis is not None:
+            return self._alarm_ptp_known(*self._alarm_axis)
+        for axis in range(self.axis_num):
+            lo, hi = box[axis]
+            d = min(
+                ALARM_JOINT_STEP_RAD,
+                0.45 * (start[axis] - lo),
+                0.45 * (hi - start[axis]),
             )
+            if d <= 0:
+                continue
+            q_a, q_b = list(start), list(start)
+            q_a[axis] -= d
+            q_b[axis] += d
+            self.go_to(q_a)
+            found_a = self._position()
+            if found_a is None:
+                return AlarmAttempt("impossible", "no Cartesian feedback")
+            self._must(self.middle, "movePTPJointAbs", q_b)
+            path = []
+            limit = time.monotonic() + self.timing.settle_s
+            while time.monotonic() < limit:
+                here = self._position()
+                if here is not None:
+                    path.append(here[0])
+                if not self.state() & STATE_MOVING:
+                    break
+                time.sleep(self.timing.poll_interval_s)
+            found_b = self._position()
+            if found_b is None or not path:
+                continue
+            ends = [found_a[0], found_b[0]]
+            bulge = max(
+                max(
+                    min(p[i] for p in ends) - q[i],
+                    q[i] - max(p[i] for p in ends),
+                )
+                for q in path
+                for i in range(3)
+            )
+            if bulge < 3 * ALARM_BOX_MARGIN_M:
+                continue
+            self._alarm_axis = (axis, q_a, q_b, ends)
+            return self._alarm_ptp_known(*self._alarm_axis)
         return AlarmAttempt(
-            "no_alarm",
-            "the arc that leaves the Cartesian soft-limit box ran without an alarm",
-            move,
+            "impossible",
+            "no joint move of the arm bulges out of the box of its end points "
+            "(its Cartesian paths are straight)",
         )
+
+    def _alarm_ptp_known(self, axis: int, q_a, q_b, ends) -> AlarmAttempt:
+        """The joint move found by :meth:`_alarm_ptp`, into its small box."""
+        self.go_to(q_a)
+        reply = self._set_box(ends)
+        if reply.code != OK:
+            return AlarmAttempt(
+                "refused", f"setSoftLimitCartesian answered {describe_reply(reply)}"
+            )
+        move = self._get(self.middle, "movePTPJointAbs", q_b)
+        if move.code != OK:
+            return AlarmAttempt(
+                "refused", f"movePTPJointAbs answered {describe_reply(move)}", move
+            )
+        return self._await_alarm(move, f"a joint move of J{axis + 1}")
 
     # -- where the suite may go ------------------------------------------------
     def joint_box(self, envelope_box=None) -> list[tuple[float, float]]:

@@ -57,7 +57,23 @@ def build_parser() -> argparse.ArgumentParser:
         "--target-file", metavar="FILE", help="the two-line file `serve --out` writes"
     )
     target.add_argument("--naming", metavar="HOST:PORT", help="a naming service")
-    target.add_argument("--rtc", metavar="PATH", help="an RT component's naming path")
+    target.add_argument(
+        "--rtc",
+        metavar="PATH",
+        help="an RT component's naming path (host.host_cxt/NAME.rtc, or "
+        "rtshell's /HOST:PORT/host.host_cxt/NAME.rtc without --naming)",
+    )
+    target.add_argument(
+        "--port",
+        metavar="NAME",
+        help="with --rtc: the JARA port to test, for a component with several "
+        "(its Common/Middle partner is matched by name)",
+    )
+    target.add_argument(
+        "--activate",
+        action="store_true",
+        help="with --rtc: activate an inactive component, deactivate it after",
+    )
     run.add_argument("--level", choices=("strict", "lenient"), default="strict")
     _add_selection(run)
     run.add_argument("--report-dir", metavar="DIR", help="default reports/<UTC time>/")
@@ -72,6 +88,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="model of the bundled reference arm (no target given)",
     )
     run.add_argument(
+        "--reference-fault",
+        default=None,
+        metavar="NAME",
+        help="serve the bundled reference as this faulty or benign variant "
+        "(jara-conform serve --list-faults)",
+    )
+    run.add_argument(
         "--timeout-scale",
         type=float,
         default=1.0,
@@ -83,9 +106,166 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="a person is at the arm and will act when asked (e.g. an e-stop)",
     )
+    run.add_argument(
+        "--urdf",
+        metavar="FILE",
+        help="the arm's own URDF: Cartesian feedback checked against its "
+        "forward kinematics",
+    )
+
+    run.add_argument(
+        "--expect",
+        metavar="FILE",
+        help="known deviations (TOML: rule id -> verdict, reason): expected "
+        "failures do not fail the run, unexpected passes do",
+    )
+    run.add_argument(
+        "--package",
+        action="store_true",
+        help="also write a certification package (.tar.gz with a manifest)",
+    )
+    # -- safety on a real arm (conformance/envelope.py, conformance/dry_run.py)
+    safety = run.add_argument_group("safety on a real arm")
+    safety.add_argument(
+        "--dry-run",
+        action="store_true",
+        help="list the motions the cases would command and the envelope, "
+        "without connecting to or moving anything",
+    )
+    safety.add_argument(
+        "--yes",
+        action="store_true",
+        help="do not ask before the first motion of an arm that is not the "
+        "bundled reference (needed when stdin is not a terminal)",
+    )
+    safety.add_argument(
+        "--allow-invalid-motions",
+        action="store_true",
+        help="also run the cases that send invalid motion arguments (NaN, out "
+        "of range) or switch the servo off while moving, against an arm that "
+        "is not the bundled reference",
+    )
+
+    discover = sub.add_parser(
+        "discover",
+        help="list the RT components of a naming service that provide JARA_ARM",
+    )
+    discover.add_argument(
+        "--naming", metavar="HOST:PORT", required=True, help="the naming service"
+    )
+    discover.add_argument(
+        "--timeout-scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="scale the call deadline (slow links)",
+    )
 
     lst = sub.add_parser("list", help="list the cases and the rules each checks")
     _add_selection(lst)
+
+    rebuild = sub.add_parser(
+        "report", help="rebuild report.html and junit.xml from a run's files"
+    )
+    rebuild.add_argument(
+        "source", metavar="DIR_OR_TRACE", help="a report directory or a trace.mcap"
+    )
+    rebuild.add_argument(
+        "--out", metavar="DIR", help="where to write them (default: beside the input)"
+    )
+    compare = sub.add_parser(
+        "compare", help="the rules whose verdict changed from run A to run B"
+    )
+    compare.add_argument("a", metavar="A", help="report directory or report.json")
+    compare.add_argument("b", metavar="B", help="report directory or report.json")
+    # -- fleet runs (conformance/fleet/)
+    fleet = sub.add_parser(
+        "fleet",
+        help="run the suite against every target of a FLEET.toml on "
+        "pytest-xdist workers",
+    )
+    fleet.add_argument("fleet_file", metavar="FLEET.toml", help="the fleet's targets")
+    fleet.add_argument(
+        "-n",
+        dest="numprocesses",
+        type=int,
+        default=None,
+        metavar="N",
+        help="local worker processes (default: one per target, at most one per "
+        "CPU; 0: run the targets one by one in this process)",
+    )
+    fleet.add_argument(
+        "--tx",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help="an execnet gateway to run workers on, e.g. "
+        "ssh=user@host//python=/opt/jara/bin/python (repeatable; the suite "
+        "must be installed there; docs/fleet.md)",
+    )
+    fleet.add_argument(
+        "--report-dir", metavar="DIR", help="default reports/fleet-<UTC time>/"
+    )
+    verify = sub.add_parser(
+        "verify-package", help="check a certification package and say what changed"
+    )
+    verify.add_argument("file", metavar="FILE", help="the package (.tar.gz)")
+
+    # -- the protocol verifier (conformance/proxy.py, conformance/verifier.py)
+    proxy = sub.add_parser(
+        "proxy",
+        help="stand between an application and an arm: forward, record, judge",
+        description="Serves both interfaces (prints and writes 'common:' and "
+        "'middle:' lines like serve), forwards every call to the arm unchanged, "
+        "records it to trace.mcap and judges every reply by the rules traffic "
+        "can show; each violation is printed as it happens. SIGINT/SIGTERM "
+        "write report.json and report.html. Exit 0: no violation, 1: some, "
+        "2: could not start.",
+    )
+    proxy.add_argument("--common", metavar="REF", required=True, help="the arm's")
+    proxy.add_argument("--middle", metavar="REF", help="the arm's Middle object")
+    proxy.add_argument(
+        "--out", metavar="FILE", help="also write the two lines here, atomically"
+    )
+    proxy.add_argument(
+        "--report-dir", metavar="DIR", help="default reports/<UTC time>-proxy/"
+    )
+    proxy.add_argument(
+        "--host", default="127.0.0.1", help="address to listen on (%(default)s)"
+    )
+    proxy.add_argument("--port", type=int, default=0, help="TCP port (default: free)")
+    proxy.add_argument("--level", choices=("strict", "lenient"), default="strict")
+    proxy.add_argument(
+        "--profile", metavar="NAME|FILE", help="for the feedback noise (COMMON.FB.2)"
+    )
+    proxy.add_argument(
+        "--timeout-scale",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="scale the time a state bit is given to follow a command",
+    )
+    verify_trace = sub.add_parser(
+        "verify",
+        help="judge a recorded trace (suite or proxy) as the proxy would",
+    )
+    verify_trace.add_argument("trace", metavar="TRACE.mcap")
+    verify_trace.add_argument(
+        "--report-dir", metavar="DIR", help="default reports/<UTC time>-verify/"
+    )
+    verify_trace.add_argument(
+        "--level",
+        choices=("strict", "lenient"),
+        default=None,
+        help="default: the level of the traced run",
+    )
+    verify_trace.add_argument(
+        "--timeout-scale",
+        type=float,
+        default=None,
+        metavar="X",
+        help="default: the scale of the traced run",
+    )
 
     sub.add_parser(
         "serve",
@@ -110,10 +290,38 @@ def main(argv: list[str] | None = None) -> int:
         from conformance.run import run_suite
 
         return run_suite(args)
+    if args.command == "discover":
+        from conformance.discovery import discover_command
+
+        return discover_command(args.naming, args.timeout_scale)
     if args.command == "list":
         from conformance.run import list_cases
 
         return list_cases(args)
+    if args.command == "report":
+        from conformance.report.rebuild import rebuild_command
+
+        return rebuild_command(args.source, args.out)
+    if args.command == "compare":
+        from conformance.report.compare import compare_command
+
+        return compare_command(args.a, args.b)
+    if args.command == "fleet":
+        from conformance.fleet.runner import fleet_command
+
+        return fleet_command(args)
+    if args.command == "proxy":
+        from conformance.proxy import proxy_command
+
+        return proxy_command(args)
+    if args.command == "verify":
+        from conformance.verifier import verify_command as verify_trace_command
+
+        return verify_trace_command(args)
+    if args.command == "verify-package":
+        from conformance.report.package import verify_command
+
+        return verify_command(args.file)
     parser.error(f"unknown command {args.command!r}")
     return EXIT_USAGE
 

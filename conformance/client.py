@@ -202,6 +202,9 @@ class ArmClient:
         self.recorder = recorder
         self._deadline_s = 0.0
         self.deadline_s = deadline_s
+        # The motion envelope (conformance/envelope.py), shared by the Common
+        # and Middle clients of a run; None sends everything.
+        self.guard: Any = None
 
     @property
     def deadline_s(self) -> float:
@@ -230,6 +233,9 @@ class ArmClient:
         """Call ``op`` on the arm and return what happened; never raises for
         anything the arm does (see the module docstring)."""
         args = self._prepare(op, args)
+        # The envelope: raises EnvelopeRefusal (nothing sent) for a command
+        # that would leave it.
+        ticket = self.guard.before(op, args) if self.guard is not None else None
         seq = self.recorder.next_seq()
         wall_start = time.time()
         t_start = time.monotonic()
@@ -259,6 +265,8 @@ class ArmClient:
             case_id=self.recorder.case_id,
         )
         self.recorder.emit(record)
+        if self.guard is not None:
+            self.guard.after(ticket, op, record, outcome.outs)
         return Reply(
             code=outcome.code,
             comment=outcome.comment or "",

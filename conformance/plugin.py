@@ -71,7 +71,44 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         help="the seed was chosen, not given: keep an example database per "
         "target so that earlier failures are replayed first",
     )
+    group.addoption(
+        "--jara-urdf",
+        default=None,
+        help="the arm's URDF: Cartesian feedback checked against its kinematics",
+    )
+    group.addoption(
+        "--jara-expect",
+        default=None,
+        help="known deviations: rule id -> expected verdict and reason (TOML)",
+    )
+    group.addoption(
+        "--jara-package",
+        action="store_true",
+        help="also write a certification package of the reports",
+    )
+    # Safety on a real arm (conformance/envelope.py).
+    group.addoption(
+        "--jara-bundled-reference",
+        action="store_true",
+        help="the target is the bundled reference arm (set by jara-conform run)",
+    )
+    group.addoption(
+        "--jara-yes", action="store_true", help="do not ask before the first motion"
+    )
+    group.addoption(
+        "--jara-allow-invalid-motions",
+        action="store_true",
+        help="run the cases that send invalid motion arguments to any arm",
+    )
     group.addoption("--jara-list", action="store_true", help="list cases and rules")
+    # A servo-level component's data ports (set by jara-conform run --rtc).
+    group.addoption("--jara-command-port", default=None, help="IOR of its in-port")
+    group.addoption("--jara-feedback-port", default=None, help="IOR of its out-port")
+    group.addoption(
+        "--jara-no-data-ports",
+        default=None,
+        help="why the target has no data ports (their rules are not applicable)",
+    )
 
 
 def _globs(text: str) -> tuple[str, ...]:
@@ -88,6 +125,12 @@ def pytest_configure(config: pytest.Config) -> None:
     )
     config.addinivalue_line(
         "markers", "motion: the case moves the arm (left out by --dry-run lists)"
+    )
+    config.addinivalue_line(
+        "markers",
+        "invalid_motion(why): the case sends invalid motion arguments or "
+        "switches the servo off while moving (run only against the bundled "
+        "reference or with --allow-invalid-motions)",
     )
     if not (config.getoption("jara_common") or config.getoption("jara_list")):
         return
@@ -116,6 +159,19 @@ def pytest_configure(config: pytest.Config) -> None:
         else None,
         operator=config.getoption("jara_operator"),
         target_args=tuple(config.getoption("jara_target_args").split()),
+        expect_file=Path(config.getoption("jara_expect"))
+        if config.getoption("jara_expect")
+        else None,
+        package=config.getoption("jara_package"),
+        urdf=Path(config.getoption("jara_urdf"))
+        if config.getoption("jara_urdf")
+        else None,
+        bundled_reference=config.getoption("jara_bundled_reference"),
+        assume_yes=config.getoption("jara_yes"),
+        allow_invalid_motions=config.getoption("jara_allow_invalid_motions"),
+        command_port_ref=config.getoption("jara_command_port"),
+        feedback_port_ref=config.getoption("jara_feedback_port"),
+        no_data_ports_reason=config.getoption("jara_no_data_ports"),
     )
     session = Session(
         options=options,
@@ -127,6 +183,16 @@ def pytest_configure(config: pytest.Config) -> None:
         r.id for r in catalogue.select(options.include, options.exclude)
     }
     config.stash[SESSION_KEY] = session
+    if options.expect_file is not None:
+        from conformance.report.expectations import (
+            ExpectationsError,
+            load_expectations,
+        )
+
+        try:
+            session.expectations = load_expectations(options.expect_file)
+        except ExpectationsError as exc:
+            raise pytest.UsageError(str(exc)) from exc
     _configure_hypothesis(session)
 
 
@@ -179,10 +245,15 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     run = _session(session.config)
     if run is None or session.config.getoption("jara_list"):
         return
+    from conformance.report import open_trace, trace_target
     from conformance.target import TargetError
 
+    open_trace(run)  # before the first call, so that the trace holds them all
     try:
         _open(run)
+        trace_target(run)
+        _confirm_motion(run)
+        _StopOnSignal.install(run)
     except (TargetError, _ArmSetupError) as exc:
         # No case can run: collection keeps none, and the end of the session
         # writes the report of what was done (pytest.exit would print more).
@@ -241,7 +312,179 @@ def _open(run: Session) -> None:
     except ArmStateError as exc:
         raise _ArmSetupError(f"could not read the arm's settings: {exc}") from exc
     run.jara = jara
+    _open_data_ports(run)
+    _measure_link(run)
+    _install_guard(run)
     run.recorder.case_id = None
+
+
+# -- safety on a real arm (conformance/envelope.py) ----------------------------
+
+INVALID_MOTION_REASON = (
+    "needs --allow-invalid-motions against an arm that is not the bundled reference"
+)
+
+
+def _install_guard(run: Session) -> None:
+    """The envelope every motion of the run is checked against, from the
+    profile and the baseline just read; both clients share it."""
+    from conformance.envelope import EnvelopeGuard, EnvelopeLimits, narrowed_box
+
+    base = run.arm.baseline
+    env = run.profile.envelope
+    limits = EnvelopeLimits(
+        joint_box=tuple(narrowed_box(base.soft_limit_joint, env.joint_box)),
+        soft_limits=tuple(base.soft_limit_joint),
+        speed_ratio_cap_percent=env.speed_ratio_cap_percent,
+        workspace_box=env.workspace_box,
+        max_speed_joint=tuple(base.max_speed_joint) if base.max_speed_joint else None,
+        max_speed_cartesian=base.max_speed_cartesian,
+        home=tuple(base.home) if base.home else None,
+        base_offset=tuple(tuple(r) for r in base.base_offset)
+        if base.base_offset
+        else None,
+    )
+    run.guard = EnvelopeGuard(limits, base.start_joint)
+    for client in (run.common, run.middle):
+        if client is not None:
+            client.guard = run.guard
+
+
+def _confirm_motion(run: Session) -> None:
+    """Before the first motion of an arm that is not the bundled reference:
+    ask, unless --yes; without a terminal to ask on, refuse to move it."""
+    import sys
+
+    options = run.options
+    if options.bundled_reference or options.assume_yes or run.middle is None:
+        return
+    if not sys.stdin.isatty():
+        raise _ArmSetupError(
+            "the target is not the bundled reference and there is no terminal "
+            "to confirm motion on: pass --yes to let the suite move the arm"
+        )
+    from conformance.envelope import describe_limits
+
+    terminal.line("The suite is about to move the arm under test, inside:")
+    for text in describe_limits(run.guard.limits):
+        terminal.line(f"  {text}")
+    terminal.line("Type 'yes' and Enter to go on (anything else stops the run):")
+    try:
+        answer = input()
+    except EOFError:
+        answer = ""
+    if answer.strip().lower() not in ("yes", "y"):
+        raise _ArmSetupError("motion was not confirmed: nothing was moved")
+
+
+class _StopOnSignal:
+    """Ctrl-C or SIGTERM at any moment: ``stop`` goes to the arm at once,
+    from a thread of its own (the main thread may be waiting on a call), and
+    the run ends through pytest's KeyboardInterrupt path with its partial
+    report; SIGTERM is turned into that same path."""
+
+    _active: _StopOnSignal | None = None
+
+    def __init__(self, run: Session) -> None:
+        import signal
+        import socket
+        import threading
+
+        self.run = run
+        self.reader, self.writer = socket.socketpair()
+        self.writer.setblocking(False)
+        self.previous_fd = signal.set_wakeup_fd(self.writer.fileno())
+        self.previous_term = signal.signal(signal.SIGTERM, _interrupt)
+        self.thread = threading.Thread(
+            target=self._watch, name="jara-stop-on-signal", daemon=True
+        )
+        self.thread.start()
+
+    @classmethod
+    def install(cls, run: Session) -> None:
+        import threading
+
+        if run.middle is None:
+            return  # nothing moves without a Middle object
+        if threading.current_thread() is not threading.main_thread():
+            return  # signals reach the main thread only
+        cls._active = cls(run)
+
+    def _watch(self) -> None:
+        import signal
+
+        while True:
+            try:
+                data = self.reader.recv(64)
+            except OSError:
+                return
+            if not data:
+                return  # closed: the run is over
+            if {signal.SIGINT, signal.SIGTERM} & set(data):
+                self.run.interrupted = True
+                self.run.middle.call("stop")
+
+    @classmethod
+    def uninstall(cls) -> None:
+        import signal
+
+        active, cls._active = cls._active, None
+        if active is None:
+            return
+        signal.set_wakeup_fd(active.previous_fd)
+        signal.signal(signal.SIGTERM, active.previous_term)
+        active.writer.close()
+        active.reader.close()
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def invalid_motion_allowed(run: Session) -> bool:
+    return run.options.bundled_reference or run.options.allow_invalid_motions
+
+
+def _open_data_ports(run: Session) -> None:
+    """Describe the data ports given (conformance/data_ports.py); a target
+    without them keeps the reason, which makes their rules not applicable."""
+    import omniORB
+    from omniORB import CORBA
+
+    from conformance.data_ports import DataPortError, DataPorts, describe_port
+    from conformance.orb import client_orb
+
+    options = run.options
+    if not (options.command_port_ref and options.feedback_port_ref):
+        run.data_ports_absent = options.no_data_ports_reason or (
+            "no data ports were given: they are reached through a servo-level "
+            "RT component (--naming HOST:PORT --rtc PATH)"
+        )
+        return
+    try:
+        from rtctree.rtc import RTC
+
+        refs = [
+            client_orb().string_to_object(ior)._narrow(RTC.PortService)
+            for ior in (options.command_port_ref, options.feedback_port_ref)
+        ]
+        for ref in refs:
+            omniORB.setClientCallTimeout(ref, max(1, round(run.deadline_s * 1000)))
+        run.data_ports = DataPorts(*(describe_port(ref) for ref in refs))
+    except (DataPortError, CORBA.Exception, AttributeError) as exc:
+        run.data_ports_error = f"the data ports cannot be reached: {exc}"
+
+
+def _measure_link(run: Session) -> None:
+    """Round trips and sampling jitter, which widen every timing tolerance."""
+    from conformance.checks import CaseError
+    from conformance.observe import measure_link
+
+    run.recorder.case_id = "run:link"
+    try:
+        run.link = measure_link(run.common, run.middle, run.timing)
+    except CaseError as exc:
+        raise _ArmSetupError(f"measuring the link: {exc.message}") from exc
 
 
 # -- collection ---------------------------------------------------------------
@@ -384,6 +627,29 @@ class _SetupBroken(Exception):
     """The arm could not be prepared for a case: an error of that case."""
 
 
+@pytest.fixture
+def ports(request: pytest.FixtureRequest, arm):
+    """A servo-level component's data ports, connected for the case
+    (``conformance.data_ports.PortSession``); the rules are not applicable to
+    a target without them. Depends on ``arm``: the arm is in the known state."""
+    from conformance.data_ports import DataPortError, PortSession
+
+    run = _live(request)
+    if run.data_ports_error:
+        raise _SetupBroken(run.data_ports_error)
+    if run.data_ports is None:
+        pytest.skip(NOT_APPLICABLE_PREFIX + run.data_ports_absent)
+    try:
+        session = PortSession(
+            run.data_ports, run.timing.cmd_cycle_s, run.recorder, run.deadline_s
+        )
+    except DataPortError as exc:
+        raise _SetupBroken(f"the data ports cannot be connected: {exc}") from exc
+    yield session
+    for warning in session.close():
+        terminal.line(f"jara-conform: warning: {warning}", err=True)
+
+
 # -- running ------------------------------------------------------------------
 
 
@@ -394,6 +660,11 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         return
     run.recorder.case_id = case_id_of(item)
     item.stash[START_KEY] = time.monotonic()
+    marked = item.get_closest_marker("invalid_motion") is not None
+    if run.guard is not None:
+        run.guard.begin_case(case_id_of(item), marked and invalid_motion_allowed(run))
+    if marked and not invalid_motion_allowed(run):
+        pytest.skip(NOT_APPLICABLE_PREFIX + INVALID_MOTION_REASON)
 
 
 START_KEY = pytest.StashKey[float]()
@@ -509,6 +780,9 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
     )
     run.results.append(result)
     terminal.case_line(result)
+    from conformance.report import trace_case
+
+    trace_case(run, result)
     return result
 
 
@@ -590,10 +864,27 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if run.common is None:
         _write_reports(run)  # the target could not be opened
         return
-    if session.shouldfail or exitstatus == pytest.ExitCode.INTERRUPTED:
+    _StopOnSignal.uninstall()
+    interrupted = exitstatus == pytest.ExitCode.INTERRUPTED or run.interrupted
+    if session.shouldfail or interrupted:
         run.completed = False
         run.abort_reason = run.abort_reason or "the run was interrupted"
-    if not run.target_dead:
+    if interrupted and not run.target_dead:
+        # Stop at once; put the settings back but never move the arm back.
+        from conformance.arm_state import ArmStateError
+
+        run.recorder.case_id = "run:interrupted"
+        if run.middle is not None:
+            run.middle.call("stop")
+        try:
+            run.arm.restore_settings()
+        except ArmStateError as exc:
+            terminal.line(
+                f"jara-conform: could not put the arm's settings back: {exc}",
+                err=True,
+            )
+        run.recorder.case_id = None
+    elif not run.target_dead:
         from conformance.arm_state import ArmStateError
 
         run.recorder.case_id = "run:finish"
@@ -609,11 +900,16 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 
 
 def _write_reports(run: Session) -> None:
-    from conformance.report import write_all
+    from conformance.report import judge_expectations, write_all
+    from conformance.report.expectations import terminal_lines
     from conformance.results import rule_results, summary_of
 
     table = rule_results(run)
     summary = summary_of(run, table)
     run.summary = summary
+    judge_expectations(run, table)
     paths = write_all(run, table, summary) if run.options.report_dir else []
     terminal.summary(run, table, summary, paths)
+    if run.expectation_result is not None:
+        for text in terminal_lines(run.expectation_result):
+            terminal.line(text)

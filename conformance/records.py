@@ -112,7 +112,9 @@ class CallRecord:
         }
 
 
-SAMPLE_KINDS = ("joint", "cartesian", "state")
+# port_command / port_feedback: a TimedJointPos sent to or read from a data
+# port (spec section 4), as {"tm": the stamp in s, "pos": [values]}.
+SAMPLE_KINDS = ("joint", "cartesian", "state", "port_command", "port_feedback")
 
 
 @dataclass
@@ -121,8 +123,8 @@ class SampleRecord:
 
     t: float  # time.monotonic()
     wall: float  # time.time()
-    kind: str  # "joint", "cartesian" or "state"
-    value: list | int
+    kind: str  # one of SAMPLE_KINDS
+    value: list | int | dict
     case_id: str | None = None
 
     def __post_init__(self) -> None:

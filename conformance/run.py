@@ -58,6 +58,23 @@ def _check_options(args: argparse.Namespace) -> None:
         raise UsageProblem(str(exc)) from exc
     if getattr(args, "timeout_scale", 1.0) <= 0:
         raise UsageProblem("--timeout-scale must be a positive number")
+    if getattr(args, "expect", None):
+        from conformance.report.expectations import (
+            ExpectationsError,
+            load_expectations,
+        )
+
+        try:
+            load_expectations(args.expect)
+        except ExpectationsError as exc:
+            raise UsageProblem(str(exc)) from exc
+    if getattr(args, "urdf", None):
+        from conformance.urdf_model import UrdfError, check_urdf
+
+        try:
+            check_urdf(args.urdf)
+        except UrdfError as exc:
+            raise UsageProblem(str(exc)) from exc
 
 
 def _split(text: str | None) -> tuple[str, ...]:
@@ -68,16 +85,15 @@ def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
     """The references the user gave, or (None, None) for the bundled arm."""
     from conformance.target import TargetError, read_reference, read_target_file
 
-    given = [bool(args.common), bool(args.target_file), bool(args.naming)]
+    given = [bool(args.common), bool(args.target_file), bool(args.naming or args.rtc)]
     if sum(given) > 1:
         raise UsageProblem("give one target: --common, --target-file or --naming")
     if args.middle and not args.common:
         raise UsageProblem("--middle needs --common")
     if args.naming or args.rtc:
-        raise UsageProblem(
-            "--naming/--rtc (finding an RT component by name) is not available "
-            "in this version: give --common/--middle or --target-file"
-        )
+        return _attach_component(args)
+    if getattr(args, "port", None) or getattr(args, "activate", False):
+        raise UsageProblem("--port and --activate need --naming/--rtc")
     try:
         if args.target_file:
             return read_target_file(args.target_file)
@@ -89,9 +105,82 @@ def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
     return None, None
 
 
-def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
+def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
+    """Find the RT component by name (conformance/discovery.py); the connector
+    it makes is kept in ``args.component`` and removed after the run."""
+    from conformance import terminal
+    from conformance.client import deadline_s
+    from conformance.discovery import DiscoveryError, attach
+
+    if not args.rtc:
+        raise UsageProblem(
+            "--naming needs --rtc PATH (jara-conform discover --naming "
+            f"{args.naming} lists the components there)"
+        )
+    try:
+        component = attach(
+            args.naming,
+            args.rtc,
+            port_name=getattr(args, "port", None),
+            activate_it=getattr(args, "activate", False),
+            deadline_s=deadline_s(args.timeout_scale),
+            say=terminal.line,
+        )
+    except DiscoveryError as exc:
+        raise UsageProblem(exc.message) from exc
+    args.component = component
+    terminal.line(f"target: {component.describe()}")
+    _find_data_ports(args, component)
+    return component.common_ref, component.middle_ref
+
+
+def _find_data_ports(args: argparse.Namespace, component) -> None:
+    """A servo-level component's TimedJointPos ports, from the same component
+    (conformance/data_ports.py); kept in ``args.data_ports``."""
+    from conformance import terminal
+    from conformance.data_ports import DataPortError, find_data_ports
+    from conformance.orb import client_orb
+
+    try:
+        found = find_data_ports([p.ref for p in component.info.ports])
+    except DataPortError as exc:
+        component.release()
+        raise UsageProblem(f"{component.info.path}: {exc}") from exc
+    if found.complete:
+        orb = client_orb()
+        args.data_ports = (
+            orb.object_to_string(found.command.ref),
+            orb.object_to_string(found.feedback.ref),
+        )
+        terminal.line(
+            f"data ports: {found.command.name} (commands), "
+            f"{found.feedback.name} (feedback)"
+        )
+    elif found.command or found.feedback:
+        args.no_data_ports = (
+            f"{component.info.path} lacks {found.missing()}: the data-port rules "
+            "need both"
+        )
+    else:
+        args.no_data_ports = (
+            f"{component.info.path} has no TimedJointPos data ports (not a "
+            "servo-level component)"
+        )
+
+
+def _release_component(args: argparse.Namespace) -> None:
+    from conformance import terminal
+
+    component = getattr(args, "component", None)
+    if component is not None:
+        for warning in component.release():
+            terminal.line(f"jara-conform: warning: {warning}", err=True)
+
+
+def _base_args() -> list[str]:
+    """pytest over the packaged cases, untouched by the caller's own config."""
     cases_dir = Path(conformance.cases.__file__).parent
-    out = [
+    args = [
         "-p",
         "no:cacheprovider",
         "-p",
@@ -104,6 +193,25 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
         "-o",
         "python_files=test_*.py",
         str(cases_dir),
+    ]
+    if os.environ.get("PYTEST_DISABLE_PLUGIN_AUTOLOAD"):
+        args[:0] = ["-p", "conformance.plugin", "-p", "hypothesis.extra.pytestplugin"]
+    return args
+
+
+def _selection_args(args: argparse.Namespace) -> list[str]:
+    out = []
+    if args.profile:
+        out += ["--jara-profile", args.profile]
+    if args.rules:
+        out += ["--jara-rules", args.rules]
+    if args.exclude_rules:
+        out += ["--jara-exclude-rules", args.exclude_rules]
+    return out
+
+
+def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
+    out = _base_args() + [
         "--jara-common",
         common,
         "--jara-level",
@@ -115,36 +223,50 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
         "--jara-target-args",
         " ".join(target_args),
         f"--hypothesis-seed={seed}",
+        *_selection_args(args),
     ]
-    if os.environ.get("PYTEST_DISABLE_PLUGIN_AUTOLOAD"):
-        out[:0] = ["-p", "conformance.plugin", "-p", "hypothesis.extra.pytestplugin"]
     if middle:
         out += ["--jara-middle", middle]
-    if args.profile:
-        out += ["--jara-profile", args.profile]
-    if args.rules:
-        out += ["--jara-rules", args.rules]
-    if args.exclude_rules:
-        out += ["--jara-exclude-rules", args.exclude_rules]
     if not args.seed_given:
         out.append("--jara-keep-examples")
     if args.quick:
         out.append("--jara-quick")
     if args.operator:
         out.append("--jara-operator")
+    if getattr(args, "urdf", None):
+        out += ["--jara-urdf", str(Path(args.urdf).resolve())]
     if args.report_dir is not None:
         out += ["--jara-report-dir", str(args.report_dir)]
+    if getattr(args, "expect", None):
+        out += ["--jara-expect", str(Path(args.expect).resolve())]
+    if getattr(args, "package", False):
+        out.append("--jara-package")
+    if getattr(args, "bundled_reference", False):
+        out.append("--jara-bundled-reference")
+    if getattr(args, "yes", False):
+        out.append("--jara-yes")
+    if getattr(args, "allow_invalid_motions", False):
+        out.append("--jara-allow-invalid-motions")
+    if getattr(args, "data_ports", None):
+        out += ["--jara-command-port", args.data_ports[0]]
+        out += ["--jara-feedback-port", args.data_ports[1]]
+    elif getattr(args, "no_data_ports", None):
+        out += ["--jara-no-data-ports", args.no_data_ports]
     return out
 
 
 def run_suite(args: argparse.Namespace) -> int:
     from conformance import terminal
     from conformance.reference_process import ReferenceError_, start_reference
-    from conformance.verdicts import exit_code
+    from conformance.report.expectations import exit_status
 
+    if getattr(args, "dry_run", False):
+        return dry_run(args)
     try:
         _check_options(args)
         common, middle = resolve_target(args)
+        if common is not None and getattr(args, "reference_fault", None):
+            raise UsageProblem("--reference-fault is for the bundled reference arm")
     except UsageProblem as exc:
         terminal.line(f"jara-conform: {exc}", err=True)
         return EXIT_USAGE
@@ -161,18 +283,27 @@ def run_suite(args: argparse.Namespace) -> int:
     reference = None
     if common is None:
         target_args: tuple[str, ...] = ("--reference-model", args.reference_model)
+        # A faulty or benign variant of the reference (serve --fault NAME).
+        fault = getattr(args, "reference_fault", None)
+        serve_args: tuple[str, ...] = ("--fault", fault) if fault else ()
+        if fault:
+            target_args += ("--reference-fault", fault)
         terminal.line(
-            f"starting the bundled reference arm ({args.reference_model}) "
-            "on a free loopback port"
+            f"starting the bundled reference arm ({args.reference_model}"
+            + (f", fault {fault}" if fault else "")
+            + ") on a free loopback port"
         )
         try:
-            reference = start_reference(args.reference_model, report_dir)
+            reference = start_reference(args.reference_model, report_dir, serve_args)
         except ReferenceError_ as exc:
             terminal.line(f"jara-conform: {exc}", err=True)
             return EXIT_USAGE
         common, middle = reference.common_ref, reference.middle_ref
+        args.bundled_reference = True
     else:
         target_args = ("--common", common) + (("--middle", middle) if middle else ())
+        if getattr(args, "component", None) is not None:
+            target_args = args.component.target_args
     terminal.line(f"target: common {common}" + (f", middle {middle}" if middle else ""))
     keep = _Keep()
     try:
@@ -182,6 +313,7 @@ def run_suite(args: argparse.Namespace) -> int:
     finally:
         if reference is not None:
             reference.stop()
+        _release_component(args)
     session = keep.session
     if session is None or session.summary is None:
         terminal.line(
@@ -189,7 +321,75 @@ def run_suite(args: argparse.Namespace) -> int:
             err=True,
         )
         return EXIT_USAGE
-    return exit_code(session.summary)
+    # Known deviations (--expect) take expected failures out of the status.
+    return exit_status(session.summary, session.expectation_result)
+
+
+class _Planned:
+    """A pytest plugin object that keeps the collected cases for --dry-run."""
+
+    def __init__(self, selected: set[str]) -> None:
+        self.selected = selected
+        self.cases: list = []
+
+    @pytest.hookimpl(trylast=True)
+    def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
+        from conformance.dry_run import PlannedCase, case_source
+        from conformance.plugin import case_id_of, case_rules
+        from conformance.rules import base_rule_id
+
+        for item in items:
+            rules = case_rules(item)
+            if not any(base_rule_id(r) in self.selected for r in rules):
+                continue
+            mark = item.get_closest_marker("invalid_motion")
+            function = getattr(item, "function", None)
+            source = case_source(function)
+            self.cases.append(
+                PlannedCase(
+                    case_id=case_id_of(item),
+                    rule_ids=rules,
+                    generated=bool(getattr(function, "is_hypothesis_test", False))
+                    or "StateMachine" in source,
+                    invalid_motion=(mark.args[0] if mark.args else "invalid values")
+                    if mark
+                    else None,
+                    source=source,
+                )
+            )
+
+
+def dry_run(args: argparse.Namespace) -> int:
+    """--dry-run: the motions of the cases and the envelope; moves nothing."""
+    from conformance import terminal
+    from conformance.dry_run import plan_lines
+    from conformance.profile import load_profile
+    from conformance.rules import load_catalogue
+
+    try:
+        _check_options(args)
+    except UsageProblem as exc:
+        terminal.line(f"jara-conform: {exc}", err=True)
+        return EXIT_USAGE
+    bundled = not (args.common or args.target_file or args.naming or args.rtc)
+    selected = {
+        r.id
+        for r in load_catalogue().select(_split(args.rules), _split(args.exclude_rules))
+    }
+    planned = _Planned(selected)
+    code = pytest.main(_base_args() + ["--collect-only"], plugins=[planned])
+    if code not in (0, pytest.ExitCode.NO_TESTS_COLLECTED):
+        terminal.line("jara-conform: the cases could not be collected", err=True)
+        return EXIT_USAGE
+    lines = plan_lines(
+        planned.cases,
+        load_profile(args.profile),
+        bundled_reference=bundled,
+        allow_invalid=args.allow_invalid_motions,
+    )
+    for text in lines:
+        terminal.line(text)
+    return 0
 
 
 def list_cases(args: argparse.Namespace) -> int:
@@ -200,25 +400,6 @@ def list_cases(args: argparse.Namespace) -> int:
     except UsageProblem as exc:
         terminal.line(f"jara-conform: {exc}", err=True)
         return EXIT_USAGE
-    cases_dir = Path(conformance.cases.__file__).parent
-    argv = [
-        "-p",
-        "no:cacheprovider",
-        "-p",
-        "no:terminal",
-        "-c",
-        os.devnull,
-        "--rootdir",
-        str(cases_dir),
-        "-o",
-        "python_files=test_*.py",
-        str(cases_dir),
-        "--collect-only",
-        "--jara-list",
-    ]
-    if args.rules:
-        argv += ["--jara-rules", args.rules]
-    if args.exclude_rules:
-        argv += ["--jara-exclude-rules", args.exclude_rules]
+    argv = _base_args() + ["--collect-only", "--jara-list", *_selection_args(args)]
     code = pytest.main(argv)
     return 0 if code in (0, pytest.ExitCode.NO_TESTS_COLLECTED) else EXIT_USAGE

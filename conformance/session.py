@@ -43,6 +43,22 @@ class RunOptions:
     operator: bool = False
     # How a person addresses this target again, for the rerun commands.
     target_args: tuple[str, ...] = ()
+    # Known deviations (run --expect) and the certification package (--package).
+    expect_file: Path | None = None
+    package: bool = False
+    # The arm's own model (--urdf): Cartesian feedback checked against its FK.
+    urdf: Path | None = None
+    # Safety on a real arm (conformance/envelope.py): the target is the
+    # bundled reference `run` started itself; motions confirmed (--yes); the
+    # cases that send invalid motion arguments opted in.
+    bundled_reference: bool = False
+    assume_yes: bool = False
+    allow_invalid_motions: bool = False
+    # A servo-level component's data ports (stringified RTC::PortService), or
+    # why the target has none.
+    command_port_ref: str | None = None
+    feedback_port_ref: str | None = None
+    no_data_ports_reason: str | None = None
 
     @property
     def narrowed(self) -> bool:
@@ -89,6 +105,23 @@ class Session:
     completed: bool = True
     abort_reason: str | None = None
     target_dead: bool = False
+    # The report writers' state (conformance/report/): the loaded --expect
+    # entries, what they came to, and the trace writer while the run goes.
+    expectations: list | None = None
+    expectation_result: object = None
+    trace: object = None
+    # Round trips and sampling jitter measured at the start (observe.LinkStats).
+    link: object = None
+    # A servo-level component's data ports (data_ports.DataPorts), or why
+    # there are none (their rules are then not_applicable) or why they
+    # cannot be used (an error of their cases).
+    data_ports: object = None
+    data_ports_absent: str = "the target has no data ports"
+    data_ports_error: str = ""
+    # The motion envelope every call passes (conformance/envelope.py).
+    guard: object = None
+    # Ctrl-C or SIGTERM arrived (the arm was sent stop at once).
+    interrupted: bool = False
 
     @property
     def profile(self) -> Profile:

@@ -22,7 +22,7 @@ COLOURS = {
     Verdict.NOT_APPLICABLE: "36",
     Verdict.SKIPPED: "2",
 }
-LABEL_WIDTH = 14
+LABEL_WIDTH = 16
 
 
 def _tty(stream) -> bool:

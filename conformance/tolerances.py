@@ -18,9 +18,42 @@ STATE_LAG_CYCLES = 5
 MIN_POLL_INTERVAL_S = 0.001
 # Distance within which the arm counts as at a pose it was sent to (rad or m).
 POSE_REACHED_RAD = 1e-3
+# A setting read back after an OK set equals the value set up to this
+# relative error (an arm may store it in another unit; conformance/verifier.py).
+READBACK_RELATIVE = 1e-9
 # Cartesian distance the suite's alarm-provoking arc reaches past its box (m).
 ALARM_ARC_RADIUS_M = 0.05
 ALARM_BOX_MARGIN_M = 0.002
+# Half the joint move the suite uses to look for a path that leaves its box.
+ALARM_JOINT_STEP_RAD = 0.2
+
+# -- watching motions (conformance/observe.py) --------------------------------
+# Getter calls the run makes to measure its round trip, and samples to measure
+# the sampler's period jitter, at the start of the run.
+LINK_PROBE_CALLS = 200
+LINK_PROBE_SAMPLES = 60
+# Final Cartesian pose within these of the target (m, rad).
+CARTESIAN_REACHED_M = 1e-3
+CARTESIAN_REACHED_RAD = 2e-3
+# Largest deviation of a sample from the commanded line or arc (m) and of the
+# orientation from its monotonic course (rad).
+PATH_DEVIATION_M = 1e-3
+PATH_DEVIATION_RAD = 5e-3
+# Normalised progress (0..1) of axes (PTP) or of orientation and position
+# (linear) may disagree by this much, before the time uncertainty.
+PROGRESS_TOLERANCE = 0.05
+# Axes moving less than this (rad or m) are left out of the progress check.
+SYNC_MIN_DISPLACEMENT_RAD = 0.01
+# A joint farther than this from where it stood has departed (rad or m).
+DEPARTURE_THRESHOLD_RAD = 1e-5
+# Samples in a row that must agree before the arm counts as at rest.
+REST_CONFIRM_SAMPLES = 3
+# Fit windows span at least this many command cycles, samples and seconds.
+FIT_WINDOW_CYCLES = 10
+FIT_MIN_SAMPLES = 6
+FIT_WINDOW_MIN_S = 0.02
+# A fitted rate's uncertainty is this many standard errors of the fit.
+FIT_UNCERTAINTY_SIGMAS = 3.0
 
 
 @dataclass(frozen=True)
@@ -43,3 +76,37 @@ class Timing:
     def settle_s(self) -> float:
         """The longest the suite waits for a small motion to come to rest."""
         return SETTLE_MOTION_LIMIT_S * self.scale
+
+# -- data ports (spec section 4, conformance/cases/test_s4_ports.py) ----------
+# PORT.FB.1: the median period of the feedback stamps within this share of
+# cmdCycle (the spec's 10 %).
+PORT_PERIOD_TOLERANCE = 0.10
+# Feedback samples a case collects to judge the stream (PORT.FB.1).
+PORT_OBSERVE_SAMPLES = 50
+# PORT.CMD.1: cycles within which the feedback must reach a command, besides
+# the link's round trip and the reader's poll.
+PORT_FOLLOW_CYCLES = 5
+# The speed of the suite's command ramps: this share of the slowest axis's
+# maximum speed when the arm's URDF gives it, else PORT_RAMP_SPEED_RAD_S.
+PORT_RAMP_SHARE_OF_MAX = 0.25
+PORT_RAMP_SPEED_RAD_S = 0.2
+# How far the suite's command ramps go from the start pose (rad or m).
+PORT_RAMP_STEP_RAD = 0.05
+# PORT.CMD.3: the step sent needs this many times an axis's maximum speed to
+# be reached in one cycle; its speed is judged over windows of this many
+# cycles of the component's own stamps, within this share of the maximum.
+PORT_OVERSPEED_FACTOR = 4.0
+PORT_SPEED_WINDOW_CYCLES = 3
+PORT_SPEED_TOLERANCE = 0.05
+# PORT.CMD.2: the soft limit the suite sets lies this far beyond the start
+# pose, and its ramp aims twice as far (rad or m).
+PORT_LIMIT_MARGIN_RAD = 0.02
+# PORT.CMD.4: feedback that must stand still moves less than this (rad or m).
+PORT_STILL_RAD = 1e-4
+# Hold the last command this many cycles after a ramp, for the arm to settle.
+PORT_HOLD_CYCLES = 20
+# The suite's sender: a send later than this share of a cycle is late, and a
+# stream with more late sends than PORT_SENDER_LATE_SHARE is the suite's own
+# failure (the case is an error, never the arm's fail).
+PORT_SENDER_LATE_CYCLES = 0.5
+PORT_SENDER_LATE_SHARE = 0.05

@@ -27,11 +27,17 @@ Decisions where the spec leaves room:
 - the gripper moves at its rated speed (no speed ratio applies to it);
 - a pause during a stop's deceleration is effective (0x10) and leaves nothing
   to resume.
+
+Servo following (``follow_state``/``follow_to``/``raise_alarm``, used by the
+servo level): the caller moves the arm one step per cycle from a cycle hook;
+an epoch, bumped by servo on/off, alarms and clearAlarms, lets it drop a step
+decided before such a change. Bit 0x02 reads 1 while the last step moved.
 """
 
 from __future__ import annotations
 
 import collections
+import logging
 import math
 import threading
 import time
@@ -54,6 +60,7 @@ FULL_MOTION_QUEUE_ERR = -5
 NOT_IMPLEMENTED = -6
 
 ALARM_EMERGENCY_STOP = 0x1
+ALARM_OVERSPEED = 0x3
 ALARM_JOINT_SOFT_LIMIT = 0x4
 ALARM_CARTESIAN_SOFT_LIMIT = 0x5
 
@@ -160,6 +167,17 @@ class _Snapshot:
     cp_inv: np.ndarray
 
 
+class FollowState(NamedTuple):
+    """The arm as servo following sees it (``Engine.follow_state``)."""
+
+    q: list[float]  # arm axes then gripper
+    servo_on: bool
+    alarmed: bool
+    epoch: int
+    soft_joint: tuple[tuple[float, float], ...]  # (lower, upper) per arm axis
+    max_speed: tuple[float, ...]  # rated, per axis and gripper (rad/s | m/s)
+
+
 class Engine:
     """The simulated arm. Thread-safe; no method waits for a motion."""
 
@@ -227,6 +245,10 @@ class Engine:
         self._history: collections.deque[_Segment] = collections.deque(
             maxlen=SEGMENT_HISTORY_LEN
         )
+        # --- servo following (reference_impl/servo_level.py)
+        self._epoch = 0  # bumped by servo on/off, alarms and clearAlarms
+        self._follow_moving = False  # the last followed step moved the arm
+        self._cycle_hooks: list[Callable[[float], None]] = []
 
     # ------------------------------------------------------------------
     # Servo thread
@@ -258,6 +280,11 @@ class Engine:
             with self._lock:
                 self._cycle_starts.append(start)
                 self._advance(start)
+            for hook in list(self._cycle_hooks):
+                try:
+                    hook(start)
+                except Exception:  # a broken hook must not stop the servo
+                    logging.getLogger(__name__).exception("servo cycle hook failed")
             deadline += self.cmd_cycle_s
             now = time.monotonic()
             if deadline <= now:
@@ -306,6 +333,8 @@ class Engine:
         self._discard_queue()
 
     def _raise_alarm(self, alarm: AlarmInfo) -> None:
+        self._epoch += 1
+        self._follow_moving = False
         if all(a.code != alarm.code for a in self._alarms):
             self._alarms.append(alarm)
 
@@ -378,6 +407,7 @@ class Engine:
                 # The cause persists: refused, and (RET.2) nothing is cleared.
                 return Reply(STATUS_ERR, "the emergency-stop button is still pressed")
             self._alarms = []
+            self._epoch += 1
             return _OK
 
     def active_alarms(self) -> list[AlarmInfo]:
@@ -395,7 +425,7 @@ class Engine:
             bits = 0
             if self._servo:
                 bits |= BIT_SERVO
-            if self._active:
+            if self._active or self._follow_moving:
                 bits |= BIT_MOVING
             if self._alarms:
                 bits |= BIT_ALARM
@@ -411,6 +441,7 @@ class Engine:
             if self._alarms:
                 return Reply(STATUS_ERR, "an alarm is active; clear it first")
             self._servo = True
+            self._epoch += 1
             return _OK
 
     def servo_off(self) -> Reply:
@@ -418,6 +449,8 @@ class Engine:
             if self._servo:
                 self._freeze(time.monotonic())
                 self._servo = False
+            self._epoch += 1
+            self._follow_moving = False
             return _OK
 
     def soft_limit_joint(self) -> list[tuple[float, float]]:
@@ -463,7 +496,7 @@ class Engine:
     def _refuse_while_busy(self, what: str, alarm_too: bool) -> Reply | None:
         if alarm_too and self._alarms:
             return Reply(STATUS_ERR, f"{what} cannot change while an alarm is active")
-        if self._stored_count():
+        if self._stored_count() or self._follow_moving:
             return Reply(
                 STATUS_ERR, f"{what} cannot change while motions are stored or running"
             )
@@ -1128,6 +1161,59 @@ class Engine:
             pose = self._cp_pose(q)
         elbow = float(self.kin.elbow(q)) if self.model.task == "full_elbow" else 0.0
         return pose, elbow, int(self.kin.struct_flag(q))
+
+    # ------------------------------------------------------------------
+    # Servo following: the servo level (reference_impl/servo_level.py) moves
+    # the arm itself, one step per cycle, instead of planning motions.
+    # ------------------------------------------------------------------
+
+    def add_cycle_hook(self, hook: Callable[[float], None]) -> None:
+        """Call ``hook(cycle_start)`` in the servo thread every cycle, after
+        the bookkeeping and outside the lock (it may call any method)."""
+        self._cycle_hooks.append(hook)
+
+    def follow_state(self) -> FollowState:
+        """What following needs, read at one instant."""
+        with self._lock:
+            now = self._now()
+            return FollowState(
+                q=self._q_now(now).tolist(),
+                servo_on=self._servo,
+                alarmed=bool(self._alarms),
+                epoch=self._epoch,
+                soft_joint=self._soft_joint,
+                max_speed=tuple(self.model.max_speed) + self._grip_speed,
+            )
+
+    def follow_to(self, q: Sequence[float], epoch: int) -> bool:
+        """Put the arm at ``q`` (arm then gripper) if nothing changed since
+        ``epoch`` was read (servo, alarms) and no planned motion is stored;
+        returns whether it moved there."""
+        values = np.asarray([float(v) for v in q], dtype=float)
+        with self._lock:
+            self._now()
+            if (
+                epoch != self._epoch
+                or not self._servo
+                or self._alarms
+                or self._stored_count()
+                or values.shape != self._rest_q.shape
+            ):
+                self._follow_moving = False
+                return False
+            self._follow_moving = bool(np.any(values != self._rest_q))
+            self._rest_q = values
+            return True
+
+    def raise_alarm(self, code: int, description: str, epoch: int) -> bool:
+        """Raise a WARNING alarm found while following from the state of
+        ``epoch``; False (nothing raised) if the state changed since."""
+        with self._lock:
+            self._now()
+            if epoch != self._epoch:
+                return False
+            self._raise_alarm(AlarmInfo(int(code), "WARNING", description))
+            return True
 
     # ------------------------------------------------------------------
     # Measurement only (benchmarks)

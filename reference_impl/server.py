@@ -57,9 +57,14 @@ class ServerHandle:
     _poa: Any = field(repr=False)
     _owns_orb: bool = field(repr=False, default=False)
     _stopped: bool = field(repr=False, default=False)
+    # A servo-level arm (--servo): its ServoLevel, and no Middle object.
+    servo_level: Any = field(repr=False, default=None)
 
     def lines(self) -> str:
-        """The two lines the serve program prints and writes."""
+        """The lines the serve program prints and writes (no middle line for
+        a servo-level arm)."""
+        if self.servo_level is not None:
+            return f"common: {self.common_url}\n"
         return f"common: {self.common_url}\nmiddle: {self.middle_url}\n"
 
     def shutdown(self) -> None:
@@ -189,6 +194,8 @@ def serve_in_process(
     cmd_cycle_ms: float = DEFAULT_CMD_CYCLE_MS,
     queue_depth: int = DEFAULT_QUEUE_DEPTH,
     emergency_stop_pressed: bool = False,
+    fault: str | None = None,
+    servo: bool = False,
 ) -> ServerHandle:
     """Serve one simulated arm from this process and return its handle.
 
@@ -198,6 +205,12 @@ def serve_in_process(
     client ORB, say), the arm is served on that ORB's endpoint instead, and
     ``port`` must then be 0. The engine's ``press_emergency_stop()`` and
     ``release_emergency_stop()`` are the simulated emergency stop.
+    ``fault`` names a faulty or benign variant (``reference_impl.faults``),
+    whose serve options (command cycle, queue depth) override the arguments.
+    ``servo`` serves a servo-level arm (``reference_impl.servo_level``): the
+    Common object only, and the handle's ``servo_level`` for the data ports
+    of its RT component (:func:`serve_component`); ``fault`` then names a
+    variant of ``reference_impl.servo_faults``.
     Raises ``ServeError`` for anything that cannot be served as asked.
     """
     import omniORB
@@ -209,6 +222,21 @@ def serve_in_process(
     from reference_impl.servants import CommonServant, MiddleServant
 
     model = DEFAULT_MODEL if model is None else model
+    # -- a faulty or benign variant (reference_impl/faults.py)
+    engine_class, common_class, middle_class = Engine, CommonServant, MiddleServant
+    servo_class = _servo_class(fault) if servo else None
+    if fault is not None and not servo:
+        from reference_impl.faults import get_fault
+
+        try:
+            variant = get_fault(fault)
+        except KeyError as exc:
+            raise ServeError(str(exc.args[0])) from None
+        engine_class = variant.engine
+        common_class, middle_class = variant.common, variant.middle
+        cmd_cycle_ms = variant.serve.get("cmd_cycle_ms", cmd_cycle_ms)
+        queue_depth = variant.serve.get("queue_depth", queue_depth)
+        gripper = variant.serve.get("gripper", gripper)
     _validate(model, cmd_cycle_ms, queue_depth, port)
     try:
         arm = load_model(model, gripper=gripper)
@@ -231,20 +259,29 @@ def serve_in_process(
     except CORBA.INITIALIZE as exc:
         raise ServeError(f"cannot listen on {host} port {port}: {exc}") from exc
 
-    engine = Engine(
+    engine = engine_class(
         arm, Kinematics(arm), cmd_cycle_s=cmd_cycle_ms / 1000.0, queue_depth=queue_depth
     )
     engine.start()
     if emergency_stop_pressed:
         engine.press_emergency_stop()
     try:
-        poa.activate_object_with_id(COMMON_KEY.encode(), CommonServant(engine))
-        poa.activate_object_with_id(MIDDLE_KEY.encode(), MiddleServant(engine))
+        poa.activate_object_with_id(COMMON_KEY.encode(), common_class(engine))
+        if servo_class is None:
+            poa.activate_object_with_id(MIDDLE_KEY.encode(), middle_class(engine))
     except Exception as exc:
         engine.shutdown()
         raise ServeError(f"cannot activate the arm's objects: {exc}") from exc
     common_ref = poa.id_to_reference(COMMON_KEY.encode())
-    middle_ref = poa.id_to_reference(MIDDLE_KEY.encode())
+    middle_ref = None
+    servo_level = None
+    if servo_class is None:
+        middle_ref = poa.id_to_reference(MIDDLE_KEY.encode())
+    else:
+        import jara_idl
+        from rtctree.rtc import RTC
+
+        servo_level = servo_class(engine, jara_idl.load()[0], RTC.Time)
     published_host, real_port = iiop_address(orb.object_to_string(common_ref))
     shown_host = host if host not in ("", "0.0.0.0") else published_host
     return ServerHandle(
@@ -253,12 +290,149 @@ def serve_in_process(
         common_ref=common_ref,
         middle_ref=middle_ref,
         common_url=_corbaloc(shown_host, real_port, COMMON_KEY),
-        middle_url=_corbaloc(shown_host, real_port, MIDDLE_KEY),
+        middle_url="" if servo_level else _corbaloc(shown_host, real_port, MIDDLE_KEY),
         host=shown_host,
         port=real_port,
         _poa=poa,
         _owns_orb=owns_orb,
+        servo_level=servo_level,
     )
+
+
+def _servo_class(fault: str | None) -> type:
+    """The servo level to serve: the reference's, or a variant of it."""
+    from reference_impl.servo_level import ServoLevel
+
+    if fault is None:
+        return ServoLevel
+    from reference_impl.servo_faults import get_servo_fault
+
+    try:
+        return get_servo_fault(fault).servo
+    except KeyError as exc:
+        raise ServeError(str(exc.args[0])) from None
+
+
+@dataclass
+class ServedComponent:
+    """The arm as an RT component, bound in a naming service."""
+
+    servant: Any
+    registration: Any
+    private_naming: Any | None
+    path: str
+
+    def withdraw(self) -> None:
+        """Unbind the name, then withdraw the component's objects."""
+        if self.registration is not None:
+            self.registration.unbind()
+        self.servant.deactivate()
+
+    def stop_naming(self) -> None:
+        """Stop the private omniNames of ``--naming start``, if there is one."""
+        if self.private_naming is not None:
+            self.private_naming.stop()
+
+
+def serve_component(
+    handle: ServerHandle, args: argparse.Namespace, on_exit: Any = None
+) -> ServedComponent:
+    """Serve ``handle``'s arm as an RT component and bind it as
+    ``<hostname>.host_cxt/<instance>.rtc`` in the ``--naming`` service."""
+    from reference_impl import naming, rtc
+
+    port_names = rtc.DEFAULT_PORT_NAMES
+    if args.port_names:
+        parts = tuple(p.strip() for p in args.port_names.split(","))
+        if len(parts) != 2 or not all(parts) or parts[0] == parts[1]:
+            raise ServeError(
+                f"--port-names {args.port_names!r}: give two different names, "
+                "COMMON,MIDDLE"
+            )
+        port_names = parts  # type: ignore[assignment]
+    instance = args.instance_name or rtc.DEFAULT_INSTANCE_NAME
+    if not instance or any(c in instance for c in "/.\\"):
+        raise ServeError(f"--instance-name {instance!r}: no '/', '.' or '\\'")
+    private = None
+    try:
+        if args.naming == "start":
+            private = naming.start_private_naming()
+            address = private.address
+        else:
+            address = naming.parse_naming_address(args.naming)
+        servant = rtc.arm_component(
+            handle.orb,
+            handle.common_ref,
+            handle.middle_ref,
+            cmd_cycle_s=handle.engine.cmd_cycle_s,
+            instance_name=instance,
+            port_names=port_names,
+            key_format=args.connector_keys,
+            on_exit=on_exit,
+        )
+        poa = handle.orb.resolve_initial_references("RootPOA")
+        poa._get_the_POAManager().activate()
+        ref = servant.activate(poa, active=not args.inactive)
+        try:
+            registration = naming.register(handle.orb, address, instance, ref)
+        except naming.NamingError:
+            servant.deactivate()
+            raise
+    except naming.NamingError as exc:
+        if private is not None:
+            private.stop()
+        raise ServeError(str(exc)) from exc
+    return ServedComponent(servant, registration, private, registration.rtshell_path)
+
+
+def serve_servo_component(
+    handle: ServerHandle, args: argparse.Namespace, on_exit: Any = None
+) -> ServedComponent:
+    """Serve ``handle``'s servo-level arm as an RT component (its Common
+    service port and its two data ports) and, with ``--naming``, bind it as
+    ``<hostname>.host_cxt/<instance>.rtc``; the path is empty without it."""
+    from reference_impl import naming, servo_level
+
+    port_name = servo_level.COMMON_PORT_NAME
+    if args.port_names:
+        port_name = args.port_names.strip()
+        if not port_name or "," in port_name:
+            raise ServeError(
+                f"--port-names {args.port_names!r}: a servo-level component has "
+                "one service port: give one name"
+            )
+    instance = args.instance_name or servo_level.DEFAULT_SERVO_INSTANCE_NAME
+    if not instance or any(c in instance for c in "/.\\"):
+        raise ServeError(f"--instance-name {instance!r}: no '/', '.' or '\\'")
+    poa = handle.orb.resolve_initial_references("RootPOA")
+    poa._get_the_POAManager().activate()
+    servant = servo_level.servo_component(
+        handle.orb,
+        poa,
+        handle.common_ref,
+        handle.servo_level,
+        instance_name=instance,
+        common_port_name=port_name,
+        key_format=args.connector_keys,
+        on_exit=on_exit,
+    )
+    ref = servant.activate(poa, active=not args.inactive)
+    if args.naming is None:
+        return ServedComponent(servant, None, None, "")
+    private = None
+    try:
+        if args.naming == "start":
+            private = naming.start_private_naming()
+            address = private.address
+        else:
+            address = naming.parse_naming_address(args.naming)
+        registration = naming.register(handle.orb, address, instance, ref)
+    except naming.NamingError as exc:
+        servant.deactivate()
+        if private is not None:
+            private.stop()
+        raise ServeError(str(exc)) from exc
+    return ServedComponent(servant, registration, private, registration.rtshell_path)
 
 
 def write_atomically(path: Path, text: str) -> None:
@@ -336,11 +510,57 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument(
         "--list-models", action="store_true", help="list the models and exit"
     )
+    # -- faulty and benign variants (reference_impl/faults.py)
     parser.add_argument(
-        "--naming", metavar="HOST:PORT", help="register with OpenRTM naming (later)"
+        "--fault",
+        metavar="NAME",
+        help="serve a faulty or benign variant of the arm (see --list-faults)",
     )
     parser.add_argument(
-        "--servo", action="store_true", help="serve a servo-level component (later)"
+        "--list-faults",
+        action="store_true",
+        help="list the variants, what each does and the rules it breaks, and exit",
+    )
+    # -- as an OpenRTM RT component (reference_impl/rtc.py, naming.py)
+    parser.add_argument(
+        "--naming",
+        metavar="HOST:PORT|start",
+        help="also serve the arm as an RT component bound in this naming service "
+        "as <hostname>.host_cxt/<instance>.rtc (start: a private omniNames on a "
+        "free loopback port, stopped at exit); adds the line 'rtc: PATH'",
+    )
+    parser.add_argument(
+        "--instance-name",
+        default=None,
+        metavar="NAME",
+        help="the component's instance name (default JaraReferenceArm0)",
+    )
+    parser.add_argument(
+        "--port-names",
+        default=None,
+        metavar="COMMON,MIDDLE",
+        help="names of its two service ports (default manipCommon,manipMiddle)",
+    )
+    parser.add_argument(
+        "--connector-keys",
+        choices=("both", "1.x", "2.x"),
+        default="both",
+        help="connector property keys of the references: OpenRTM 1.x "
+        "port.<type>.<instance>, 2.x <comp>.port.<port>.provided.<type>."
+        "<instance>, or both (default)",
+    )
+    parser.add_argument(
+        "--inactive",
+        action="store_true",
+        help="the component starts INACTIVE in its execution context (default ACTIVE)",
+    )
+    parser.add_argument(
+        "--servo",
+        action="store_true",
+        help="serve a servo-level component instead: the Common object and two "
+        "TimedJointPos data ports (commands in, feedback out), no Middle; prints "
+        "'common: REF' and, with --naming, 'rtc: PATH' (--fault and "
+        "--list-faults then name its own variants)",
     )
     return parser
 
@@ -371,9 +591,24 @@ def main(argv: list[str] | None = None) -> int:
         args = build_parser().parse_args(argv)
     except SystemExit as exc:
         return int(exc.code or 0)
-    if args.naming is not None or args.servo:
-        option = "--naming" if args.naming is not None else "--servo"
-        return _fail(f"{option} is not available in this version")
+    component_options = (args.instance_name, args.port_names, args.inactive)
+    if args.naming is None and (
+        any(component_options) or args.connector_keys != "both"
+    ):
+        return _fail(
+            "--instance-name, --port-names, --connector-keys and --inactive "
+            "need --naming"
+        )
+    if args.list_faults and args.servo:
+        from reference_impl.servo_faults import list_servo_faults
+
+        print(list_servo_faults(), end="", flush=True)
+        return 0
+    if args.list_faults:
+        from reference_impl.faults import list_faults
+
+        print(list_faults(), end="", flush=True)
+        return 0
     if args.list_models:
         from reference_impl.models import ModelError
 
@@ -416,22 +651,43 @@ def main(argv: list[str] | None = None) -> int:
             cmd_cycle_ms=args.cmd_cycle_ms,
             queue_depth=args.queue_depth,
             emergency_stop_pressed=args.emergency_stop_pressed,
+            fault=args.fault,
+            servo=args.servo,
         )
     except ServeError as exc:
         return _fail(str(exc))
     served.append(handle)
+    component: ServedComponent | None = None
     try:
+        lines = handle.lines()
+        if args.servo:
+            try:
+                component = serve_servo_component(handle, args, on_exit=stop.set)
+            except ServeError as exc:
+                return _fail(str(exc))
+            if component.path:
+                lines += f"rtc: {component.path}\n"
+        elif args.naming is not None:
+            try:
+                component = serve_component(handle, args, on_exit=stop.set)
+            except ServeError as exc:
+                return _fail(str(exc))
+            lines += f"rtc: {component.path}\n"
         if args.out is not None:
             try:
-                write_atomically(args.out, handle.lines())
+                write_atomically(args.out, lines)
             except OSError as exc:
                 return _fail(f"cannot write --out {args.out}: {exc.strerror}")
         try:
-            print(handle.lines(), end="", flush=True)
+            print(lines, end="", flush=True)
         except BrokenPipeError:
             pass  # nobody reads stdout: the arm is still served
         while not stop.wait(timeout=1.0):
             pass
     finally:
+        if component is not None:
+            component.withdraw()
         handle.shutdown()
+        if component is not None:
+            component.stop_naming()
     return 0

@@ -12,21 +12,8 @@ import time
 from conformance.arm_state import STATE_MOVING, ArmState
 from conformance.checks import BROKEN_LINK, OK, CaseError, Judge, describe_reply
 from conformance.client import ArmClient, Reply
+from conformance.rules import MOTION_OPERATIONS  # noqa: F401 - re-exported for cases
 
-MOTION_OPERATIONS = (
-    "movePTPJointAbs",
-    "movePTPJointRel",
-    "movePTPCartesianAbs",
-    "movePTPCartesianRel",
-    "moveLinearCartesianAbs",
-    "moveLinearCartesianRel",
-    "moveCircularCartesianAbs",
-    "moveCircularCartesianRel",
-    "goHome",
-    "openGripper",
-    "closeGripper",
-    "moveGripper",
-)
 GRIPPER_OPERATIONS = ("openGripper", "closeGripper", "moveGripper")
 # Spec 3.2: 1-3 axis arms answer NG to linear and PTP Cartesian motions, and
 # a 1-axis arm to circular ones.

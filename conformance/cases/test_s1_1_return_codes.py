@@ -183,6 +183,7 @@ def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip
 
 
 @pytest.mark.rules("RET.3")
+@pytest.mark.invalid_motion("a NaN joint target and a gripper ratio past 100 %")
 def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_info):
     """Each operation answering NOT_IMPLEMENTED answers it in every state."""
     n = manip_info["axisNum"]

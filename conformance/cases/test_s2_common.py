@@ -489,6 +489,7 @@ def test_servo_off_clears_bit(arm, common, judge):
 
 
 @pytest.mark.rules("COMMON.SERVO.1")
+@pytest.mark.invalid_motion("servoOFF while the arm moves")
 def test_servo_off_stops_motion(arm, common, middle, judge, session_):
     rule = "COMMON.SERVO.1"
     target = arm.step_target(

@@ -10,9 +10,13 @@ from pathlib import Path
 from conformance import __version__
 from conformance.results import RuleResult
 from conformance.session import Session
+from conformance.terminal import rerun_command
 from conformance.verdicts import Summary
 
 SCHEMA = "jara-conformance/report/1"
+REPORT_FILE_MODE = 0o644
+# Stands for the rule id in "rerun_template" (safe in a shell word as it is).
+RULE_PLACEHOLDER = "RULE_ID"
 
 
 def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
@@ -27,6 +31,8 @@ def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
             "title": rule.title,
             "section": rule.section,
             "origin": rule.origin,
+            "sentence": rule.sentence,
+            "operations": list(rule.operations),
             "cases": [
                 {
                     "id": case.case_id,
@@ -40,8 +46,10 @@ def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
         }
         if result.reason:
             entry["message"] = result.reason
+        if result.cases:
+            entry["rerun"] = rerun_command(run, result.rule_id)
         rules.append(entry)
-    return {
+    data = {
         "schema": SCHEMA,
         "suite": {"name": "jara-conformance", "version": __version__},
         "target": {
@@ -70,18 +78,118 @@ def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
             "quick": options.quick,
         },
         "abort_reason": run.abort_reason,
+        "rerun_template": rerun_command(run, RULE_PLACEHOLDER),
         "rules": rules,
     }
+    if run.expectation_result is not None:
+        data["expectations"] = run.expectation_result.to_json()
+    return data
 
 
-def write_json(
-    run: Session, table: list[RuleResult], summary: Summary, path: Path
-) -> Path:
+def write_json(data: dict, path: Path) -> Path:
     """Write atomically: a reader never sees half a report."""
-    data = build(run, table, summary)
-    fd, tmp = tempfile.mkstemp(prefix=".report-", dir=path.parent)
-    with os.fdopen(fd, "w", encoding="utf-8") as out:
-        json.dump(data, out, indent=2, ensure_ascii=False)
-        out.write("\n")
-    os.replace(tmp, path)
+    write_text_atomic(path, json.dumps(data, indent=2, ensure_ascii=False) + "\n")
     return path
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    """The file appears whole or not at all, readable by all like any report."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", dir=path.parent)
+    with os.fdopen(fd, "w", encoding="utf-8") as out:
+        out.write(text)
+    os.chmod(tmp, REPORT_FILE_MODE)
+    os.replace(tmp, path)
+
+
+def load_report(path: Path) -> dict:
+    """A report.json, checked to be one (ReportError says why not)."""
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ReportError(f"cannot read {path}: {exc.strerror}") from exc
+    except ValueError as exc:
+        raise ReportError(f"{path} is not JSON: {exc}") from exc
+    if not isinstance(data, dict) or data.get("schema") != SCHEMA:
+        raise ReportError(f"{path} is not a report of schema {SCHEMA}")
+    return data
+
+
+class ReportError(Exception):
+    """A report file that cannot be used (one clear line)."""
+
+
+# -- the protocol verifier's report (conformance/verifier.py) ------------------
+VERIFIER_KIND = "verifier"
+VERIFIER_DISCLAIMER = (
+    "This is a protocol verifier report: it judges only the traffic it saw "
+    "between an application and the arm, and never claims conformance or "
+    "certifiability (jara-conform run does)."
+)
+
+
+def build_verifier(
+    *,
+    rules: list[dict],
+    target: dict,
+    level: str,
+    started: str,
+    duration_s: float,
+    completed: bool,
+    verifier: dict,
+    client_findings: dict,
+    abort_reason: str | None = None,
+) -> dict:
+    """A report of the same schema for what the verifier judged.
+
+    ``rules``: one entry per catalogue rule (id, verdict, cases, message) as
+    ``Verifier.rule_entries`` gives them; the catalogue's text is added here.
+    ``summary.conformant`` and ``certifiable`` are always false; ``kind`` is
+    "verifier" and ``verifier`` says how many rules the traffic exercised.
+    """
+    from conformance.rules import load_catalogue
+    from conformance.verdicts import ORDER
+
+    catalogue = load_catalogue()
+    counts = {verdict.value: 0 for verdict in ORDER}
+    entries = []
+    for entry in rules:
+        rule = catalogue.get(entry["id"])
+        counts[entry["verdict"]] += 1
+        entries.append(
+            {
+                "title": rule.title,
+                "section": rule.section,
+                "origin": rule.origin,
+                "sentence": rule.sentence,
+                "operations": list(rule.operations),
+                **entry,
+            }
+        )
+    exercised = verifier.get("exercised", 0)
+    return {
+        "schema": SCHEMA,
+        "kind": VERIFIER_KIND,
+        "suite": {"name": "jara-conformance", "version": __version__},
+        "target": target,
+        "level": level,
+        "profile": {"name": "none (traffic verifier)", "optional": []},
+        "seed": 0,
+        "started": started,
+        "duration_s": round(duration_s, 3),
+        "summary": {
+            "completed": completed,
+            "conformant": False,
+            "certifiable": False,
+            "claims_conformance": False,
+            "counts": counts,
+            "exercised": exercised,
+            "not_certifiable_because": [
+                VERIFIER_DISCLAIMER,
+                f"The traffic exercised {exercised} of {len(entries)} rules.",
+            ],
+        },
+        "abort_reason": abort_reason,
+        "verifier": verifier,
+        "client_findings": client_findings,
+        "rules": entries,
+    }

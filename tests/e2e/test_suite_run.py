@@ -161,6 +161,7 @@ def test_broken_servant_fails_the_right_rule(
     common_ior = _activate(client_orb, _broken_common(in_process_arm.engine, fault))
     done = jara_conform(
         "run",
+        "--yes",
         "--common",
         common_ior,
         "--middle",
@@ -185,6 +186,7 @@ def test_no_implement_exception_also_fails_ret1(in_process_arm, client_orb, tmp_
     )
     done = jara_conform(
         "run",
+        "--yes",
         "--common",
         common_ior,
         "--middle",
@@ -298,6 +300,7 @@ def test_operator_presses_and_releases_the_emergency_stop(serve, tmp_path):
             "-m",
             "conformance.cli",
             "run",
+            "--yes",
             "--common",
             arm.common_url,
             "--middle",

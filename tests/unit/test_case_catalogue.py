@@ -9,8 +9,8 @@ import pkgutil
 import conformance.cases
 from conformance.rules import base_rule_id, load_catalogue
 
-# Sections whose every rule must have a case (3 and 4 join as they land).
-COVERED_SECTIONS = ("1.1", "1.2", "2")
+# Sections whose every rule must have a case (4 joins when it lands).
+COVERED_SECTIONS = ("1.1", "1.2", "2", "3.1", "3.2", "3.3", "3.4", "4")
 
 
 def case_rules() -> dict[str, tuple[str, ...]]:

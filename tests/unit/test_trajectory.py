@@ -104,7 +104,11 @@ def test_ptp_is_synchronised_minimal_and_within_limits(case):
         np.max(np.abs(acc), axis=0) <= ratio * vmax / accel_time * (1 + 1e-3) + 1e-9
     )
     progress = (q[:, moving] - q0[moving]) / (q1[moving] - q0[moving])
-    assert np.max(np.ptp(progress, axis=1)) < 1e-9
+    # Progress of a tiny move is only as exact as the positions it divides:
+    # a few ulps of the position over the axis's travel.
+    scale = np.maximum(np.abs(q0[moving]), np.abs(q1[moving]))
+    ulps = 8 * np.finfo(float).eps * scale / dq[moving]
+    assert np.max(np.ptp(progress, axis=1)) < 1e-9 + 2 * np.max(ulps)
 
 
 @FAST

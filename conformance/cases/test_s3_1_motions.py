@@ -1,0 +1,934 @@
+"""Spec 3.1: motions (MID.PTP.*, MID.LIN.*, MID.CIRC.*, MID.HOME.3, MID.GRIP.1,
+MID.MOVE.*), and MID.FB.1 of 3.4.
+
+Every motion is judged from samples of the arm while it moves
+(``conformance.observe``), never from its replies alone. Cartesian targets are
+*taught*: the arm is sent by a small joint step inside the envelope, its
+Cartesian feedback there is read, and it comes back; the pose read is then a
+target the arm can reach by construction, whatever its kinematics (with
+``--urdf`` too: no guessed pose is ever sent). Motions are small (a few
+hundredths of a radian or metre) so the whole section takes seconds.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from conformance.arm_state import STATE_ALARM, STATE_SERVO, ArmStateError
+from conformance.cases._helpers import (
+    CIRCULAR,
+    GRIPPER_OPERATIONS,
+    MOTION_OPERATIONS,
+    NG_BELOW_FOUR_AXES,
+    joints_of,
+    max_abs_diff,
+    motion_args,
+    read,
+    state_of,
+    wait_rest,
+    watch_state,
+)
+from conformance.cases.test_s2_common import _need_alarm
+from conformance.checks import (
+    NG,
+    NOT_IMPLEMENTED,
+    NOT_SV_ON_ERR,
+    OK,
+    STATUS_ERR,
+    VALUE_ERR,
+)
+from conformance.observe import (
+    MotionTolerances,
+    fastest_ptp_duration_s,
+    judge_finding,
+    motion_window,
+    on_arc,
+    pose_matrix,
+    reached_joint,
+    reached_pose,
+    require_trace,
+    rotation_angle,
+    stayed_in_box,
+    straight_line,
+    synchronised,
+    visits_in_order,
+    watch_motion,
+)
+from conformance.verdicts import Verdict
+
+# Joint step (rad or m) of a case's motion: small, so a motion takes tenths
+# of a second at the speed cap, and far above every tolerance.
+MOTION_STEP_RAD = 0.05
+# MID.MOVE.8 sends a motion that would last at least this long (s) and stops
+# it once the reply is in; the reply must come back within this fraction of
+# the motion's duration.
+LONG_MOTION_S = 1.0
+ACK_FRACTION_OF_MOTION = 0.25
+# Rotation orthonormal within this (spec 3, "counts as orthonormal").
+ORTHONORMAL_TOL = 1e-6
+# Gripper ratios (percent) whose feedback must rise with the ratio.
+GRIPPER_RATIOS = (0, 35, 70, 100)
+GRIPPER_RATIOS_QUICK = (0, 100)
+# The fraction of the way along a line at which the Cartesian box is cut.
+BOX_CUT_FRACTION = 0.5
+
+# What of a Cartesian pose an arm of N axes controls (spec 3.2).
+TASK_BY_AXES = {4: "scara", 5: "position_approach"}
+
+
+def task_of(axis_num: int) -> str:
+    if axis_num <= 3:
+        return "position" if axis_num == 3 else "xy"
+    return TASK_BY_AXES.get(axis_num, "full")
+
+
+# -- shared pieces (also used by test_s3_2_axes) ------------------------------
+
+
+def tolerances(session_) -> MotionTolerances:
+    return MotionTolerances.for_session(session_)
+
+
+def step(arm, session_, axes=None, factor: float = 1.0, start=None) -> list[float]:
+    size = min(MOTION_STEP_RAD, session_.profile.envelope.max_step_rad) * factor
+    return arm.step_target(
+        size, axes=axes, envelope_box=session_.profile.envelope.joint_box, start=start
+    )
+
+
+def start_joints(arm) -> list[float]:
+    return list(arm.baseline.start_joint[: arm.axis_num])
+
+
+def car_pos(jara, pose: np.ndarray, elbow: float = 0.0, flag: int = 0):
+    return jara.CarPosWithElbow(
+        carPos=[[float(x) for x in row] for row in pose],
+        elbow=float(elbow),
+        structFlag=int(flag),
+    )
+
+
+def current_pose(judge, rule, middle):
+    value = read(judge, rule, middle, "getFeedbackPosCartesian")
+    return pose_matrix(value.carPos), float(value.elbow), int(value.structFlag)
+
+
+# Poses taught in this run: (recorder id, joints) -> (pose at the start when
+# taught, the taught pose). Reused only while the pose at the start reads the
+# same, i.e. while no frame setting has changed.
+_TAUGHT: dict[tuple, tuple] = {}
+
+
+def teach(arm, judge, rule, middle, joints: list[float]):
+    """The Cartesian feedback (pose, elbow, flag) at ``joints``; the arm goes
+    there by PTP joint and comes back to the start."""
+    here = current_pose(judge, rule, middle)
+    key = (id(arm), tuple(round(float(j), 9) for j in joints))
+    known = _TAUGHT.get(key)
+    if known is not None and _same_pose(known[0], here):
+        return known[1]
+    try:
+        arm.go_to(joints)
+        taught = current_pose(judge, rule, middle)
+        arm.go_to(start_joints(arm))
+    except ArmStateError as exc:
+        judge.error(rule, f"teaching a Cartesian target by a joint step: {exc}")
+    _TAUGHT[key] = (here, taught)
+    return taught
+
+
+def _same_pose(a, b) -> bool:
+    return (
+        bool(np.allclose(a[0], b[0], rtol=0.0, atol=1e-9))
+        and abs(a[1] - b[1]) <= 1e-9
+        and a[2] == b[2]
+    )
+
+
+def axis_sets(axis_num: int) -> list[list[int] | None]:
+    """Which axes a taught step moves: all first; then, for arms whose pose
+    ties position and orientation to the base axis (a 5-axis arm's approach
+    lies in its arm plane), all but the base axis."""
+    sets: list[list[int] | None] = [None]
+    if axis_num >= 4:
+        sets.append(list(range(1, axis_num)))
+    return sets
+
+
+def refused_as_unreachable(reply) -> bool:
+    return reply.code == VALUE_ERR
+
+
+def cartesian_or_na(judge, rule, axis_num: int, ops=NG_BELOW_FOUR_AXES[:1]):
+    if axis_num <= 3 and ops[0] in NG_BELOW_FOUR_AXES:
+        judge.not_applicable(
+            rule,
+            f"a {axis_num}-axis arm does no linear or PTP Cartesian motion "
+            "(it answers NG, MID.AXES.1)",
+        )
+    if axis_num == 1 and ops[0] in CIRCULAR:
+        judge.not_applicable(
+            rule, "a 1-axis arm does no circular motion (it answers NG, MID.AXES.1)"
+        )
+
+
+def unreachable_na(judge, rule, op: str, reply) -> None:
+    judge.not_applicable(
+        rule,
+        f"{op} to a pose the arm itself reached by a small joint step was "
+        f"refused with {reply.comment or 'VALUE_ERR'!r}: the suite cannot tell "
+        "an unreachable pose from a refusal without the arm's model; not a "
+        "failure",
+    )
+
+
+# -- MID.PTP.J ------------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.PTP.J.1", "MID.PTP.J.2", "MID.MOVE.4")
+def test_ptp_joint_abs(arm, common, middle, judge, session_):
+    tol = tolerances(session_)
+    start = start_joints(arm)
+    target = step(arm, session_)
+    reply, trace = watch_motion(
+        session_, lambda: middle.call("movePTPJointAbs", target)
+    )
+    judge.expect_code("MID.PTP.J.1", reply, OK, f"movePTPJointAbs({target})")
+    require_trace(judge, "MID.PTP.J.1", trace)
+    # Where it ends first: an arm that misses its target fails MID.PTP.J.2,
+    # not only the synchronisation judged against that target.
+    judge_finding(
+        judge,
+        "MID.PTP.J.2",
+        reached_joint(trace, target, tol.reached_rad, "final joint feedback"),
+    )
+    judge_finding(
+        judge,
+        "MID.PTP.J.1",
+        synchronised(trace, start, target, tol, "joint samples of the PTP motion"),
+    )
+    judge_finding(
+        judge,
+        "MID.MOVE.4",
+        moving_bit(trace, arm, tol, "getState sampled over the motion"),
+    )
+    _note_duration(judge, "MID.PTP.J.1", arm, trace, tol, start, target, session_)
+
+
+@pytest.mark.rules("MID.PTP.J.2")
+@pytest.mark.invalid_motion("joint targets of the wrong length, NaN and inf")
+def test_invalid_joint_target_is_refused(arm, common, middle, judge, session_):
+    """Length != axisNum, NaN or inf: VALUE_ERR, and nothing moves."""
+    rule = "MID.PTP.J.2"
+    start = start_joints(arm)
+    bad = {
+        "one value short": start[:-1],
+        "one value too many": start + [start[-1]],
+        "NaN on the last axis": start[:-1] + [float("nan")],
+        "inf on the first axis": [float("inf")] + start[1:],
+    }
+    before = joints_of(judge, rule, common)
+    for what, target in bad.items():
+        reply = middle.call("movePTPJointAbs", target)
+        judge.expect_code(rule, reply, VALUE_ERR, f"movePTPJointAbs ({what})")
+    time.sleep(arm.timing.state_lag_s)
+    after = joints_of(judge, rule, common)
+    judge.check(
+        rule,
+        max_abs_diff(before, after) <= max(session_.profile.feedback_noise, 1e-6),
+        "getFeedbackPosJoint after the refused targets",
+        "no motion",
+        f"moved by {max_abs_diff(before, after):.3g}",
+    )
+
+
+def moving_bit(trace, arm, tol, what):
+    from conformance.observe import moving_bit_over_motion
+
+    return moving_bit_over_motion(trace, arm.axis_num, tol, what)
+
+
+def _note_duration(judge, rule, arm, trace, tol, start, target, session_) -> None:
+    speeds = arm.baseline.max_speed_joint
+    accel = arm.baseline.min_accel_time_joint
+    window = motion_window(trace, arm.axis_num, tol.departure)
+    if speeds is None or accel is None:
+        judge.passed(rule, f"took {window.duration_s:.3f} s")
+        return
+    ratio = session_.profile.envelope.speed_ratio_cap_percent / 100.0
+    delta = [b - a for a, b in zip(start, target, strict=True)]
+    fastest = fastest_ptp_duration_s(
+        delta, [ratio * v for v in speeds[: arm.axis_num]], accel
+    )
+    judge.passed(
+        rule,
+        f"took {window.duration_s:.3f} s; the fastest profile at {ratio:.0%} of "
+        f"the maximum speeds with the minimum acceleration time: {fastest:.3f} s "
+        "(reported, not judged)",
+    )
+
+
+@pytest.mark.rules("MID.PTP.J.3", "MID.MOVE.7", "MID.MOVE.5")
+def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session_):
+    """Rel queued behind Abs: relative to where Abs ends, not where the arm is."""
+    tol = tolerances(session_)
+    start = start_joints(arm)
+    first = step(arm, session_, factor=0.5)
+    back = [a - b for a, b in zip(start, first, strict=True)]  # first + back = start
+    delta = [0.5 * d for d in back]
+    final = [a + d for a, d in zip(first, delta, strict=True)]
+
+    def send():
+        r1 = middle.call("movePTPJointAbs", first)
+        if r1.code != OK:
+            return r1
+        return middle.call("movePTPJointRel", delta)
+
+    reply, trace = watch_motion(session_, send)
+    judge.expect_code("MID.PTP.J.3", reply, OK, "movePTPJointAbs then movePTPJointRel")
+    require_trace(judge, "MID.PTP.J.3", trace)
+    judge_finding(
+        judge,
+        "MID.MOVE.7",
+        reached_joint(
+            trace,
+            final,
+            tol.reached_rad,
+            "final joints after movePTPJointRel queued behind movePTPJointAbs "
+            "(target = where the first ends + the argument)",
+        ),
+    )
+    judge_finding(
+        judge,
+        "MID.PTP.J.3",
+        reached_joint(trace, final, tol.reached_rad, "final joint feedback"),
+    )
+    # Judged last: a Rel done wrong also breaks the order of visits, and the
+    # rules about where it ends must be the ones that say so.
+    judge_finding(
+        judge,
+        "MID.MOVE.5",
+        visits_in_order(trace, [first, final], tol.reached_rad, "joint samples"),
+    )
+
+
+@pytest.mark.rules("MID.MOVE.5")
+def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
+    tol = tolerances(session_)
+    start = start_joints(arm)
+    a = step(arm, session_, factor=0.5)
+    b = step(arm, session_, factor=1.0)
+    targets = [a, b, start] if not session_.options.quick else [b, start]
+
+    def send():
+        reply = None
+        for t in targets:
+            reply = middle.call("movePTPJointAbs", t)
+            if reply.code != OK:
+                return reply
+        return reply
+
+    reply, trace = watch_motion(session_, send)
+    judge.expect_code("MID.MOVE.5", reply, OK, "queued movePTPJointAbs commands")
+    require_trace(judge, "MID.MOVE.5", trace)
+    judge_finding(
+        judge,
+        "MID.MOVE.5",
+        visits_in_order(trace, targets, tol.reached_rad, "joint samples"),
+    )
+
+
+# -- MID.PTP.C ------------------------------------------------------------------
+
+
+def _taught_target(arm, judge, rule, middle, session_, axes):
+    return teach(arm, judge, rule, middle, step(arm, session_, axes=axes))
+
+
+@pytest.mark.rules("MID.PTP.C.1")
+def test_ptp_cartesian_abs(arm, common, middle, judge, jara, session_):
+    rule = "MID.PTP.C.1"
+    n = arm.axis_num
+    cartesian_or_na(judge, rule, n)
+    tol = tolerances(session_)
+    start_j = start_joints(arm)
+    for axes in axis_sets(n):
+        target_j = step(arm, session_, axes=axes)
+        pose, elbow, flag = teach(arm, judge, rule, middle, target_j)
+        reply, trace = watch_motion(
+            session_,
+            lambda pose=pose, elbow=elbow, flag=flag: middle.call(
+                "movePTPCartesianAbs", car_pos(jara, pose, elbow, flag)
+            ),
+        )
+        if not refused_as_unreachable(reply):
+            break
+    else:
+        unreachable_na(judge, rule, "movePTPCartesianAbs", reply)
+    judge.expect_code(rule, reply, OK, "movePTPCartesianAbs(a taught pose)")
+    require_trace(judge, rule, trace)
+    require_trace(judge, rule, trace, "cartesian")
+    final_j = list(trace.joints[-1].q[:n])
+    judge_finding(
+        judge,
+        rule,
+        synchronised(trace, start_j, final_j, tol, "joint samples (axes together)"),
+    )
+    judge_finding(
+        judge,
+        rule,
+        reached_pose(
+            trace.poses[-1].pose,
+            pose,
+            tol.reached_m,
+            tol.reached_rot_rad,
+            "final Cartesian feedback",
+            task_of(n),
+        ),
+    )
+
+
+def _relative_delta(start: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The spec's Ruling: translation added, R_target = R_delta · R_current."""
+    r_delta = target[:, :3] @ start[:, :3].T
+    return np.hstack([r_delta, (target[:, 3] - start[:, 3]).reshape(3, 1)])
+
+
+@pytest.mark.rules("MID.PTP.C.2")
+def test_ptp_cartesian_rel(arm, common, middle, judge, jara, session_):
+    rule = "MID.PTP.C.2"
+    n = arm.axis_num
+    cartesian_or_na(judge, rule, n)
+    tol = tolerances(session_)
+    start_pose, elbow0, flag0 = current_pose(judge, rule, middle)
+    for axes in axis_sets(n):
+        pose, elbow, flag = _taught_target(arm, judge, rule, middle, session_, axes)
+        delta = _relative_delta(start_pose, pose)
+        reply, trace = watch_motion(
+            session_,
+            lambda delta=delta, elbow=elbow, flag=flag: middle.call(
+                "movePTPCartesianRel", car_pos(jara, delta, elbow, flag)
+            ),
+        )
+        if not refused_as_unreachable(reply):
+            break
+    else:
+        unreachable_na(judge, rule, "movePTPCartesianRel", reply)
+    judge.expect_code(rule, reply, OK, "movePTPCartesianRel")
+    require_trace(judge, rule, trace, "cartesian")
+    final = trace.poses[-1].pose
+    strict = reached_pose(
+        final, pose, tol.reached_m, tol.reached_rot_rad, "final pose", task_of(n)
+    )
+    other = np.hstack(
+        [start_pose[:, :3] @ delta[:, :3], pose[:, 3].reshape(3, 1)]
+    )  # R_current · R_delta
+    lenient = reached_pose(
+        final, other, tol.reached_m, tol.reached_rot_rad, "final pose", task_of(n)
+    )
+    judge.lenient(
+        rule,
+        strict.ok,
+        lenient.ok,
+        "final Cartesian feedback after movePTPCartesianRel",
+        "R_target = R_delta · R_current, translation added in the robot frame",
+        strict.actual,
+        "the arm composed R_current · R_delta",
+    )
+    judge.passed(
+        rule,
+        "convention observed: "
+        + ("R_delta · R_current" if strict.ok else "R_current · R_delta"),
+    )
+
+
+# -- MID.LIN ----------------------------------------------------------------------
+
+
+def _linear(arm, judge, jara, middle, session_, rule, op: str):
+    n = arm.axis_num
+    cartesian_or_na(judge, rule, n)
+    start_pose, _e, _f = current_pose(judge, rule, middle)
+    for axes in axis_sets(n):
+        pose, elbow, flag = _taught_target(arm, judge, rule, middle, session_, axes)
+        arg = pose if op.endswith("Abs") else _relative_delta(start_pose, pose)
+        reply, trace = watch_motion(
+            session_,
+            lambda arg=arg, elbow=elbow, flag=flag: middle.call(
+                op, car_pos(jara, arg, elbow, flag)
+            ),
+        )
+        if not refused_as_unreachable(reply):
+            return start_pose, pose, reply, trace
+    unreachable_na(judge, rule, op, reply)
+    raise AssertionError("unreachable")  # not_applicable raised above
+
+
+@pytest.mark.rules("MID.LIN.1", "MID.LIN.2")
+def test_linear_abs(arm, common, middle, judge, jara, session_):
+    tol = tolerances(session_)
+    n = arm.axis_num
+    if n <= 3:  # both rules are out of reach, for the same reason
+        judge.record(
+            "MID.LIN.1",
+            Verdict.NOT_APPLICABLE,
+            f"a {n}-axis arm does no linear motion (it answers NG, MID.AXES.1)",
+        )
+    start, target, reply, trace = _linear(
+        arm, judge, jara, middle, session_, "MID.LIN.2", "moveLinearCartesianAbs"
+    )
+    judge.expect_code("MID.LIN.2", reply, OK, "moveLinearCartesianAbs")
+    require_trace(judge, "MID.LIN.2", trace, "cartesian")
+    judge_finding(
+        judge,
+        "MID.LIN.2",
+        straight_line(trace, start, target, tol, "positions", orientation=False),
+    )
+    # Orientation is judged where the arm controls all of it (6, 7 axes).
+    judge_finding(
+        judge,
+        "MID.LIN.1",
+        straight_line(
+            trace,
+            start,
+            target,
+            tol,
+            "orientation along the line",
+            orientation=task_of(n) == "full",
+        ),
+    )
+    judge_finding(
+        judge,
+        "MID.LIN.1",
+        reached_pose(
+            trace.poses[-1].pose,
+            target,
+            tol.reached_m,
+            tol.reached_rot_rad,
+            "final pose",
+            task_of(n),
+        ),
+    )
+
+
+@pytest.mark.rules("MID.LIN.3")
+def test_linear_rel(arm, common, middle, judge, jara, session_):
+    tol = tolerances(session_)
+    n = arm.axis_num
+    start, target, reply, trace = _linear(
+        arm, judge, jara, middle, session_, "MID.LIN.3", "moveLinearCartesianRel"
+    )
+    judge.expect_code("MID.LIN.3", reply, OK, "moveLinearCartesianRel")
+    require_trace(judge, "MID.LIN.3", trace, "cartesian")
+    judge_finding(
+        judge,
+        "MID.LIN.3",
+        straight_line(
+            trace, start, target, tol, "poses", orientation=task_of(n) == "full"
+        ),
+    )
+    judge_finding(
+        judge,
+        "MID.LIN.3",
+        reached_pose(
+            trace.poses[-1].pose,
+            target,
+            tol.reached_m,
+            tol.reached_rot_rad,
+            "final pose (the pose at the start + the argument)",
+            task_of(n),
+        ),
+    )
+
+
+# -- MID.CIRC ---------------------------------------------------------------------
+
+
+def arc_teach(arm, judge, rule, middle, session_, axes):
+    """A via point and a target taught by two different joint steps."""
+    moving = list(range(arm.axis_num)) if axes is None else axes
+    via = teach(arm, judge, rule, middle, step(arm, session_, axes=moving))
+    target = teach(
+        arm, judge, rule, middle, step(arm, session_, axes=moving[:1], factor=2.0)
+    )
+    return via, target
+
+
+def _circular(arm, judge, jara, middle, session_, rule, op: str, shape=None):
+    """Send an arc through taught points; ``shape(pose) -> pose`` may change
+    what is sent (MID.AXES.2/3: parts the arm must ignore)."""
+    cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR)
+    start, _e, _f = current_pose(judge, rule, middle)
+    shape = shape or (lambda p: p)
+    for axes in axis_sets(arm.axis_num):
+        via, target = arc_teach(arm, judge, rule, middle, session_, axes)
+        if op.endswith("Abs"):
+            args = (shape(via[0]), shape(target[0]))
+        else:
+            args = (
+                _relative_delta(start, shape(via[0])),
+                _relative_delta(start, shape(target[0])),
+            )
+        reply, trace = watch_motion(
+            session_,
+            lambda args=args, via=via, target=target: middle.call(
+                op,
+                car_pos(jara, args[0], via[1], via[2]),
+                car_pos(jara, args[1], target[1], target[2]),
+            ),
+        )
+        if not refused_as_unreachable(reply):
+            return start, via[0], target[0], reply, trace
+    unreachable_na(judge, rule, op, reply)
+    raise AssertionError("unreachable")
+
+
+def judge_arc(judge, rule, arm, session_, start, via, target, reply, trace, plane):
+    tol = tolerances(session_)
+    judge.expect_code(rule, reply, OK, reply.record.op)
+    require_trace(judge, rule, trace, "cartesian")
+    judge_finding(
+        judge,
+        rule,
+        on_arc(trace, start, via, target, tol, "positions", plane_only=plane),
+    )
+    task = (
+        "xy" if plane else ("position" if arm.axis_num <= 3 else task_of(arm.axis_num))
+    )
+    judge_finding(
+        judge,
+        rule,
+        reached_pose(
+            trace.poses[-1].pose,
+            target,
+            tol.reached_m,
+            tol.reached_rot_rad,
+            "final pose",
+            task,
+        ),
+    )
+
+
+@pytest.mark.rules("MID.CIRC.1")
+def test_circular_abs(arm, common, middle, judge, jara, session_):
+    got = _circular(
+        arm, judge, jara, middle, session_, "MID.CIRC.1", "moveCircularCartesianAbs"
+    )
+    judge_arc(judge, "MID.CIRC.1", arm, session_, *got, plane=arm.axis_num == 2)
+
+
+@pytest.mark.rules("MID.CIRC.3")
+def test_circular_rel(arm, common, middle, judge, jara, session_):
+    got = _circular(
+        arm, judge, jara, middle, session_, "MID.CIRC.3", "moveCircularCartesianRel"
+    )
+    judge_arc(judge, "MID.CIRC.3", arm, session_, *got, plane=arm.axis_num == 2)
+
+
+@pytest.mark.rules("MID.CIRC.2")
+def test_collinear_arc_is_refused(arm, common, middle, judge, jara, session_):
+    rule = "MID.CIRC.2"
+    cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR)
+    start, elbow, flag = current_pose(judge, rule, middle)
+    target, t_elbow, t_flag = teach(arm, judge, rule, middle, step(arm, session_))
+    via = start.copy()
+    via[:, 3] = (start[:, 3] + target[:, 3]) / 2.0  # on the line start-target
+    before = joints_of(judge, rule, common)
+    reply = middle.call(
+        "moveCircularCartesianAbs",
+        car_pos(jara, via, elbow, flag),
+        car_pos(jara, target, t_elbow, t_flag),
+    )
+    judge.expect_code(rule, reply, VALUE_ERR, "moveCircularCartesianAbs(collinear)")
+    time.sleep(arm.timing.state_lag_s)
+    after = joints_of(judge, rule, common)
+    judge.check(
+        rule,
+        max_abs_diff(before, after) <= tolerances(session_).reached_rad,
+        "getFeedbackPosJoint after the refused arc",
+        "no motion",
+        f"moved by {max_abs_diff(before, after):.3g}",
+    )
+
+
+# -- MID.HOME.3 ---------------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.HOME.3")
+def test_go_home(arm, common, middle, judge, session_):
+    """Home set to a pose inside the envelope, so goHome never leaves it."""
+    rule = "MID.HOME.3"
+    tol = tolerances(session_)
+    home = step(arm, session_)
+    judge.expect_code(rule, middle.call("setHome", home), OK, "setHome(near)")
+    home = [float(x) for x in read(judge, rule, middle, "getHome")]
+    start = start_joints(arm)
+    if max_abs_diff(home, start) > session_.profile.envelope.max_step_rad:
+        judge.not_applicable(rule, f"the home read back {home} is outside the envelope")
+    reply, trace = watch_motion(session_, lambda: middle.call("goHome"))
+    judge.expect_code(rule, reply, OK, "goHome")
+    require_trace(judge, rule, trace)
+    judge_finding(judge, rule, synchronised(trace, start, home, tol, "PTP to home"))
+    judge_finding(judge, rule, reached_joint(trace, home, tol.reached_rad, "final"))
+
+
+# -- MID.GRIP.1 ---------------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.GRIP.1")
+def test_gripper(arm, common, middle, judge, session_, manip_info):
+    rule = "MID.GRIP.1"
+    n = manip_info["axisNum"]
+    if not manip_info["isGripper"]:
+        # Ruling: NOT_IMPLEMENTED (not applicable then, spec section 5).
+        for op in GRIPPER_OPERATIONS:
+            args = (50,) if op == "moveGripper" else ()
+            judge.expect_code(rule, middle.call(op, *args), NOT_IMPLEMENTED, op)
+        return
+    ratios = GRIPPER_RATIOS_QUICK if session_.options.quick else GRIPPER_RATIOS
+    seen: list[float] = []
+    for ratio in ratios:
+        op, args = "moveGripper", (ratio,)
+        if ratio == 0:
+            op, args = "closeGripper", ()
+        elif ratio == 100:
+            op, args = "openGripper", ()
+        judge.expect_code(rule, middle.call(op, *args), OK, f"{op}{args}")
+        if wait_rest(common, rule, arm) is None:
+            judge.fail(rule, f"{op}", "the gripper comes to rest", "still moving")
+        seen.append(joints_of(judge, rule, common)[n])
+    rising = all(b > a for a, b in zip(seen, seen[1:], strict=False))
+    judge.check(
+        rule,
+        rising,
+        "gripper axis of the feedback after " + ", ".join(f"{r} %" for r in ratios),
+        "rising with the ratio (0 closed < ... < 100 open)",
+        ", ".join(f"{x:.4g}" for x in seen),
+    )
+
+
+@pytest.mark.rules("MID.GRIP.1")
+@pytest.mark.invalid_motion("a gripper ratio past 100 %")
+def test_gripper_ratio_above_100_is_refused(arm, middle, judge, manip_info):
+    rule = "MID.GRIP.1"
+    if not manip_info["isGripper"]:
+        judge.not_applicable(rule, "the arm has no gripper (isGripper false)")
+    judge.expect_code(
+        rule, middle.call("moveGripper", 101), VALUE_ERR, "moveGripper(101)"
+    )
+
+
+# -- MID.MOVE --------------------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.MOVE.1")
+def test_every_motion_refused_with_servo_off(
+    arm, common, middle, judge, jara, manip_info, session_
+):
+    rule = "MID.MOVE.1"
+    n = manip_info["axisNum"]
+    joints = joints_of(judge, rule, common)
+    pose = read(judge, rule, middle, "getFeedbackPosCartesian")
+    judge.expect_code(rule, common.call("servoOFF"), OK, "servoOFF")
+    watch_state(
+        common,
+        rule,
+        lambda s: not s & STATE_SERVO,
+        arm.timing.settle_s,
+        arm.timing.poll_interval_s,
+    )
+    for op in MOTION_OPERATIONS:
+        allowed = {NOT_SV_ON_ERR}
+        if op in NG_BELOW_FOUR_AXES and n <= 3 or op in CIRCULAR and n == 1:
+            allowed.add(NG)  # spec 3.2: the arm cannot do it at all
+        if op in GRIPPER_OPERATIONS and not manip_info["isGripper"]:
+            allowed.add(NOT_IMPLEMENTED)
+        reply = middle.call(op, *motion_args(op, jara, joints, pose, n))
+        judge.expect_code(rule, reply, allowed, f"{op} with the servo off")
+    judge.expect_code(rule, common.call("servoON"), OK, "servoON")
+    time.sleep(arm.timing.state_lag_s)  # a queued motion would show by now
+    after = joints_of(judge, rule, common)
+    judge.check(
+        rule,
+        max_abs_diff(after, joints) <= 1e-6 + session_.profile.feedback_noise,
+        "getFeedbackPosJoint after the refused motions and servoON",
+        "nothing moved",
+        f"moved by {max_abs_diff(after, joints):.3g}",
+    )
+
+
+@pytest.mark.rules("MID.MOVE.2")
+def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
+    rule = "MID.MOVE.2"
+    try:
+        _need_alarm(arm, judge, rule, session_)
+    except ArmStateError as exc:
+        judge.not_applicable(rule, f"no alarm could be brought about: {exc}")
+    before = joints_of(judge, rule, common)
+    state = state_of(judge, rule, common)
+    target = step(arm, session_, start=before[: arm.axis_num])
+    reply = middle.call("movePTPJointAbs", target)
+    # An alarm that also switched the servo off may answer for that instead.
+    allowed = (STATUS_ERR,) if state & STATE_SERVO else (STATUS_ERR, NOT_SV_ON_ERR)
+    judge.expect_code(rule, reply, allowed, "movePTPJointAbs with an alarm active")
+    time.sleep(arm.timing.state_lag_s)
+    after = joints_of(judge, rule, common)
+    judge.check(
+        rule,
+        max_abs_diff(after, before) <= 1e-6 + session_.profile.feedback_noise,
+        "getFeedbackPosJoint after the refused motion",
+        "nothing moved",
+        f"moved by {max_abs_diff(after, before):.3g}",
+    )
+    judge.check(
+        rule,
+        bool(state_of(judge, rule, common) & STATE_ALARM),
+        "getState",
+        "the alarm still active (bit 0x04)",
+        "cleared by itself",
+    )
+
+
+@pytest.mark.rules("MID.MOVE.6")
+def test_cartesian_soft_limit_never_left(arm, common, middle, judge, jara, session_):
+    """The box is cut halfway along a taught joint step; the step then runs
+    into it: refused up front (VALUE_ERR), or stopped with alarm 0x5 inside."""
+    rule = "MID.MOVE.6"
+    tol = tolerances(session_)
+    start, _e, _f = current_pose(judge, rule, middle)
+    target_j = step(arm, session_)
+    target, _e2, _f2 = teach(arm, judge, rule, middle, target_j)
+    box_now = read(judge, rule, middle, "getSoftLimitCartesian")
+    box = [(float(v.lower), float(v.upper)) for v in box_now]
+    move = target[:, 3] - start[:, 3]
+    axis = int(np.argmax(np.abs(move)))
+    if abs(move[axis]) <= 10 * tol.path_m:
+        judge.not_applicable(rule, "a joint step inside the envelope barely moves")
+    cut = float(start[axis, 3] + BOX_CUT_FRACTION * move[axis])
+    lo, hi = box[axis]
+    box[axis] = (lo, cut) if move[axis] > 0 else (cut, hi)
+    reply = middle.call(
+        "setSoftLimitCartesian",
+        *(jara.LimitValue(upper=up, lower=low) for low, up in box),
+    )
+    judge.expect_code(rule, reply, OK, f"setSoftLimitCartesian({box})")
+    sent, trace = watch_motion(
+        session_, lambda: middle.call("movePTPJointAbs", target_j)
+    )
+    judge.expect_code(rule, sent, (OK, VALUE_ERR), "movePTPJointAbs out of the box")
+    judge_finding(
+        judge,
+        rule,
+        stayed_in_box(trace, box, tol.path_m, "Cartesian feedback during the motion"),
+    )
+    if sent.code == OK:
+        alarms = read(judge, rule, common, "getActiveAlarm")
+        codes = [int(a.code) for a in alarms]
+        judge.check(
+            rule,
+            0x5 in codes,
+            "getActiveAlarm after the motion ran into the box",
+            "alarm 0x00000005 (Cartesian soft limit)",
+            f"codes {[hex(c) for c in codes]}",
+        )
+
+
+@pytest.mark.rules("MID.MOVE.8")
+def test_motion_reply_does_not_wait(arm, common, middle, judge, session_):
+    """The reply to a motion of a second or more comes long before its end and
+    no later than a short one's; the long one is stopped once answered."""
+    rule = "MID.MOVE.8"
+    speeds = arm.baseline.max_speed_joint
+    if speeds is None:
+        judge.not_applicable(rule, "getMaxSpeedJoint gave no speeds to time by")
+    target = step(arm, session_)
+    start = start_joints(arm)
+    delta = [abs(b - a) for a, b in zip(start, target, strict=True)]
+    # The lowest ratio that still keeps the motion a second or more.
+    by_axis = [d / (LONG_MOTION_S * v) for d, v in zip(delta, speeds, strict=False)]
+    ratio = max(
+        1,
+        min(session_.profile.envelope.speed_ratio_cap_percent, int(100 * max(by_axis))),
+    )
+    judge.expect_code(rule, middle.call("setSpeedJoint", ratio), OK, "setSpeedJoint")
+    duration = max(d / (ratio / 100 * v) for d, v in zip(delta, speeds, strict=False))
+    if duration < LONG_MOTION_S:
+        judge.not_applicable(
+            rule, f"no motion inside the envelope lasts {LONG_MOTION_S} s"
+        )
+    short = middle.call("movePTPJointAbs", step(arm, session_, factor=0.1))
+    judge.expect_code(rule, short, OK, "a short movePTPJointAbs")
+    arm.wait_at_rest()
+    arm.go_to(start)
+    long = middle.call("movePTPJointAbs", target)
+    middle.call("stop")
+    judge.expect_code(rule, long, OK, "a long movePTPJointAbs")
+    t_long, t_short = long.record.duration_s, short.record.duration_s
+    limit = ACK_FRACTION_OF_MOTION * duration
+    judge.check(
+        rule,
+        t_long <= limit,
+        f"reply time of a movePTPJointAbs of about {duration:.2f} s",
+        f"≤ {limit:.3f} s",
+        f"{t_long:.4f} s",
+    )
+    judge.check(
+        rule,
+        t_long <= max(2.0 * t_short, t_short + tolerances(session_).state_lag_s),
+        "reply time of the long motion against the short one",
+        f"no longer than the short one's {t_short:.4f} s (twice it, or plus the "
+        "state lag)",
+        f"{t_long:.4f} s",
+    )
+
+
+# -- MID.FB.1 --------------------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.FB.1")
+def test_cartesian_feedback_is_sound(arm, common, middle, judge, session_):
+    rule = "MID.FB.1"
+    pose, _elbow, _flag = current_pose(judge, rule, middle)
+    joints = joints_of(judge, rule, common)
+    rot = pose[:, :3]
+    ortho = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
+    det = float(np.linalg.det(rot))
+    judge.check(
+        rule,
+        bool(np.all(np.isfinite(pose)))
+        and ortho <= ORTHONORMAL_TOL
+        and abs(det - 1.0) <= ORTHONORMAL_TOL,
+        "rotation part of getFeedbackPosCartesian at rest",
+        f"orthonormal within {ORTHONORMAL_TOL:g} (RᵀR = I, det R = 1)",
+        f"|RᵀR - I| = {ortho:.3g}, det R = {det:.9g}",
+    )
+    urdf = session_.options.urdf
+    if urdf is None:
+        judge.passed(rule, "no --urdf: forward kinematics not compared")
+        return
+    from conformance.urdf_model import UrdfError, UrdfModel
+
+    try:
+        model = UrdfModel(urdf, arm.axis_num)
+    except UrdfError as exc:
+        judge.error(rule, str(exc))
+    tol = tolerances(session_)
+    offset = arm.baseline.base_offset
+    base = np.eye(4)
+    if offset is not None:
+        base[:3, :] = np.asarray(offset, dtype=float)
+    fk = np.vstack([model.fk(joints[: arm.axis_num]), [0, 0, 0, 1]])
+    expected = (np.linalg.inv(base) @ fk)[:3, :]
+    pos = float(np.linalg.norm(expected[:, 3] - pose[:, 3]))
+    ang = rotation_angle(expected[:, :3], rot)
+    judge.check(
+        rule,
+        pos <= tol.reached_m and ang <= tol.reached_rot_rad,
+        f"getFeedbackPosCartesian against the FK of {urdf.name} "
+        f"(control point {model.control_point}) at the joint feedback",
+        f"within {tol.reached_m:.3g} m and {tol.reached_rot_rad:.3g} rad",
+        f"off by {pos:.3g} m and {ang:.3g} rad",
+    )

@@ -1,0 +1,663 @@
+"""Spec 3.3: flow control (MID.FLOW.1 pause, MID.FLOW.2 resume, MID.FLOW.3 stop).
+
+Judged from what the arm does: a sampler (``conformance.observe``) polls the
+joints and the state bits while the suite pauses, resumes and stops motions,
+and the cases check where the arm came to rest, what ran afterwards, and
+which bits it showed. Every motion is a joint step inside the profile's
+envelope at the speed-ratio cap the reset set.
+
+A pause or stop must bring the arm to rest within a bounded distance: at most
+what the capped speed covers while the command is answered and the state lag
+passes, plus a deceleration at the acceleration the arm was set to
+(``setAccelTimeJoint`` to its minimum acceleration time, so the case knows
+it; that is also the value the case leaves behind). The bound is generous on
+purpose (``STOP_ACCEL_FACTOR``): the spec says "decelerates to rest", not how.
+
+"Ignored" (a pause at rest, with the servo off, during an alarm or when
+already paused; a resume when not paused; a stop with the servo off or during
+an alarm) means OK or STATUS_ERR and no change of state: the other bits read
+the same before and after, and nothing moves.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from conformance.arm_state import (
+    STATE_ALARM,
+    STATE_MOVING,
+    STATE_PAUSED,
+    STATE_SERVO,
+    AlarmAttempt,
+    ArmStateError,
+)
+from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
+from conformance.checks import OK, STATUS_ERR
+from conformance.observe import (
+    MotionTolerances,
+    Sampler,
+    Trace,
+    judge_finding,
+    reached_joint,
+    require_trace,
+    visits_in_order,
+)
+from conformance.verdicts import Verdict
+
+IGNORED = (OK, STATUS_ERR)
+# A pause or stop is commanded once the arm has covered this fraction of its
+# step, well before the end, so there is a motion left to halt.
+HALT_AT_FRACTION = 0.2
+# The deceleration may take this many acceleration times (the ideal trapezoid
+# takes one, covering half the distance the factor allows).
+STOP_ACCEL_FACTOR = 2.0
+# How long the suite watches that nothing moves, in state lags.
+HOLD_LAGS = 4
+# A step relative to where a stop left the arm goes this fraction of the way
+# back to the start: inside the envelope, whatever the stop point.
+RELATIVE_BACK_FRACTION = 0.5
+# Under --quick every step is this fraction of the envelope's largest step.
+QUICK_STEP_FRACTION = 0.5
+
+
+def _full_only(session_, covered_by: str) -> None:
+    """Leave a case out of a --quick run; another case judges its rules."""
+    if session_.options.quick:
+        pytest.skip(f"left out by --quick ({covered_by} judges the same rules)")
+
+
+def _tol(session_) -> MotionTolerances:
+    return MotionTolerances.for_session(session_)
+
+
+def _target(arm, session_, start=None) -> list[float]:
+    envelope = session_.profile.envelope
+    step = envelope.max_step_rad
+    if session_.options.quick:
+        step *= QUICK_STEP_FRACTION
+    return arm.step_target(step, envelope_box=envelope.joint_box, start=start)
+
+
+def _known_accel_time(judge, rule: str, middle) -> float:
+    """Set the joint acceleration time to the minimum, and return it."""
+    minimum = float(read(judge, rule, middle, "getMinAccelTimeJoint"))
+    judge.expect_code(
+        rule,
+        middle.call("setAccelTimeJoint", minimum),
+        OK,
+        f"setAccelTimeJoint({minimum}) (the minimum, so the case knows it)",
+    )
+    return minimum
+
+
+def _cap_speeds(judge, rule: str, middle, arm) -> np.ndarray:
+    """Each axis's speed at the ratio the reset set (rad/s or m/s)."""
+    vmax = [float(v) for v in read(judge, rule, middle, "getMaxSpeedJoint")]
+    return np.asarray(vmax) * arm.speed_ratio_percent / 100.0
+
+
+def _departed(trace: Trace, start, distance: float, axes: int) -> bool:
+    if not trace.joints:
+        return False
+    q = np.asarray(trace.joints[-1].q[:axes])
+    return float(np.max(np.abs(q - np.asarray(start)))) >= distance
+
+
+def _start_and_halt(
+    judge, rule: str, sampler: Sampler, middle, arm, session_, op: str, queue=()
+):
+    """Move to a far target (and queue ``queue``), then ``op`` part-way.
+
+    Returns (target, the halting reply). The sampler runs throughout.
+    """
+    start = arm.baseline.start_joint[: arm.axis_num]
+    target = _target(arm, session_)
+    judge.expect_code(
+        rule, middle.call("movePTPJointAbs", target), OK, f"movePTPJointAbs({target})"
+    )
+    for extra in queue:
+        judge.expect_code(
+            rule, middle.call("movePTPJointAbs", extra), OK, "a queued movePTPJointAbs"
+        )
+    step = max_abs_diff(target, start)
+    moved = sampler.wait_for(
+        lambda tr: _departed(tr, start, HALT_AT_FRACTION * step, arm.axis_num),
+        arm.timing.settle_s,
+    )
+    if not moved:
+        judge.fail(
+            rule,
+            f"movePTPJointAbs({target})",
+            f"the arm moves {HALT_AT_FRACTION:.0%} of its step",
+            "it did not move that far",
+        )
+    return target, middle.call(op)
+
+
+def _rest(judge, rule: str, sampler: Sampler, arm, since: float) -> np.ndarray:
+    if not sampler.wait_rest(arm.timing.settle_s, since=since):
+        judge.fail(
+            rule,
+            "the arm after the command",
+            f"at rest within {arm.timing.settle_s:.1f} s",
+            "still moving",
+        )
+    return np.asarray(sampler.trace.joints[-1].q[: arm.axis_num])
+
+
+def _check_halt_distance(
+    judge, rule: str, trace: Trace, reply, cap: np.ndarray, accel_s: float, tol, arm
+) -> np.ndarray:
+    """After ``reply``'s command the arm never went farther than the bound.
+
+    Judged on every sample after the command was sent (not only where the
+    arm rested: an arm that ran on and came back would pass that).
+    """
+    require_trace(judge, rule, trace)
+    sent = reply.record.t_start
+    before = [s for s in trace.joints if s.t <= sent] or trace.joints[:1]
+    q0 = np.asarray(before[-1].q[: arm.axis_num])
+    after = np.asarray([s.q[: arm.axis_num] for s in trace.joints if s.t >= sent])
+    rest = np.asarray(trace.joints[-1].q[: arm.axis_num])
+    react_s = reply.record.duration_s + tol.state_lag_s + tol.time_s
+    bound = cap * (react_s + STOP_ACCEL_FACTOR * accel_s) + tol.reached_rad
+    travel = np.max(np.abs(after - q0), axis=0) if len(after) else np.abs(rest - q0)
+    over = travel - bound
+    worst = int(np.argmax(over))
+    judge.check(
+        rule,
+        bool(np.all(over <= 0)),
+        f"how far the arm went after {reply.record.op} was sent",
+        f"at most capped speed × ({react_s:.3f} s to react + "
+        f"{STOP_ACCEL_FACTOR:g} × {accel_s:.3g} s to decelerate) per axis",
+        f"J{worst + 1} went {travel[worst]:.4g}, bound {bound[worst]:.4g}",
+    )
+    return rest
+
+
+def _never_reached(judge, rule: str, trace: Trace, since: float, target, tol, arm):
+    """No sample after ``since`` came within the reach tolerance of ``target``."""
+    gaps = [
+        max_abs_diff(s.q[: arm.axis_num], target) for s in trace.joints if s.t >= since
+    ]
+    judge.check(
+        rule,
+        bool(gaps) and min(gaps) > tol.reached_rad,
+        "the joints after the motion was halted",
+        f"never at the halted motion's target {target}",
+        f"came within {min(gaps, default=0.0):.3g} of it",
+    )
+
+
+def _hold_still(judge, rule: str, common, arm, session_, what: str) -> None:
+    """Nothing moves and bit 0x02 stays 0 for HOLD_LAGS state lags."""
+    noise = max(session_.profile.feedback_noise, _tol(session_).departure)
+    first = joints_of(judge, rule, common)
+    limit = time.monotonic() + HOLD_LAGS * arm.timing.state_lag_s
+    while time.monotonic() < limit:
+        time.sleep(arm.timing.poll_interval_s)
+        now = joints_of(judge, rule, common)
+        judge.check(
+            rule,
+            max_abs_diff(now, first) <= noise,
+            what,
+            "the arm stays where it is",
+            f"it moved by {max_abs_diff(now, first):.3g}",
+        )
+
+
+def _bits_after(judge, rule: str, common, arm, predicate, what: str, expected: str):
+    """Poll getState up to the state lag for ``predicate``; fail otherwise."""
+    seen: list[int] = []
+    limit = time.monotonic() + arm.timing.state_lag_s
+    while True:
+        state = state_of(judge, rule, common)
+        seen.append(state)
+        if predicate(state):
+            return state
+        if time.monotonic() > limit:
+            judge.fail(rule, what, expected, f"states {[hex(s) for s in seen[-3:]]}")
+        time.sleep(arm.timing.poll_interval_s)
+
+
+def _pause_bit_unchanged(judge, rule: str, state: int, before: int, what: str):
+    """An ignored pause: every bit as before; latching 0x10 passes leniently."""
+    others = STATE_PAUSED
+    judge.check(
+        rule,
+        state & ~others == before & ~others,
+        what,
+        f"the state unchanged: 0x{before:08x}",
+        f"0x{state:08x}",
+    )
+    judge.lenient(
+        rule,
+        not state & STATE_PAUSED,
+        True,
+        what,
+        "bit 0x10 = 0 (the pause was ignored)",
+        f"state 0x{state:08x}",
+        "latching bit 0x10 at rest",
+    )
+
+
+# -- MID.FLOW.1: pause --------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.FLOW.1")
+def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, session_):
+    rule = "MID.FLOW.1"
+    tol = _tol(session_)
+    accel_s = _known_accel_time(judge, rule, middle)
+    cap = _cap_speeds(judge, rule, middle, arm)
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "pause"
+        )
+        judge.expect_code(rule, reply, OK, "pause while moving")
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+    _check_halt_distance(judge, rule, sampler.trace, reply, cap, accel_s, tol, arm)
+    _never_reached(judge, rule, sampler.trace, reply.record.t_start, target, tol, arm)
+    _bits_after(
+        judge,
+        rule,
+        common,
+        arm,
+        lambda s: bool(s & STATE_PAUSED),
+        "getState of the paused arm at rest",
+        "bit 0x10 = 1",
+    )
+    _hold_still(judge, rule, common, arm, session_, "the paused arm")
+
+
+@pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2")
+def test_motion_accepted_while_paused_waits_for_resume(
+    arm, common, middle, judge, session_
+):
+    rule = "MID.FLOW.1"
+    tol = _tol(session_)
+    cap = _cap_speeds(judge, rule, middle, arm)
+    start = arm.baseline.start_joint[: arm.axis_num]
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "pause"
+        )
+        judge.expect_code(rule, reply, OK, "pause while moving")
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        judge.expect_code(
+            rule,
+            middle.call("movePTPJointAbs", start),
+            OK,
+            "movePTPJointAbs while paused (accepted and queued)",
+        )
+        _hold_still(judge, rule, common, arm, session_, "the paused arm after a move")
+        state = state_of(judge, rule, common)
+        judge.check(
+            rule,
+            bool(state & STATE_PAUSED),
+            "getState after a motion was queued while paused",
+            "bit 0x10 = 1 (still paused)",
+            f"0x{state:08x}",
+        )
+        resumed = middle.call("resume")
+        judge.expect_code("MID.FLOW.2", resumed, OK, "resume")
+        _rest(judge, "MID.FLOW.2", sampler, arm, since=resumed.record.t_end)
+    trace = sampler.trace
+    after = Trace(joints=[s for s in trace.joints if s.t >= resumed.record.t_start])
+    # Queued motions follow each other without a pause: the arm is at rest on
+    # the first target for an instant only, so a sample may miss it by what
+    # the capped speed covers in one sampling period.
+    period_s = max(arm.timing.poll_interval_s, tol.link.sample_period_s) + tol.time_s
+    visit_tol = tol.reached_rad + float(np.max(cap)) * period_s
+    judge_finding(
+        judge,
+        "MID.FLOW.2",
+        visits_in_order(
+            after,
+            [target, start],
+            visit_tol,
+            "joints after resume: the halted motion's target, then the queued one",
+        ),
+    )
+    _bits_after(
+        judge,
+        "MID.FLOW.2",
+        common,
+        arm,
+        lambda s: not s & (STATE_PAUSED | STATE_MOVING),
+        "getState after resume, once the queue has run",
+        "bits 0x10 and 0x02 = 0",
+    )
+
+
+@pytest.mark.rules("MID.FLOW.1")
+def test_pause_at_rest_is_ignored(arm, common, middle, judge, session_):
+    rule = "MID.FLOW.1"
+    before = state_of(judge, rule, common)
+    judge.expect_code(rule, middle.call("pause"), IGNORED, "pause at rest")
+    time.sleep(arm.timing.state_lag_s)
+    state = state_of(judge, rule, common)
+    _pause_bit_unchanged(judge, rule, state, before, "getState after pause at rest")
+    _hold_still(judge, rule, common, arm, session_, "the arm after pause at rest")
+
+
+@pytest.mark.rules("MID.FLOW.1", "MID.FLOW.3")
+def test_pause_and_stop_with_servo_off_are_ignored(
+    arm, common, middle, judge, session_
+):
+    judge.expect_code("MID.FLOW.1", common.call("servoOFF"), OK, "servoOFF")
+    _bits_after(
+        judge,
+        "MID.FLOW.1",
+        common,
+        arm,
+        lambda s: not s & STATE_SERVO,
+        "getState after servoOFF",
+        "bit 0x01 = 0",
+    )
+    before = state_of(judge, "MID.FLOW.1", common)
+    judge.expect_code(
+        "MID.FLOW.1", middle.call("pause"), IGNORED, "pause with the servo off"
+    )
+    time.sleep(arm.timing.state_lag_s)
+    state = state_of(judge, "MID.FLOW.1", common)
+    _pause_bit_unchanged(
+        judge, "MID.FLOW.1", state, before, "getState after pause with the servo off"
+    )
+    before = state
+    judge.expect_code(
+        "MID.FLOW.3", middle.call("stop"), IGNORED, "stop with the servo off"
+    )
+    time.sleep(arm.timing.state_lag_s)
+    state = state_of(judge, "MID.FLOW.3", common)
+    judge.check(
+        "MID.FLOW.3",
+        state == before,
+        "getState after stop with the servo off",
+        f"unchanged: 0x{before:08x}",
+        f"0x{state:08x}",
+    )
+
+
+@pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2")
+def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
+    _full_only(session_, "pause_decelerates_to_rest_and_sets_bit")
+    rule = "MID.FLOW.1"
+    tol = _tol(session_)
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "pause"
+        )
+        judge.expect_code(rule, reply, OK, "pause while moving")
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        judge.expect_code(rule, middle.call("pause"), IGNORED, "pause when paused")
+        _hold_still(judge, rule, common, arm, session_, "the arm paused twice")
+        state = state_of(judge, rule, common)
+        judge.check(
+            rule,
+            bool(state & STATE_PAUSED),
+            "getState after a second pause",
+            "bit 0x10 = 1 (still paused)",
+            f"0x{state:08x}",
+        )
+        # One resume lifts the pause: a second pause does not stack.
+        resumed = middle.call("resume")
+        judge.expect_code("MID.FLOW.2", resumed, OK, "resume after two pauses")
+        _rest(judge, "MID.FLOW.2", sampler, arm, since=resumed.record.t_end)
+    judge_finding(
+        judge,
+        "MID.FLOW.2",
+        reached_joint(
+            sampler.trace, target, tol.reached_rad, "joints after one resume"
+        ),
+    )
+
+
+@pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2", "MID.FLOW.3")
+def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_):
+    try:
+        attempt = arm.provoke_alarm()
+    except ArmStateError as exc:  # e.g. the arm refuses the suite's small box
+        attempt = AlarmAttempt("impossible", str(exc))
+    if attempt.outcome != "alarm":
+        for rule in ("MID.FLOW.1", "MID.FLOW.2", "MID.FLOW.3"):
+            judge.record(
+                rule,
+                Verdict.NOT_APPLICABLE,
+                f"{rule}: no alarm could be brought about ({attempt.outcome}: "
+                f"{attempt.detail})",
+            )
+        return
+    joints = joints_of(judge, "MID.FLOW.1", common)
+    for rule, op in (
+        ("MID.FLOW.1", "pause"),
+        ("MID.FLOW.2", "resume"),
+        ("MID.FLOW.3", "stop"),
+    ):
+        before = state_of(judge, rule, common)
+        judge.expect_code(rule, middle.call(op), IGNORED, f"{op} during an alarm")
+        time.sleep(arm.timing.state_lag_s)
+        state = state_of(judge, rule, common)
+        if op == "pause":
+            _pause_bit_unchanged(judge, rule, state, before, "getState after pause")
+        else:
+            judge.check(
+                rule,
+                state == before,
+                f"getState after {op} during an alarm",
+                f"unchanged: 0x{before:08x}",
+                f"0x{state:08x}",
+            )
+        judge.check(
+            rule,
+            bool(state & STATE_ALARM)
+            and len(read(judge, rule, common, "getActiveAlarm")) >= 1,
+            f"the alarm after {op}",
+            "still active (the command was ignored)",
+            f"state 0x{state:08x}",
+        )
+    after = joints_of(judge, "MID.FLOW.3", common)
+    judge.check(
+        "MID.FLOW.3",
+        max_abs_diff(after, joints) <= max(session_.profile.feedback_noise, 1e-6),
+        "getFeedbackPosJoint after pause, resume and stop during the alarm",
+        "nothing moved",
+        f"moved by {max_abs_diff(after, joints):.3g}",
+    )
+
+
+# -- MID.FLOW.2: resume --------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.FLOW.2")
+def test_resume_continues_to_the_original_target(arm, common, middle, judge, session_):
+    _full_only(session_, "motion_accepted_while_paused_waits_for_resume")
+    rule = "MID.FLOW.2"
+    tol = _tol(session_)
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "pause"
+        )
+        judge.expect_code(rule, reply, OK, "pause while moving")
+        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        resumed = middle.call("resume")
+        judge.expect_code(rule, resumed, OK, "resume")
+        _bits_after(
+            judge,
+            rule,
+            common,
+            arm,
+            lambda s: not s & STATE_PAUSED,
+            "getState after resume",
+            "bit 0x10 = 0",
+        )
+        _rest(judge, rule, sampler, arm, since=resumed.record.t_end)
+    judge.check(
+        rule,
+        max_abs_diff(halted, target) > tol.reached_rad,
+        "where the paused arm rested",
+        "short of the target (something left to resume)",
+        f"at {halted.tolist()}",
+    )
+    judge_finding(
+        judge,
+        rule,
+        reached_joint(
+            sampler.trace,
+            target,
+            tol.reached_rad,
+            "joints after resume: the halted motion's original target",
+        ),
+    )
+
+
+@pytest.mark.rules("MID.FLOW.2")
+def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_):
+    _full_only(session_, "flow_commands_ignored_during_alarm")
+    rule = "MID.FLOW.2"
+    tol = _tol(session_)
+    before = state_of(judge, rule, common)
+    judge.expect_code(rule, middle.call("resume"), IGNORED, "resume at rest")
+    time.sleep(arm.timing.state_lag_s)
+    state = state_of(judge, rule, common)
+    judge.check(
+        rule,
+        state == before,
+        "getState after resume at rest, not paused",
+        f"unchanged: 0x{before:08x}",
+        f"0x{state:08x}",
+    )
+    _hold_still(judge, rule, common, arm, session_, "the arm after resume at rest")
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "resume"
+        )
+        judge.expect_code(rule, reply, IGNORED, "resume while moving, not paused")
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+    judge.check(
+        rule,
+        not any(s.bits & STATE_PAUSED for s in sampler.trace.states),
+        "getState during the motion",
+        "bit 0x10 never set",
+        "set",
+    )
+    judge_finding(
+        judge,
+        rule,
+        reached_joint(
+            sampler.trace, target, tol.reached_rad, "joints after an ignored resume"
+        ),
+    )
+
+
+# -- MID.FLOW.3: stop ----------------------------------------------------------------
+
+
+@pytest.mark.rules("MID.FLOW.3")
+def test_stop_discards_the_queue_and_the_next_motion_starts_there(
+    arm, common, middle, judge, session_
+):
+    rule = "MID.FLOW.3"
+    tol = _tol(session_)
+    accel_s = _known_accel_time(judge, rule, middle)
+    cap = _cap_speeds(judge, rule, middle, arm)
+    start = arm.baseline.start_joint[: arm.axis_num]
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "stop", queue=[start, start]
+        )
+        judge.expect_code(rule, reply, OK, "stop while moving, two motions queued")
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+    stopped = _check_halt_distance(
+        judge, rule, sampler.trace, reply, cap, accel_s, tol, arm
+    )
+    _never_reached(judge, rule, sampler.trace, reply.record.t_start, target, tol, arm)
+    # The two queued motions lead back to the start: an arm that ran them
+    # after the stop rests there, its net travel from the stop point small.
+    judge.check(
+        rule,
+        max_abs_diff(stopped, start) > tol.reached_rad,
+        "where the stopped arm rested",
+        f"away from the start {list(start)}: the queued motions back to it "
+        "were discarded",
+        f"at {stopped.tolist()}",
+    )
+    _bits_after(
+        judge,
+        rule,
+        common,
+        arm,
+        lambda s: not s & (STATE_MOVING | STATE_PAUSED),
+        "getState after stop, at rest",
+        "bits 0x02 and 0x10 = 0",
+    )
+    _hold_still(judge, rule, common, arm, session_, "the arm after stop (queue gone)")
+    delta = [
+        (s - q) * RELATIVE_BACK_FRACTION
+        for s, q in zip(start, stopped.tolist(), strict=True)
+    ]
+    expected = [q + d for q, d in zip(stopped.tolist(), delta, strict=True)]
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        moved = middle.call("movePTPJointRel", delta)
+        judge.expect_code(rule, moved, OK, f"movePTPJointRel({delta}) after stop")
+        _rest(judge, rule, sampler, arm, since=moved.record.t_end)
+    judge_finding(
+        judge,
+        rule,
+        reached_joint(
+            sampler.trace,
+            expected,
+            tol.reached_rad,
+            "a relative motion after stop: from where the arm stopped",
+        ),
+    )
+
+
+@pytest.mark.rules("MID.FLOW.3")
+def test_stop_while_paused_discards_and_lifts_the_pause(
+    arm, common, middle, judge, session_
+):
+    _full_only(session_, "stop_discards_the_queue_and_the_next_motion_starts_there")
+    rule = "MID.FLOW.3"
+    tol = _tol(session_)
+    start = arm.baseline.start_joint[: arm.axis_num]
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        target, reply = _start_and_halt(
+            judge, rule, sampler, middle, arm, session_, "pause", queue=[start]
+        )
+        judge.expect_code(rule, reply, OK, "pause while moving")
+        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+    judge.expect_code(rule, middle.call("stop"), OK, "stop while paused")
+    _bits_after(
+        judge,
+        rule,
+        common,
+        arm,
+        lambda s: not s & (STATE_MOVING | STATE_PAUSED),
+        "getState after stop while paused",
+        "bits 0x02 and 0x10 = 0",
+    )
+    judge.expect_code(rule, middle.call("resume"), IGNORED, "resume after stop")
+    _hold_still(judge, rule, common, arm, session_, "the arm after stop and resume")
+    here = joints_of(judge, rule, common)[: arm.axis_num]
+    judge.check(
+        rule,
+        max_abs_diff(here, halted.tolist()) <= tol.reached_rad,
+        "the arm after stop while paused",
+        "where the pause left it (nothing resumed, nothing queued ran)",
+        f"at {here}, paused at {halted.tolist()}",
+    )
+    with Sampler.for_session(session_, cartesian=False) as sampler:
+        moved = middle.call("movePTPJointAbs", target)
+        judge.expect_code(rule, moved, OK, "movePTPJointAbs after stop")
+        _rest(judge, rule, sampler, arm, since=moved.record.t_end)
+    judge_finding(
+        judge,
+        rule,
+        reached_joint(
+            sampler.trace, target, tol.reached_rad, "a new motion after stop"
+        ),
+    )

@@ -1,0 +1,1305 @@
+"""Spec 3.4: settings (MID.SPEED.*, MID.ACCEL.*, MID.LIMIT.1, MID.FRAME.*, MID.HOME.*).
+
+Where a rule is about arguments, the case is property-based: every valid value
+drawn from ``conformance.strategies`` round-trips through set and get, every
+invalid kind answers VALUE_ERR and changes nothing. Valid values stay inside
+what the arm reported at the start and inside the profile's envelope (no speed
+ratio above its cap, no home outside its joint box), so no setting a case
+makes can take a real arm anywhere unsafe. What a setting does to motion
+(speeds, accelerations, frames, soft limits) is judged from what the arm does.
+
+``setAccelTime*`` and ``setControlPointOffset`` have no getter: a case that
+changes them puts them back itself (the acceleration time to the minimum
+acceleration time, the control-point offset to the one it inferred from the
+Cartesian feedback).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+from hypothesis import assume, given
+from hypothesis import strategies as st
+
+from conformance import strategies as gen
+from conformance.arm_state import STATE_MOVING
+from conformance.cases._helpers import (
+    joints_of,
+    limit_seq,
+    max_abs_diff,
+    read,
+    state_of,
+    wait_rest,
+)
+from conformance.checks import OK, VALUE_ERR, code_name
+from conformance.observe import (
+    MotionTolerances,
+    Trace,
+    accel_within,
+    cruise_not_before,
+    fastest_ptp_duration_s,
+    judge_finding,
+    motion_window,
+    peak_accel_cartesian,
+    peak_accel_joint,
+    peak_speed_cartesian,
+    peak_speed_joint,
+    require_trace,
+    speed_within,
+    watch_motion,
+)
+from conformance.tolerances import CARTESIAN_REACHED_M
+
+# A value read back after an OK set is the one set, up to the last bits of a
+# double (an arm may store it in another unit and convert back).
+ROUNDTRIP_RELATIVE = 1e-9
+# Cartesian feedback agrees with what a frame change predicts within this (m,
+# and rad for rotation entries), plus what the joint noise moves the tool by
+# over a lever this long (m).
+FRAME_TOLERANCE_M = 1e-6
+FRAME_NOISE_LEVER_M = 2.0
+# Base and control-point offsets drawn: small, so that the control point seen
+# in the new frame stays well inside the Cartesian box (m, rad).
+OFFSET_MAX_TRANSLATION_M = 0.05
+OFFSET_MAX_ANGLE_RAD = 0.3
+# How far inside the Cartesian box (m) a predicted pose must stay to be used.
+BOX_MARGIN_M = 0.01
+# A Cartesian target a frame case moves to: this far from where the tool is (m).
+FRAME_MOVE_STEP_M = 0.01
+# Valid minimum acceleration times drawn: from the arm's own up to this factor.
+ACCEL_TIME_MAX_FACTOR = 3.0
+# The Cartesian box drawn for MID.LIMIT.1 is at least this wide on each axis (m).
+BOX_MIN_WIDTH_M = 0.02
+CARTESIAN_LIMIT_ALARM = 0x5
+IDENTITY_HG = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+
+
+def _same(a: float, b: float) -> bool:
+    return abs(float(a) - float(b)) <= ROUNDTRIP_RELATIVE * max(1.0, abs(float(b)))
+
+
+def _same_seq(a, b) -> bool:
+    a, b = list(a), list(b)
+    return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+
+
+def _hg4(m) -> np.ndarray:
+    out = np.eye(4)
+    out[:3, :] = np.asarray([[float(x) for x in row] for row in m], dtype=float)
+    return out
+
+
+def _hg_list(t: np.ndarray) -> list[list[float]]:
+    return [[float(x) for x in row] for row in t[:3, :]]
+
+
+def _frame_tolerance(session_) -> float:
+    return FRAME_TOLERANCE_M + session_.profile.feedback_noise * FRAME_NOISE_LEVER_M
+
+
+def _pose_gap(a: np.ndarray, b: np.ndarray) -> float:
+    return float(np.max(np.abs(a[:3, :] - b[:3, :])))
+
+
+def _pose(judge, rule: str, middle):
+    """(4x4 control-point pose, elbow, structFlag) from getFeedbackPosCartesian."""
+    fb = read(judge, rule, middle, "getFeedbackPosCartesian")
+    return _hg4(fb.carPos), float(fb.elbow), int(fb.structFlag)
+
+
+def _car(jara, t: np.ndarray, elbow: float, flag: int):
+    return jara.CarPosWithElbow(carPos=_hg_list(t), elbow=elbow, structFlag=flag)
+
+
+def _box_of(judge, rule: str, middle) -> list[tuple[float, float]]:
+    x, y, z = read(judge, rule, middle, "getSoftLimitCartesian")
+    return [(float(v.lower), float(v.upper)) for v in (x, y, z)]
+
+
+def _inside_box(p, box, margin: float) -> bool:
+    return all(
+        lo + margin <= float(v) <= hi - margin
+        for v, (lo, hi) in zip(p, box, strict=True)
+    )
+
+
+def _wait_still(judge, rule: str, common, arm, noise: float) -> list[float]:
+    """Wait until the bit 0x02 clears and the joint feedback stops changing."""
+    wait_rest(common, rule, arm)
+    last = joints_of(judge, rule, common)
+    limit = time.monotonic() + arm.timing.settle_s
+    while time.monotonic() < limit:
+        time.sleep(arm.timing.state_lag_s)
+        now = joints_of(judge, rule, common)
+        if max_abs_diff(now, last) <= noise:
+            return now
+        last = now
+    return last
+
+
+def _move_and_settle(judge, rule: str, common, middle, arm, session_, op, *args):
+    reply = middle.call(op, *args)
+    judge.expect_code(rule, reply, OK, op)
+    return _wait_still(judge, rule, common, arm, session_.profile.feedback_noise)
+
+
+def _needs_cartesian_motion(judge, rule: str, manip_info) -> None:
+    if manip_info["axisNum"] < 4:
+        judge.not_applicable(
+            rule,
+            f"a {manip_info['axisNum']}-axis arm answers NG to PTP Cartesian "
+            "motions (spec 3.2), so no Cartesian target can be judged",
+        )
+
+
+# -- MID.SPEED.1 -----------------------------------------------------------------
+
+SPEED_SETTERS = ("setSpeedJoint", "setSpeedCartesian")
+
+
+@pytest.mark.rules("MID.SPEED.1")
+@pytest.mark.parametrize("op", SPEED_SETTERS)
+@given(data=st.data())
+def test_speed_ratio_up_to_the_cap_is_accepted(arm, middle, judge, session_, op, data):
+    arm.reset()
+    cap = session_.profile.envelope.speed_ratio_cap_percent
+    # The suite never sets a ratio above the profile's cap (safety), so the
+    # valid ratios judged are 1..cap; 100 itself only where the cap allows it.
+    ratio = data.draw(st.integers(1, min(cap, gen.MAX_RATIO_PERCENT)), label="spdRatio")
+    judge.expect_code("MID.SPEED.1", middle.call(op, ratio), OK, f"{op}({ratio})")
+
+
+@pytest.mark.rules("MID.SPEED.1")
+@pytest.mark.parametrize("op", SPEED_SETTERS)
+def test_speed_ratio_zero(arm, middle, judge, op):
+    reply = middle.call(op, 0)
+    judge.usable("MID.SPEED.1", reply)
+    judge.lenient(
+        "MID.SPEED.1",
+        reply.code == OK,
+        reply.code == VALUE_ERR,
+        f"{op}(0)",
+        "OK (0 % is the original's initial value)",
+        code_name(reply.code),
+        "VALUE_ERR for a ratio of 0",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.1")
+@pytest.mark.parametrize("op", SPEED_SETTERS)
+@given(data=st.data())
+def test_speed_ratio_above_100_is_refused(arm, middle, judge, op, data):
+    arm.reset()
+    bad = data.draw(gen.invalid_ratio(), label="spdRatio")
+    judge.expect_code(
+        "MID.SPEED.1", middle.call(op, bad.value), VALUE_ERR, f"{op}{bad.detail}"
+    )
+
+
+# -- MID.SPEED.3 / MID.SPEED.4: maximum speeds ------------------------------------
+
+
+def _max_joint(judge, rule, middle) -> list[float]:
+    return [float(v) for v in read(judge, rule, middle, "getMaxSpeedJoint")]
+
+
+def _max_cartesian(judge, rule, middle) -> tuple[float, float]:
+    v = read(judge, rule, middle, "getMaxSpeedCartesian")
+    return (float(v.translation), float(v.rotation))
+
+
+@pytest.mark.rules("MID.SPEED.3")
+def test_max_speed_joint_default(arm, middle, judge, manip_info):
+    speeds = _max_joint(judge, "MID.SPEED.3", middle)
+    judge.check(
+        "MID.SPEED.3",
+        len(speeds) == manip_info["axisNum"],
+        "getMaxSpeedJoint",
+        f"{manip_info['axisNum']} values, one per arm axis",
+        f"{len(speeds)} values: {speeds}",
+    )
+    bad = [(i + 1, v) for i, v in enumerate(speeds) if not (math.isfinite(v) and v > 0)]
+    judge.check(
+        "MID.SPEED.3",
+        not bad,
+        "getMaxSpeedJoint",
+        "a positive finite speed per axis",
+        f"axis, value: {bad}",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.3")
+@given(data=st.data())
+def test_max_speed_joint_round_trip(arm, middle, judge, data):
+    arm.reset()
+    wanted = data.draw(
+        gen.valid_positive_seq(arm.baseline.max_speed_joint), label="speeds"
+    )
+    judge.expect_code(
+        "MID.SPEED.3",
+        middle.call("setMaxSpeedJoint", wanted),
+        OK,
+        f"setMaxSpeedJoint({wanted})",
+    )
+    got = _max_joint(judge, "MID.SPEED.3", middle)
+    judge.check(
+        "MID.SPEED.3",
+        _same_seq(got, wanted),
+        "getMaxSpeedJoint after an OK setMaxSpeedJoint",
+        f"the set value {wanted}",
+        f"{got}",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.3", "RET.2")
+@given(data=st.data())
+def test_max_speed_joint_invalid_is_refused(arm, middle, judge, data):
+    arm.reset()
+    before = _max_joint(judge, "MID.SPEED.3", middle)
+    bad = data.draw(
+        gen.invalid_positive_seq(arm.baseline.max_speed_joint), label="speeds"
+    )
+    judge.expect_code(
+        "MID.SPEED.3",
+        middle.call("setMaxSpeedJoint", bad.value),
+        VALUE_ERR,
+        f"setMaxSpeedJoint with {bad.reason}",
+    )
+    after = _max_joint(judge, "RET.2", middle)
+    judge.check(
+        "RET.2",
+        _same_seq(after, before),
+        f"getMaxSpeedJoint after a refused setMaxSpeedJoint ({bad.reason})",
+        f"the old value {before}",
+        f"{after}",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.4")
+def test_max_speed_cartesian_default(arm, middle, judge):
+    trans, rot = _max_cartesian(judge, "MID.SPEED.4", middle)
+    judge.check(
+        "MID.SPEED.4",
+        all(math.isfinite(v) and v > 0 for v in (trans, rot)),
+        "getMaxSpeedCartesian",
+        "positive finite translation (m/s) and rotation (rad/s)",
+        f"translation {trans}, rotation {rot}",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.4")
+@given(data=st.data())
+def test_max_speed_cartesian_round_trip(arm, middle, judge, jara, data):
+    arm.reset()
+    trans, rot = data.draw(
+        gen.valid_cartesian_speed(arm.baseline.max_speed_cartesian), label="speed"
+    )
+    judge.expect_code(
+        "MID.SPEED.4",
+        middle.call("setMaxSpeedCartesian", jara.CartesianSpeed(trans, rot)),
+        OK,
+        f"setMaxSpeedCartesian({trans}, {rot})",
+    )
+    got = _max_cartesian(judge, "MID.SPEED.4", middle)
+    judge.check(
+        "MID.SPEED.4",
+        _same_seq(got, (trans, rot)),
+        "getMaxSpeedCartesian after an OK setMaxSpeedCartesian",
+        f"the set value ({trans}, {rot})",
+        f"{got}",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.4", "RET.2")
+@given(data=st.data())
+def test_max_speed_cartesian_invalid_is_refused(arm, middle, judge, jara, data):
+    arm.reset()
+    before = _max_cartesian(judge, "MID.SPEED.4", middle)
+    bad = data.draw(
+        gen.invalid_cartesian_speed(arm.baseline.max_speed_cartesian), label="speed"
+    )
+    judge.expect_code(
+        "MID.SPEED.4",
+        middle.call("setMaxSpeedCartesian", jara.CartesianSpeed(*bad.value)),
+        VALUE_ERR,
+        f"setMaxSpeedCartesian with {bad.reason}",
+    )
+    after = _max_cartesian(judge, "RET.2", middle)
+    judge.check(
+        "RET.2",
+        _same_seq(after, before),
+        f"getMaxSpeedCartesian after a refused setMaxSpeedCartesian ({bad.reason})",
+        f"the old value {before}",
+        f"{after}",
+    )
+
+
+# -- MID.ACCEL.1 / MID.ACCEL.2: acceleration times --------------------------------
+
+ACCEL_KINDS = ("Joint", "Cartesian")
+
+
+def _min_accel(judge, rule, middle, kind: str) -> float:
+    return float(read(judge, rule, middle, f"getMinAccelTime{kind}"))
+
+
+def _baseline_min_accel(arm, kind: str) -> float | None:
+    base = arm.baseline
+    return (
+        base.min_accel_time_joint if kind == "Joint" else base.min_accel_time_cartesian
+    )
+
+
+def _restore_accel_time(arm, middle, kind: str) -> None:
+    """setAccelTime* has no getter: put the minimum back, the fastest the arm
+    declares (the reference's default; a case that set another value knows no
+    better one)."""
+    middle.call("stop")
+    arm.wait_at_rest()
+    minimum = _baseline_min_accel(arm, kind)
+    if minimum is not None:
+        middle.call(f"setMinAccelTime{kind}", minimum)
+        middle.call(f"setAccelTime{kind}", minimum)
+
+
+@pytest.mark.rules("MID.ACCEL.1")
+@pytest.mark.parametrize("kind", ACCEL_KINDS)
+def test_min_accel_time_default(arm, middle, judge, kind):
+    value = _min_accel(judge, "MID.ACCEL.1", middle, kind)
+    judge.check(
+        "MID.ACCEL.1",
+        math.isfinite(value) and value > 0,
+        f"getMinAccelTime{kind}",
+        "a positive finite time (s)",
+        f"{value}",
+    )
+
+
+@pytest.mark.rules("MID.ACCEL.1")
+@pytest.mark.parametrize("kind", ACCEL_KINDS)
+@given(data=st.data())
+def test_min_accel_time_round_trip(arm, middle, judge, kind, data):
+    arm.reset()
+    minimum = _baseline_min_accel(arm, kind)
+    if minimum is None:
+        judge.expect_code(
+            "MID.ACCEL.1", middle.call(f"getMinAccelTime{kind}"), OK, "getter"
+        )
+    # Only longer times than the arm's own: a shorter one would make it faster.
+    wanted = data.draw(
+        gen.valid_time_s(minimum, minimum * ACCEL_TIME_MAX_FACTOR), label="time_s"
+    )
+    try:
+        judge.expect_code(
+            "MID.ACCEL.1",
+            middle.call(f"setMinAccelTime{kind}", wanted),
+            OK,
+            f"setMinAccelTime{kind}({wanted})",
+        )
+        got = _min_accel(judge, "MID.ACCEL.1", middle, kind)
+        judge.check(
+            "MID.ACCEL.1",
+            _same(got, wanted),
+            f"getMinAccelTime{kind} after an OK set",
+            f"the set value {wanted}",
+            f"{got}",
+        )
+    finally:
+        _restore_accel_time(arm, middle, kind)
+
+
+@pytest.mark.rules("MID.ACCEL.1", "RET.2")
+@pytest.mark.parametrize("kind", ACCEL_KINDS)
+@given(data=st.data())
+def test_min_accel_time_invalid_is_refused(arm, middle, judge, kind, data):
+    arm.reset()
+    before = _min_accel(judge, "MID.ACCEL.1", middle, kind)
+    bad = data.draw(gen.invalid_time_s(), label="time_s")
+    judge.expect_code(
+        "MID.ACCEL.1",
+        middle.call(f"setMinAccelTime{kind}", bad.value),
+        VALUE_ERR,
+        f"setMinAccelTime{kind} with {bad.reason}",
+    )
+    after = _min_accel(judge, "RET.2", middle, kind)
+    judge.check(
+        "RET.2",
+        _same(after, before),
+        f"getMinAccelTime{kind} after a refused set ({bad.reason})",
+        f"the old value {before}",
+        f"{after}",
+    )
+
+
+@pytest.mark.rules("MID.ACCEL.2")
+@pytest.mark.parametrize("kind", ACCEL_KINDS)
+@given(data=st.data())
+def test_accel_time_below_minimum_is_refused(arm, middle, judge, kind, data):
+    arm.reset()
+    minimum = _min_accel(judge, "MID.ACCEL.2", middle, kind)
+    bad = data.draw(
+        st.one_of(gen.time_below_minimum_s(minimum), gen.invalid_time_s()),
+        label="time_s",
+    )
+    judge.expect_code(
+        "MID.ACCEL.2",
+        middle.call(f"setAccelTime{kind}", bad.value),
+        VALUE_ERR,
+        f"setAccelTime{kind} with {bad.reason}",
+    )
+
+
+@pytest.mark.rules("MID.ACCEL.2")
+@pytest.mark.parametrize("kind", ACCEL_KINDS)
+@given(data=st.data())
+def test_accel_time_at_or_above_minimum_is_accepted(arm, middle, judge, kind, data):
+    arm.reset()
+    minimum = _min_accel(judge, "MID.ACCEL.2", middle, kind)
+    wanted = data.draw(
+        gen.valid_time_s(minimum, minimum * ACCEL_TIME_MAX_FACTOR), label="time_s"
+    )
+    try:
+        judge.expect_code(
+            "MID.ACCEL.2",
+            middle.call(f"setAccelTime{kind}", wanted),
+            OK,
+            f"setAccelTime{kind}({wanted}), minimum {minimum}",
+        )
+    finally:
+        _restore_accel_time(arm, middle, kind)
+
+
+# -- MID.SPEED.2 / .3 / .4, MID.ACCEL.2 / .3: judged from samples of motions -------
+
+# Spec MID.SPEED.2: a peak speed may exceed ratio × maximum by 5 % (plus the
+# measurement's own uncertainty, which the estimate carries).
+SPEED_MARGIN = 0.05
+# A peak acceleration may exceed its bound by this much over its fitted
+# uncertainty: a second derivative of samples whose timestamps jitter by a
+# few milliseconds on a loaded host overshoots by up to ~25 % (measured on the
+# reference). The time to cruise, judged apart, is the finer test of MID.ACCEL.3.
+ACCEL_MARGIN = 0.3
+# MID.SPEED.3/.4 lower the maximum speed to this fraction for one motion.
+LOWERED_MAX_FRACTION = 0.5
+# The acceleration time MID.ACCEL.3 sets: this many times the minimum.
+ACCEL_TEST_FACTOR = 2.0
+# Accelerations are fitted over windows of this fraction of the acceleration
+# time: inside the phase a quadratic fit is exact, and a wide window keeps the
+# timestamps' jitter from inflating a second derivative.
+ACCEL_WINDOW_FRACTION = 0.5
+# A Cartesian step of a linear motion (m), along z toward the box's centre.
+LINEAR_STEP_M = 0.05
+# Under --quick every joint step is this fraction of the envelope's largest.
+QUICK_STEP_FRACTION = 0.5
+
+
+def _full_only(session_, covered_by: str) -> None:
+    """Leave a case out of a --quick run; other cases judge its rules."""
+    if session_.options.quick:
+        pytest.skip(f"left out by --quick ({covered_by} judge the same rules)")
+
+
+def _step_rad(session_) -> float:
+    step = session_.profile.envelope.max_step_rad
+    return step * QUICK_STEP_FRACTION if session_.options.quick else step
+
+
+def _accel_window_s(tol: MotionTolerances, accel_s: float) -> float:
+    return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * accel_s)
+
+
+def _ratio_fraction(arm) -> float:
+    return arm.speed_ratio_percent / 100.0
+
+
+def _lower_ratio(arm) -> int:
+    """A ratio below the reset's, so that the duration can be seen to grow."""
+    return max(1, arm.speed_ratio_percent // 2)
+
+
+def _watched(
+    judge, rule, session_, command, what: str, cartesian: bool = True
+) -> Trace:
+    reply, trace = watch_motion(session_, command, cartesian=cartesian)
+    judge.expect_code(rule, reply, OK, what)
+    require_trace(judge, rule, trace)
+    return trace
+
+
+def _joint_move(judge, rule, session_, middle, target) -> Trace:
+    return _watched(
+        judge,
+        rule,
+        session_,
+        lambda: middle.call("movePTPJointAbs", list(target)),
+        f"movePTPJointAbs({list(target)})",
+        cartesian=False,  # denser joint samples
+    )
+
+
+def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
+    return motion_window(trace, axes, tol.departure).duration_s
+
+
+@pytest.mark.rules("MID.SPEED.2")
+def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
+    rule = "MID.SPEED.2"
+    tol = MotionTolerances.for_session(session_)
+    n = arm.axis_num
+    vmax = np.asarray(_max_joint(judge, rule, middle))
+    accel_s = _known_accel_time_joint(judge, rule, middle)
+    envelope = session_.profile.envelope
+    start = arm.baseline.start_joint[:n]
+    target = arm.step_target(_step_rad(session_), envelope_box=envelope.joint_box)
+    delta = [t - s for t, s in zip(target, start, strict=True)]
+    durations = []
+    for ratio, goal in ((arm.speed_ratio_percent, target), (_lower_ratio(arm), start)):
+        judge.expect_code(
+            rule, middle.call("setSpeedJoint", ratio), OK, f"setSpeedJoint({ratio})"
+        )
+        trace = _joint_move(judge, rule, session_, middle, goal)
+        limit = vmax * ratio / 100.0
+        judge_finding(
+            judge,
+            rule,
+            speed_within(
+                peak_speed_joint(trace, n, tol),
+                limit,
+                SPEED_MARGIN,
+                f"peak joint speeds at {ratio} % of {vmax.tolist()}",
+                "rad/s",
+            ),
+        )
+        fastest = fastest_ptp_duration_s(delta, limit, accel_s)
+        durations.append((ratio, _duration(trace, n, tol), fastest))
+    (r1, d1, f1), (r2, d2, f2) = durations
+    judge.check(
+        rule,
+        d2 > d1,
+        f"the same joint step at {r1} % and at {r2} %",
+        "a longer motion at the lower ratio",
+        f"{d1:.3f} s at {r1} %, {d2:.3f} s at {r2} %",
+    )
+    judge.passed(
+        rule,
+        f"duration {d1:.3f} s at {r1} % (fastest within the limits {f1:.3f} s), "
+        f"{d2:.3f} s at {r2} % (fastest {f2:.3f} s); reported, not judged",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.3")
+def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_):
+    _full_only(session_, "the setMaxSpeedJoint round trips")
+    rule = "MID.SPEED.3"
+    tol = MotionTolerances.for_session(session_)
+    n = arm.axis_num
+    lowered = [v * LOWERED_MAX_FRACTION for v in _max_joint(judge, rule, middle)]
+    judge.expect_code(
+        rule,
+        middle.call("setMaxSpeedJoint", lowered),
+        OK,
+        f"setMaxSpeedJoint({lowered})",
+    )
+    envelope = session_.profile.envelope
+    target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+    trace = _joint_move(judge, rule, session_, middle, target)
+    limit = np.asarray(lowered) * _ratio_fraction(arm)
+    judge_finding(
+        judge,
+        rule,
+        speed_within(
+            peak_speed_joint(trace, n, tol),
+            limit,
+            SPEED_MARGIN,
+            f"peak joint speeds with the maximum lowered to {lowered} at "
+            f"{arm.speed_ratio_percent} %",
+            "rad/s",
+        ),
+    )
+
+
+def _known_accel_time_joint(judge, rule, middle) -> float:
+    minimum = _min_accel(judge, rule, middle, "Joint")
+    judge.expect_code(
+        rule,
+        middle.call("setAccelTimeJoint", minimum),
+        OK,
+        f"setAccelTimeJoint({minimum}) (the minimum, so the case knows it)",
+    )
+    return minimum
+
+
+def _linear_target(judge, rule, middle, session_):
+    """A pose LINEAR_STEP_M along z from the tool, toward the box's centre."""
+    here, elbow, flag = _pose(judge, rule, middle)
+    box = _box_of(judge, rule, middle)
+    workspace = session_.profile.envelope.workspace_box
+    lo, hi = box[2] if workspace is None else workspace[2]
+    target = here.copy()
+    target[2, 3] += LINEAR_STEP_M if here[2, 3] < (lo + hi) / 2 else -LINEAR_STEP_M
+    return here, target, elbow, flag
+
+
+def _linear_move(judge, rule, session_, middle, jara, pose, elbow, flag) -> Trace:
+    return _watched(
+        judge,
+        rule,
+        session_,
+        lambda: middle.call("moveLinearCartesianAbs", _car(jara, pose, elbow, flag)),
+        "moveLinearCartesianAbs along z",
+    )
+
+
+@pytest.mark.rules("MID.SPEED.2", "MID.SPEED.4")
+def test_tool_speed_follows_the_ratio_and_the_maximum(
+    arm, middle, judge, jara, session_, manip_info
+):
+    _full_only(session_, "joint speeds and setMaxSpeedCartesian round trips")
+    rule = "MID.SPEED.2"
+    _needs_linear_motion(judge, rule, manip_info)
+    tol = MotionTolerances.for_session(session_)
+    vmax = np.asarray(_max_cartesian(judge, rule, middle))
+    here, target, elbow, flag = _linear_target(judge, rule, middle, session_)
+    durations = []
+    for ratio, goal in ((arm.speed_ratio_percent, target), (_lower_ratio(arm), here)):
+        judge.expect_code(
+            rule,
+            middle.call("setSpeedCartesian", ratio),
+            OK,
+            f"setSpeedCartesian({ratio})",
+        )
+        trace = _linear_move(judge, rule, session_, middle, jara, goal, elbow, flag)
+        require_trace(judge, rule, trace, "cartesian")
+        judge_finding(
+            judge,
+            rule,
+            speed_within(
+                peak_speed_cartesian(trace, tol),
+                vmax * ratio / 100.0,
+                SPEED_MARGIN,
+                f"peak tool speed (translation, rotation) at {ratio} % of "
+                f"{vmax.tolist()}",
+                "m/s or rad/s",
+            ),
+        )
+        durations.append((ratio, _duration(trace, None, tol)))
+    (r1, d1), (r2, d2) = durations
+    judge.check(
+        rule,
+        d2 > d1,
+        f"the same linear step at {r1} % and at {r2} %",
+        "a longer motion at the lower ratio",
+        f"{d1:.3f} s at {r1} %, {d2:.3f} s at {r2} %",
+    )
+    rule = "MID.SPEED.4"
+    lowered = vmax * LOWERED_MAX_FRACTION
+    judge.expect_code(
+        rule,
+        middle.call("setSpeedCartesian", arm.speed_ratio_percent),
+        OK,
+        "setSpeedCartesian back to the cap",
+    )
+    judge.expect_code(
+        rule,
+        middle.call("setMaxSpeedCartesian", jara.CartesianSpeed(*lowered.tolist())),
+        OK,
+        f"setMaxSpeedCartesian({lowered.tolist()})",
+    )
+    trace = _linear_move(judge, rule, session_, middle, jara, target, elbow, flag)
+    require_trace(judge, rule, trace, "cartesian")
+    judge_finding(
+        judge,
+        rule,
+        speed_within(
+            peak_speed_cartesian(trace, tol),
+            lowered * _ratio_fraction(arm),
+            SPEED_MARGIN,
+            f"peak tool speed with the maximum lowered to {lowered.tolist()}",
+            "m/s or rad/s",
+        ),
+    )
+
+
+def _needs_linear_motion(judge, rule: str, manip_info) -> None:
+    if manip_info["axisNum"] < 4:
+        judge.not_applicable(
+            rule,
+            f"a {manip_info['axisNum']}-axis arm answers NG to linear motions "
+            "(spec 3.2), so no tool speed can be judged",
+        )
+
+
+@pytest.mark.rules("MID.ACCEL.3", "MID.ACCEL.2")
+def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
+    rule = "MID.ACCEL.3"
+    tol = MotionTolerances.for_session(session_)
+    n = arm.axis_num
+    vmax = np.asarray(_max_joint(judge, rule, middle))
+    minimum = _min_accel(judge, rule, middle, "Joint")
+    accel_s = minimum * ACCEL_TEST_FACTOR
+    try:
+        judge.expect_code(
+            "MID.ACCEL.2",
+            middle.call("setAccelTimeJoint", accel_s),
+            OK,
+            f"setAccelTimeJoint({accel_s})",
+        )
+        # A refused value must leave the one just set in force (MID.ACCEL.2).
+        below = minimum * gen.BELOW_MINIMUM_FRACTION / 2
+        judge.expect_code(
+            "MID.ACCEL.2",
+            middle.call("setAccelTimeJoint", below),
+            VALUE_ERR,
+            f"setAccelTimeJoint({below}), below the minimum {minimum}",
+        )
+        envelope = session_.profile.envelope
+        target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+        trace = _joint_move(judge, rule, session_, middle, target)
+        limit = vmax * _ratio_fraction(arm) / accel_s
+        judge_finding(
+            judge,
+            rule,
+            accel_within(
+                peak_accel_joint(trace, n, tol, _accel_window_s(tol, accel_s)),
+                limit,
+                ACCEL_MARGIN,
+                f"peak joint accelerations with accel time {accel_s:.3g} s",
+                "rad/s²",
+            ),
+        )
+        finding = cruise_not_before(
+            trace,
+            n,
+            accel_s,
+            tol,
+            "time from departure to cruise after a refused setAccelTimeJoint",
+        )
+        judge_finding(judge, "MID.ACCEL.2", finding)
+        judge_finding(judge, rule, finding)
+    finally:
+        _restore_accel_time(arm, middle, "Joint")
+
+
+@pytest.mark.rules("MID.ACCEL.3")
+def test_tool_acceleration_time_is_honoured(
+    arm, middle, judge, jara, session_, manip_info
+):
+    _full_only(session_, "joint_acceleration_time_is_honoured")
+    rule = "MID.ACCEL.3"
+    _needs_linear_motion(judge, rule, manip_info)
+    tol = MotionTolerances.for_session(session_)
+    vmax = np.asarray(_max_cartesian(judge, rule, middle))
+    accel_s = _min_accel(judge, rule, middle, "Cartesian") * ACCEL_TEST_FACTOR
+    try:
+        judge.expect_code(
+            rule,
+            middle.call("setAccelTimeCartesian", accel_s),
+            OK,
+            f"setAccelTimeCartesian({accel_s})",
+        )
+        _, target, elbow, flag = _linear_target(judge, rule, middle, session_)
+        trace = _linear_move(judge, rule, session_, middle, jara, target, elbow, flag)
+        require_trace(judge, rule, trace, "cartesian")
+        judge_finding(
+            judge,
+            rule,
+            accel_within(
+                peak_accel_cartesian(trace, tol, _accel_window_s(tol, accel_s)),
+                vmax * _ratio_fraction(arm) / accel_s,
+                ACCEL_MARGIN,
+                f"peak tool acceleration with accel time {accel_s:.3g} s",
+                "m/s² or rad/s²",
+            ),
+        )
+    finally:
+        _restore_accel_time(arm, middle, "Cartesian")
+
+
+# -- MID.LIMIT.1: the Cartesian soft-limit box ------------------------------------
+
+
+@pytest.mark.rules("MID.LIMIT.1")
+def test_cartesian_box_default(arm, middle, judge):
+    box = _box_of(judge, "MID.LIMIT.1", middle)
+    bad = [
+        ("xyz"[i], lo, hi)
+        for i, (lo, hi) in enumerate(box)
+        if math.isnan(lo) or math.isnan(hi) or lo > hi
+    ]
+    judge.check(
+        "MID.LIMIT.1",
+        not bad,
+        "getSoftLimitCartesian",
+        "x, y, z ranges with lower <= upper",
+        f"axis, lower, upper: {bad}",
+    )
+
+
+def _tool_position(judge, rule, middle) -> list[float]:
+    t, _, _ = _pose(judge, rule, middle)
+    return [float(v) for v in t[:3, 3]]
+
+
+@pytest.mark.rules("MID.LIMIT.1")
+@given(data=st.data())
+def test_cartesian_box_round_trip(arm, middle, judge, jara, data):
+    arm.reset()
+    here = _tool_position(judge, "MID.LIMIT.1", middle)
+    base = arm.baseline.soft_limit_cartesian
+    # Sub-boxes of the arm's own box holding the tool: setting one can neither
+    # widen the arm's limits nor leave the tool outside them.
+    wanted = data.draw(
+        gen.valid_limit_seq(base, min_width=BOX_MIN_WIDTH_M, containing=here),
+        label="box",
+    )
+    reply = middle.call("setSoftLimitCartesian", *limit_seq(jara, wanted))
+    judge.expect_code("MID.LIMIT.1", reply, OK, f"setSoftLimitCartesian({wanted})")
+    got = _box_of(judge, "MID.LIMIT.1", middle)
+    judge.check(
+        "MID.LIMIT.1",
+        _same_seq(sum(got, ()), sum((tuple(r) for r in wanted), ())),
+        "getSoftLimitCartesian after an OK set",
+        f"the set value {wanted}",
+        f"{got}",
+    )
+
+
+@pytest.mark.rules("MID.LIMIT.1", "RET.2")
+@given(data=st.data())
+def test_cartesian_box_invalid_is_refused(arm, middle, judge, jara, data):
+    arm.reset()
+    before = _box_of(judge, "MID.LIMIT.1", middle)
+    axis = data.draw(st.integers(0, 2), label="axis")
+    bad = data.draw(gen.invalid_limit_value(before[axis]), label="range")
+    box = list(before)
+    box[axis] = bad.value
+    reply = middle.call("setSoftLimitCartesian", *limit_seq(jara, box))
+    judge.expect_code(
+        "MID.LIMIT.1",
+        reply,
+        VALUE_ERR,
+        f"setSoftLimitCartesian with {bad.reason} on {'xyz'[axis]}",
+    )
+    after = _box_of(judge, "RET.2", middle)
+    judge.check(
+        "RET.2",
+        after == before,
+        "getSoftLimitCartesian after a refused set",
+        f"the old box {before}",
+        f"{after}",
+    )
+
+
+@pytest.mark.rules("MID.LIMIT.1")
+def test_cartesian_box_applies_to_joint_motions(
+    arm, common, middle, judge, jara, session_
+):
+    """Joint and Cartesian limits apply together: a joint motion inside the
+    joint limits whose tool path crosses a narrowed box is refused up front or
+    stopped at the box with alarm 0x00000005."""
+    _full_only(session_, "the setSoftLimitCartesian round trips")
+    rule = "MID.LIMIT.1"
+    noise = session_.profile.feedback_noise
+    envelope = session_.profile.envelope
+    start = arm.baseline.start_joint[: arm.axis_num]
+    target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+    p0 = _tool_position(judge, rule, middle)
+    # Where the tool stands at the target, under the arm's own box.
+    _move_and_settle(
+        judge, rule, common, middle, arm, session_, "movePTPJointAbs", target
+    )
+    p1 = _tool_position(judge, rule, middle)
+    _move_and_settle(
+        judge, rule, common, middle, arm, session_, "movePTPJointAbs", start
+    )
+    axis = max(range(3), key=lambda i: abs(p1[i] - p0[i]))
+    travel = p1[axis] - p0[axis]
+    if abs(travel) < 2 * BOX_MARGIN_M:
+        judge.not_applicable(
+            rule, f"the joint step moves the tool only {abs(travel):.4f} m"
+        )
+    box = list(arm.baseline.soft_limit_cartesian)
+    edge = p0[axis] + travel / 2
+    lo, hi = box[axis]
+    box[axis] = (lo, edge) if travel > 0 else (edge, hi)
+    judge.expect_code(
+        rule,
+        middle.call("setSoftLimitCartesian", *limit_seq(jara, box)),
+        OK,
+        f"setSoftLimitCartesian narrowing {'xyz'[axis]} to {box[axis]}",
+    )
+    move = middle.call("movePTPJointAbs", target)
+    judge.expect_code(rule, move, (OK, VALUE_ERR), "movePTPJointAbs across the box")
+    if move.code == VALUE_ERR:
+        moved = joints_of(judge, rule, common)[: arm.axis_num]
+        judge.check(
+            rule,
+            max_abs_diff(moved, start) <= max(noise, 1e-6),
+            "movePTPJointAbs refused with VALUE_ERR (its path leaves the box)",
+            "nothing moved",
+            f"joints {moved}, start {start}",
+        )
+        return
+    worst = 0.0
+    limit = time.monotonic() + arm.timing.settle_s
+    while time.monotonic() < limit:
+        p = _tool_position(judge, rule, middle)
+        worst = max(worst, box[axis][0] - p[axis], p[axis] - box[axis][1])
+        if not state_of(judge, rule, common) & STATE_MOVING:
+            break
+        time.sleep(arm.timing.poll_interval_s)
+    tolerance = CARTESIAN_REACHED_M
+    judge.check(
+        rule,
+        worst <= tolerance,
+        f"tool {'xyz'[axis]} during a joint motion with the box narrowed",
+        f"never past the box by more than {tolerance:g} m",
+        f"{worst:.4g} m past it",
+    )
+    alarms = read(judge, rule, common, "getActiveAlarm")
+    codes = [int(a.code) for a in alarms]
+    judge.check(
+        rule,
+        CARTESIAN_LIMIT_ALARM in codes,
+        "getActiveAlarm after an accepted joint motion across the Cartesian box",
+        "alarm 0x00000005 (the arm stopped at the box)",
+        f"alarms {[hex(c) for c in codes]}",
+    )
+
+
+# -- MID.FRAME.1: the base offset ---------------------------------------------------
+
+
+def _offsets() -> st.SearchStrategy[list[list[float]]]:
+    span = (-OFFSET_MAX_TRANSLATION_M, OFFSET_MAX_TRANSLATION_M)
+    return gen.valid_hg_matrix((span, span, span), max_angle_rad=OFFSET_MAX_ANGLE_RAD)
+
+
+@pytest.mark.rules("MID.FRAME.1")
+def test_base_offset_default_is_identity(arm, middle, judge):
+    got = _hg4(read(judge, "MID.FRAME.1", middle, "getBaseOffset"))
+    # A run starts from the arm as found; the baseline is what it read then.
+    identity = _pose_gap(got, np.eye(4)) <= ROUNDTRIP_RELATIVE
+    zero = float(np.max(np.abs(got[:3, :]))) <= ROUNDTRIP_RELATIVE
+    judge.lenient(
+        "MID.FRAME.1",
+        identity,
+        zero,
+        "getBaseOffset of an arm whose offset the suite never set",
+        "the identity (no offset)",
+        f"{_hg_list(got)}",
+        "an all-zero matrix read as 'the offset is 0'",
+    )
+
+
+@pytest.mark.rules("MID.FRAME.1")
+@given(data=st.data())
+def test_base_offset_changes_feedback_exactly(arm, middle, judge, data, session_):
+    arm.reset()
+    rule = "MID.FRAME.1"
+    old = _hg4(read(judge, rule, middle, "getBaseOffset"))
+    if float(np.max(np.abs(old[:3, :3]))) == 0.0:
+        old = np.eye(4)  # lenient "no offset" read as all zeros
+    before, _, _ = _pose(judge, rule, middle)
+    offset = _hg4(data.draw(_offsets(), label="offset"))
+    # T_robot = offset⁻¹ · T_arm, and T_arm = old · T_robot before the change.
+    predicted = np.linalg.inv(offset) @ old @ before
+    box = _box_of(judge, rule, middle)
+    assume(_inside_box(predicted[:3, 3], box, BOX_MARGIN_M))
+    reply = middle.call("setBaseOffset", _hg_list(offset))
+    judge.expect_code(rule, reply, OK, f"setBaseOffset({_hg_list(offset)})")
+    got = _hg4(read(judge, rule, middle, "getBaseOffset"))
+    judge.check(
+        rule,
+        _pose_gap(got, offset) <= ROUNDTRIP_RELATIVE,
+        "getBaseOffset after an OK set",
+        f"the set value {_hg_list(offset)}",
+        f"{_hg_list(got)}",
+    )
+    after, _, _ = _pose(judge, rule, middle)
+    gap = _pose_gap(after, predicted)
+    tolerance = _frame_tolerance(session_)
+    judge.check(
+        rule,
+        gap <= tolerance,
+        "getFeedbackPosCartesian at rest after setBaseOffset",
+        f"offset⁻¹ · T_arm = {_hg_list(predicted)} within {tolerance:g}",
+        f"{_hg_list(after)} (off by {gap:.3g})",
+    )
+
+
+@pytest.mark.rules("MID.FRAME.1", "RET.2")
+@given(data=st.data())
+def test_base_offset_invalid_rotation_is_refused(arm, middle, judge, data):
+    arm.reset()
+    before = _hg4(read(judge, "MID.FRAME.1", middle, "getBaseOffset"))
+    span = (-OFFSET_MAX_TRANSLATION_M, OFFSET_MAX_TRANSLATION_M)
+    bad = data.draw(gen.invalid_hg_matrix((span, span, span)), label="offset")
+    judge.expect_code(
+        "MID.FRAME.1",
+        middle.call("setBaseOffset", bad.value),
+        VALUE_ERR,
+        f"setBaseOffset with {bad.reason}",
+    )
+    after = _hg4(read(judge, "RET.2", middle, "getBaseOffset"))
+    judge.check(
+        "RET.2",
+        _pose_gap(after, before) == 0.0,
+        "getBaseOffset after a refused setBaseOffset",
+        f"the old offset {_hg_list(before)}",
+        f"{_hg_list(after)}",
+    )
+
+
+def _step_toward_centre(t: np.ndarray, box) -> np.ndarray:
+    """The pose ``t`` moved FRAME_MOVE_STEP_M along z toward the box's centre."""
+    lo, hi = box[2]
+    sign = 1.0 if t[2, 3] < (lo + hi) / 2 else -1.0
+    out = t.copy()
+    out[2, 3] += sign * FRAME_MOVE_STEP_M
+    return out
+
+
+@pytest.mark.rules("MID.FRAME.1")
+def test_base_offset_applies_to_targets(
+    arm, common, middle, judge, jara, session_, manip_info
+):
+    """A Cartesian target is read in the robot frame the offset defines."""
+    rule = "MID.FRAME.1"
+    _needs_cartesian_motion(judge, rule, manip_info)
+    noise = session_.profile.feedback_noise
+    old = read(judge, rule, middle, "getBaseOffset")
+    before, elbow, flag = _pose(judge, rule, middle)
+    offset = np.eye(4)
+    offset[:3, 3] = [OFFSET_MAX_TRANSLATION_M / 2, 0.0, 0.0]
+    judge.expect_code(
+        rule, middle.call("setBaseOffset", _hg_list(offset)), OK, "setBaseOffset"
+    )
+    here, _, _ = _pose(judge, rule, middle)
+    box = _box_of(judge, rule, middle)
+    target = _step_toward_centre(here, box)
+    reply = middle.call("movePTPCartesianAbs", _car(jara, target, elbow, flag))
+    judge.expect_code(rule, reply, OK, "movePTPCartesianAbs in the offset frame")
+    _wait_still(judge, rule, common, arm, noise)
+    reached, _, _ = _pose(judge, rule, middle)
+    judge.check(
+        rule,
+        _pose_gap(reached, target) <= CARTESIAN_REACHED_M,
+        "getFeedbackPosCartesian after a target given in the offset frame",
+        f"the target {_hg_list(target)}",
+        f"{_hg_list(reached)}",
+    )
+    judge.expect_code(
+        rule, middle.call("setBaseOffset", old), OK, "setBaseOffset(the old offset)"
+    )
+    unshifted, _, _ = _pose(judge, rule, middle)
+    old4 = _hg4(old)
+    if float(np.max(np.abs(old4[:3, :3]))) == 0.0:
+        old4 = np.eye(4)  # lenient "no offset" read as all zeros
+    # T_arm = offset · T_robot, read again as old⁻¹ · T_arm.
+    expected = np.linalg.inv(old4) @ offset @ target
+    judge.check(
+        rule,
+        _pose_gap(unshifted, expected) <= CARTESIAN_REACHED_M,
+        "the same pose read back without the offset",
+        f"old⁻¹ · offset · target = {_hg_list(expected)}",
+        f"{_hg_list(unshifted)}",
+    )
+    judge.check(
+        rule,
+        abs(unshifted[2, 3] - before[2, 3]) > FRAME_MOVE_STEP_M / 2,
+        "the tool's height after the motion",
+        f"moved by about {FRAME_MOVE_STEP_M} m",
+        f"moved by {abs(unshifted[2, 3] - before[2, 3]):.4f} m",
+    )
+
+
+# -- MID.FRAME.2: the control-point offset -----------------------------------------
+
+
+@pytest.mark.rules("MID.FRAME.2")
+@given(data=st.data())
+def test_control_point_offset_changes_feedback(
+    arm, middle, judge, jara, data, session_
+):
+    """T_fb = B⁻¹·F·C: with C = I the feedback is the flange; with C = X it is
+    the flange times X. The offset found (C0 = T_I⁻¹·T_0) is put back."""
+    arm.reset()
+    rule = "MID.FRAME.2"
+    tolerance = _frame_tolerance(session_)
+    t0, _, _ = _pose(judge, rule, middle)
+    judge.expect_code(
+        rule,
+        middle.call("setControlPointOffset", IDENTITY_HG),
+        OK,
+        "setControlPointOffset(identity)",
+    )
+    try:
+        flange, _, _ = _pose(judge, rule, middle)
+        tool = _hg4(data.draw(_offsets(), label="offset"))
+        predicted = flange @ tool
+        assume(
+            _inside_box(predicted[:3, 3], _box_of(judge, rule, middle), BOX_MARGIN_M)
+        )
+        judge.expect_code(
+            rule,
+            middle.call("setControlPointOffset", _hg_list(tool)),
+            OK,
+            f"setControlPointOffset({_hg_list(tool)})",
+        )
+        got, _, _ = _pose(judge, rule, middle)
+        gap = _pose_gap(got, predicted)
+        judge.check(
+            rule,
+            gap <= tolerance,
+            "getFeedbackPosCartesian after setControlPointOffset",
+            f"flange · offset = {_hg_list(predicted)} within {tolerance:g}",
+            f"{_hg_list(got)} (off by {gap:.3g})",
+        )
+    finally:
+        _restore_control_point(judge, rule, middle, flange_of=t0)
+
+
+def _restore_control_point(judge, rule, middle, flange_of: np.ndarray) -> None:
+    """Set the control-point offset that made the feedback ``flange_of``.
+
+    Only the pose at the arm's current place tells it: C0 = T_I⁻¹ · T_0, with
+    T_I the feedback under the identity. The arm has not moved since T_0.
+    """
+    if middle.call("setControlPointOffset", IDENTITY_HG).code != OK:
+        return
+    reply = middle.call("getFeedbackPosCartesian")
+    if reply.code != OK:
+        return
+    flange = _hg4(reply.value.carPos)
+    original = np.linalg.inv(flange) @ flange_of
+    middle.call("setControlPointOffset", _hg_list(original))
+
+
+@pytest.mark.rules("MID.FRAME.2")
+def test_control_point_offset_applies_to_targets(
+    arm, common, middle, judge, jara, session_, manip_info
+):
+    """A Cartesian target is where the control point goes, not the flange."""
+    rule = "MID.FRAME.2"
+    _needs_cartesian_motion(judge, rule, manip_info)
+    noise = session_.profile.feedback_noise
+    t0, elbow, flag = _pose(judge, rule, middle)
+    judge.expect_code(
+        rule,
+        middle.call("setControlPointOffset", IDENTITY_HG),
+        OK,
+        "setControlPointOffset(identity)",
+    )
+    flange0, _, _ = _pose(judge, rule, middle)
+    tool = np.eye(4)
+    tool[:3, 3] = [0.0, 0.0, OFFSET_MAX_TRANSLATION_M]
+    try:
+        judge.expect_code(
+            rule,
+            middle.call("setControlPointOffset", _hg_list(tool)),
+            OK,
+            "setControlPointOffset(a tool along the flange's z)",
+        )
+        here, _, _ = _pose(judge, rule, middle)
+        target = _step_toward_centre(here, _box_of(judge, rule, middle))
+        reply = middle.call("movePTPCartesianAbs", _car(jara, target, elbow, flag))
+        judge.expect_code(rule, reply, OK, "movePTPCartesianAbs of the control point")
+        _wait_still(judge, rule, common, arm, noise)
+        reached, _, _ = _pose(judge, rule, middle)
+        judge.check(
+            rule,
+            _pose_gap(reached, target) <= CARTESIAN_REACHED_M,
+            "getFeedbackPosCartesian with the tool offset after the motion",
+            f"the target {_hg_list(target)}",
+            f"{_hg_list(reached)}",
+        )
+        judge.expect_code(
+            rule,
+            middle.call("setControlPointOffset", IDENTITY_HG),
+            OK,
+            "setControlPointOffset(identity)",
+        )
+        flange, _, _ = _pose(judge, rule, middle)
+        expected = target @ np.linalg.inv(tool)
+        judge.check(
+            rule,
+            _pose_gap(flange, expected) <= CARTESIAN_REACHED_M,
+            "the flange's pose after the control point was moved to the target",
+            f"target · offset⁻¹ = {_hg_list(expected)}",
+            f"{_hg_list(flange)}",
+        )
+    finally:
+        # C0 = F0⁻¹ · T0 with F0, T0 read at the start pose; set it back.
+        middle.call("stop")
+        arm.wait_at_rest()
+        middle.call("setControlPointOffset", _hg_list(np.linalg.inv(flange0) @ t0))
+
+
+# -- MID.HOME.1 / MID.HOME.2 --------------------------------------------------------
+
+
+def _home(judge, rule, middle) -> list[float]:
+    return [float(v) for v in read(judge, rule, middle, "getHome")]
+
+
+@pytest.mark.rules("MID.HOME.1")
+def test_home_default(arm, middle, judge, manip_info):
+    home = _home(judge, "MID.HOME.1", middle)
+    judge.check(
+        "MID.HOME.1",
+        len(home) == manip_info["axisNum"] and all(math.isfinite(v) for v in home),
+        "getHome",
+        f"{manip_info['axisNum']} finite values, one per arm axis",
+        f"{home}",
+    )
+
+
+@pytest.mark.rules("MID.HOME.1")
+@given(data=st.data())
+def test_home_round_trip(arm, middle, judge, session_, data):
+    arm.reset()
+    # Inside the soft limits and the envelope: a later goHome stays safe.
+    box = arm.joint_box(session_.profile.envelope.joint_box)
+    wanted = data.draw(gen.valid_joint_pos(box), label="home")
+    judge.expect_code(
+        "MID.HOME.1", middle.call("setHome", wanted), OK, f"setHome({wanted})"
+    )
+    got = _home(judge, "MID.HOME.1", middle)
+    judge.check(
+        "MID.HOME.1",
+        _same_seq(got, wanted),
+        "getHome after an OK setHome",
+        f"the set value {wanted}",
+        f"{got}",
+    )
+
+
+@pytest.mark.rules("MID.HOME.2")
+@given(data=st.data())
+def test_home_invalid_is_refused(arm, common, middle, judge, data):
+    arm.reset()
+    rule = "MID.HOME.2"
+    before = _home(judge, rule, middle)
+    limits = [
+        (float(v.lower), float(v.upper))
+        for v in read(judge, rule, common, "getSoftLimitJoint")
+    ]
+    bad = data.draw(
+        st.one_of(gen.invalid_joint_pos(limits), gen.joint_pos_outside(limits)),
+        label="home",
+    )
+    judge.expect_code(
+        rule, middle.call("setHome", bad.value), VALUE_ERR, f"setHome with {bad.reason}"
+    )
+    after = _home(judge, rule, middle)
+    judge.check(
+        rule,
+        _same_seq(after, before),
+        f"getHome after a refused setHome ({bad.reason})",
+        f"the old home {before}",
+        f"{after}",
+    )

@@ -1,0 +1,278 @@
+"""``report.html``: one self-contained page for a person (no network).
+
+Built from the report (the ``report.json`` dict) and the run's records (calls
+and samples, the ``to_json`` forms, live or read back from ``trace.mcap``):
+a header with the arm, target, suite, level, profile, seed, date and the
+verdict as a badge (and why the run is not certifiable); the rules grouped by
+the spec's sections, filterable by verdict; a coverage matrix of the 44
+operations against verdicts; each failure with expected against actual, the
+calls that led to it and the command that reruns it; plots of the motions.
+"""
+
+from __future__ import annotations
+
+import json
+from collections import defaultdict
+from dataclasses import dataclass, field
+from importlib import resources
+
+import jinja2
+
+from conformance.checks import code_name
+from conformance.report.expectations import ExpectationResult
+from conformance.report.json_report import write_text_atomic
+from conformance.report.sections import section_title
+from conformance.rules import ALL_OPERATIONS, COMMON_OPERATIONS, MOTION_OPERATIONS
+from conformance.verdicts import ORDER, Verdict, worst
+
+# Figures cost ~0.1-0.3 s each: every case that did not pass gets its own,
+# passing motion cases share what is left of this budget.
+MAX_FIGURES = 24
+MAX_CALLS_SHOWN = 80  # per failure: the last calls of the case
+ARG_TEXT_CHARS = 160
+MS_PER_S = 1000.0
+NOT_PASSED = ("fail", "error", "warning")
+VERDICT_LABELS = {
+    "pass": "pass",
+    "fail": "fail",
+    "error": "error",
+    "warning": "warning",
+    "not_applicable": "not applicable",
+    "skipped": "skipped",
+}
+
+
+@dataclass
+class CaseView:
+    case_id: str
+    verdict: str
+    rules: dict[str, tuple[str, str]] = field(default_factory=dict)  # id -> v, msg
+    duration_s: float = 0.0
+    operations: list[str] = field(default_factory=list)
+
+
+def _environment() -> jinja2.Environment:
+    templates = resources.files("conformance.report").joinpath("templates")
+    env = jinja2.Environment(
+        loader=jinja2.FunctionLoader(
+            lambda name: templates.joinpath(name).read_text("utf-8")
+        ),
+        autoescape=jinja2.select_autoescape(default=True, default_for_string=True),
+        undefined=jinja2.StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
+    env.filters["label"] = lambda v: VERDICT_LABELS.get(v, v)
+    return env
+
+
+def parse_message(message: str) -> dict[str, str]:
+    """Split a check's message (conformance.checks) into what/expected/actual."""
+    out = {"what": "", "expected": "", "actual": "", "rest": ""}
+    rest = []
+    for i, line in enumerate(message.splitlines()):
+        text = line.strip()
+        if text.startswith("expected:"):
+            out["expected"] = text[len("expected:") :].strip()
+        elif text.startswith("actual:"):
+            out["actual"] = text[len("actual:") :].strip()
+        elif i == 0:
+            out["what"] = text
+        elif text:
+            rest.append(text)
+    out["rest"] = "\n".join(rest)
+    return out
+
+
+def _cases(report: dict) -> dict[str, CaseView]:
+    cases: dict[str, CaseView] = {}
+    for rule in report["rules"]:
+        for case in rule.get("cases", []):
+            view = cases.setdefault(
+                case["id"],
+                CaseView(case["id"], case["verdict"], {}, case.get("duration_s", 0.0)),
+            )
+            view.rules[rule["id"]] = (case["verdict"], case.get("message", ""))
+            view.verdict = worst(v for v, _ in view.rules.values()).value
+            view.operations = sorted(set(view.operations) | set(case["operations"]))
+    return cases
+
+
+def _coverage(report: dict, cases: dict[str, CaseView], records: list[dict]):
+    """Rows of the operations matrix: op, interface, counts per verdict, calls."""
+    calls = defaultdict(int)
+    for rec in records:
+        if rec.get("type") == "call":
+            calls[rec["op"]] += 1
+    named = defaultdict(int)
+    for rule in report["rules"]:
+        for op in rule.get("operations", []):
+            named[op] += 1
+    rows = []
+    for op in ALL_OPERATIONS:
+        counts = dict.fromkeys((v.value for v in ORDER), 0)
+        for case in cases.values():
+            if op in case.operations:
+                counts[case.verdict] += 1
+        rows.append(
+            {
+                "op": op,
+                "interface": "Common" if op in COMMON_OPERATIONS else "Middle",
+                "counts": counts,
+                "calls": calls[op],
+                "rules": named[op],
+                "verdict": worst(v for v, n in counts.items() if n).value
+                if any(counts.values())
+                else "",
+            }
+        )
+    return rows
+
+
+def _reply_text(call: dict) -> str:
+    if call.get("exception") or call.get("code") is None:
+        return f"{call.get('reply_class', '?').upper()} {call.get('exception') or ''}"
+    text = code_name(call["code"])
+    if call.get("comment"):
+        text += f' "{call["comment"]}"'
+    if call.get("outs"):
+        text += " → " + _compact(call["outs"])
+    return text
+
+
+def _compact(value) -> str:
+    text = json.dumps(value, ensure_ascii=False, separators=(",", ":"))
+    if len(text) > ARG_TEXT_CHARS:
+        text = text[: ARG_TEXT_CHARS - 1] + "…"
+    return text
+
+
+def _call_rows(calls: list[dict]) -> tuple[list[dict], int]:
+    shown = calls[-MAX_CALLS_SHOWN:]
+    t0 = calls[0]["t_start"] if calls else 0.0
+    rows = [
+        {
+            "seq": c.get("seq"),
+            "t_ms": (c["t_start"] - t0) * MS_PER_S,
+            "op": c["op"],
+            "args": _compact(c.get("args", [])),
+            "reply": _reply_text(c),
+            "ok": c.get("code") == 0,
+            "duration_ms": (c["t_end"] - c["t_start"]) * MS_PER_S,
+        }
+        for c in shown
+    ]
+    return rows, len(calls) - len(shown)
+
+
+def _figures(
+    cases: dict[str, CaseView], by_case: dict[str, list[dict]], records: list[dict]
+) -> dict[str, object]:
+    from conformance.report.plots import case_figure, series_of
+
+    first_index = {}
+    for i, rec in enumerate(records):
+        first_index.setdefault(rec.get("case_id"), i)
+    moving = set(MOTION_OPERATIONS)
+    # Cases that did not pass first, then those that moved the arm, then the
+    # rest: the budget goes where a picture tells the most.
+    ordered = sorted(
+        cases.values(),
+        key=lambda c: (
+            c.verdict not in NOT_PASSED,
+            not moving.intersection(c.operations),
+            c.case_id,
+        ),
+    )
+    figures: dict[str, object] = {}
+    for case in ordered:
+        if len(figures) >= MAX_FIGURES and case.verdict not in NOT_PASSED:
+            break
+        own = by_case.get(case.case_id, [])
+        if not own:
+            continue
+        context = records[: first_index.get(case.case_id, 0)]
+        figure = case_figure(case.case_id, series_of(own, context))
+        if figure is not None:
+            figures[case.case_id] = figure
+    return figures
+
+
+def _badge(report: dict) -> tuple[str, str]:
+    summary = report["summary"]
+    if report.get("kind") == "verifier":  # judges traffic, claims nothing
+        failed = summary["counts"].get("fail", 0)
+        return (
+            "verifier" if not failed else "failing",
+            f"VERIFIER · {summary.get('exercised', 0)} RULES EXERCISED · "
+            f"{failed} VIOLATED",
+        )
+    if not summary["completed"]:
+        return "incomplete", "NOT COMPLETED"
+    if summary["conformant"] and summary["certifiable"]:
+        return "certifiable", "CONFORMANT · CERTIFIABLE"
+    if summary["conformant"]:
+        return "conformant", "CONFORMANT · NOT CERTIFIABLE"
+    return "failing", "NOT CONFORMANT"
+
+
+def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
+    """The page's text. ``trace_note`` says when the trace was incomplete."""
+    cases = _cases(report)
+    by_case: dict[str, list[dict]] = defaultdict(list)
+    for rec in records:
+        by_case[rec.get("case_id")].append(rec)
+    sections: dict[str, list[dict]] = {}
+    for rule in report["rules"]:
+        sections.setdefault(rule.get("section", ""), []).append(rule)
+    figures = _figures(cases, by_case, records)
+    failures = []
+    for rule in report["rules"]:
+        for case in rule.get("cases", []):
+            if case["verdict"] not in ("fail", "error"):
+                continue
+            calls = [r for r in by_case.get(case["id"], []) if r.get("type") == "call"]
+            rows, omitted = _call_rows(calls)
+            failures.append(
+                {
+                    "rule": rule,
+                    "case": case,
+                    "parsed": parse_message(case.get("message", "")),
+                    "calls": rows,
+                    "omitted": omitted,
+                    "figure": figures.get(case["id"]),
+                }
+            )
+    failing_ids = {f["case"]["id"] for f in failures}
+    motion_figures = [
+        (case_id, fig) for case_id, fig in figures.items() if case_id not in failing_ids
+    ]
+    expectations = None
+    if report.get("expectations"):
+        expectations = ExpectationResult.from_json(report["expectations"])
+    css_class, badge = _badge(report)
+    env = _environment()
+    return env.get_template("report.html.j2").render(
+        report=report,
+        info=report["target"].get("manip_info") or {},
+        badge=badge,
+        badge_class=css_class,
+        sections=[(section_title(k), v) for k, v in sections.items()],
+        verdicts=[v.value for v in ORDER],
+        coverage=_coverage(report, cases, records),
+        failures=failures,
+        motion_figures=motion_figures,
+        expectations=expectations,
+        expectation_by_rule={e.rule_id: e for e in expectations.entries}
+        if expectations
+        else {},
+        calls_total=sum(1 for r in records if r.get("type") == "call"),
+        samples_total=sum(1 for r in records if r.get("type") == "sample"),
+        trace_note=trace_note,
+        Verdict=Verdict,
+    )
+
+
+def write_html(report: dict, records: list[dict], path, trace_note: str = ""):
+    write_text_atomic(path, render_html(report, records, trace_note))
+    return path

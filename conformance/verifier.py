@@ -1,0 +1,1889 @@
+"""The protocol verifier: judge the traffic between an application and an arm.
+
+The suite drives an arm; the verifier only watches calls that someone else
+made (live, through ``jara-conform proxy``, or offline, from any trace the
+suite or the proxy wrote) and judges every reply by what the traffic itself
+proves. It is fed call by call, in the order the calls ended, each as the
+``CallRecord.to_json()`` dict, with the operations still in flight when it
+ended (:meth:`Verifier.feed`). Live and offline feeds are the same data, so a
+saved trace gives the same verdicts as the live run.
+
+What the traffic proves (the state model). A reply is one instant of the arm
+somewhere inside its call; nothing is assumed about calls the verifier did not
+see. Each state bit changes only in known ways:
+
+- the servo (0x01) comes on only by ``servoON``; it may drop by itself (an
+  alarm, an emergency stop), but only with an alarm;
+- motion (0x02) starts only by a motion command, ``resume`` or ``servoON``;
+  it ends by itself;
+- an alarm (0x04) arises by itself, and ends only by ``clearAlarms``;
+- the pause (0x10) starts only by ``pause`` and ends by ``resume``, ``stop``
+  (or, conservatively, a servo or alarm operation).
+
+So "servo off" read at one instant still holds until a ``servoON`` may have
+acted; "no alarm" read later held since the last ``clearAlarms``; and so on.
+A refused command (code != 0) changes nothing (RET.2); a command whose reply
+never came may have done anything. A bit may lag its cause by
+``Timing.state_lag_s`` (from the arm's cmdCycle and the scale factor), so
+every window reaches that far back. Only what these facts decide is judged;
+the rest is not judged, never guessed. Settings change only by their own
+setter.
+
+Besides the arm's violations, the verifier reports *client findings*: calls
+that show the application misusing the interface (a motion before any
+setSpeed, a motion right after an unhandled refusal, servoOFF while moving,
+...). They are not rule verdicts: the spec binds the arm.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections import Counter
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from conformance.checks import (
+    FULL_MOTION_QUEUE_ERR,
+    NG,
+    NOT_IMPLEMENTED,
+    NOT_SV_ON_ERR,
+    OK,
+    STATUS_ERR,
+    VALUE_ERR,
+    code_name,
+)
+from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
+from conformance.records import VENDOR_CODE_MAX, classify_code
+from conformance.rules import MOTION_OPERATIONS
+from conformance.strategies import SPEC_ORTHONORMAL_TOLERANCE
+from conformance.tolerances import READBACK_RELATIVE, Timing
+from conformance.verdicts import Verdict
+
+STATE_SERVO = 0x01
+STATE_MOVING = 0x02
+STATE_ALARM = 0x04
+STATE_BUFFER_FULL = 0x08
+STATE_PAUSED = 0x10
+DEFINED_STATE_BITS = 0x1F
+# Spec 1.3: alarm codes 0x1-0x5 are defined, 0x6-0x3FF reserved, from 0x400 maker's.
+DEFINED_ALARM_CODES = frozenset(range(0x1, 0x6))
+FIRST_VENDOR_ALARM_CODE = 0x400
+ALARM_TYPES = ("FAULT", "WARNING", "UNKNOWN")
+SPEED_RATIO_MAX_PERCENT = 100
+GRIPPER_RATIO_MAX_PERCENT = 100
+# The command cycle assumed when the traffic never showed ManipInfo (ms): slow,
+# so that state bits are given more time to follow, never less.
+UNKNOWN_CMD_CYCLE_MS = 100
+# How many violations of one rule a report lists one by one (the rest counted).
+MAX_LISTED_PER_RULE = 50
+# Client findings per kind the report lists one by one.
+LISTED_CLIENT_FINDINGS_PER_KIND = 10
+EXIT_CLEAN = 0
+EXIT_VIOLATIONS = 1
+EXIT_USAGE = 2
+LEVELS = ("strict", "lenient")
+# Client findings printed per kind as they happen; the report counts them all.
+PRINTED_CLIENT_FINDINGS_PER_KIND = 3
+
+GETTERS = frozenset(
+    {
+        "getActiveAlarm",
+        "getFeedbackPosJoint",
+        "getManipInfo",
+        "getSoftLimitJoint",
+        "getState",
+        "getBaseOffset",
+        "getFeedbackPosCartesian",
+        "getMaxSpeedCartesian",
+        "getMaxSpeedJoint",
+        "getMinAccelTimeCartesian",
+        "getMinAccelTimeJoint",
+        "getSoftLimitCartesian",
+        "getHome",
+    }
+)
+MOTIONS = frozenset(MOTION_OPERATIONS)
+GRIPPER_OPERATIONS = frozenset({"openGripper", "closeGripper", "moveGripper"})
+# Spec 3.2: 1-3 axis arms answer NG to these, a 1-axis arm also to circular ones.
+NG_BELOW_FOUR_AXES = frozenset(
+    {
+        "movePTPCartesianAbs",
+        "movePTPCartesianRel",
+        "moveLinearCartesianAbs",
+        "moveLinearCartesianRel",
+    }
+)
+CIRCULAR = frozenset({"moveCircularCartesianAbs", "moveCircularCartesianRel"})
+CARTESIAN_MOTIONS = NG_BELOW_FOUR_AXES | CIRCULAR
+JOINT_SPEED_MOTIONS = frozenset(
+    {
+        "movePTPJointAbs",
+        "movePTPJointRel",
+        "movePTPCartesianAbs",
+        "movePTPCartesianRel",
+        "goHome",
+    }
+)
+CARTESIAN_SPEED_MOTIONS = frozenset(
+    {
+        "moveLinearCartesianAbs",
+        "moveLinearCartesianRel",
+        "moveCircularCartesianAbs",
+        "moveCircularCartesianRel",
+    }
+)
+
+# What may change each state bit (the model of the module docstring).
+_CAUSES: dict[str, frozenset[str]] = {
+    "servo_on": frozenset({"servoON"}),
+    "servo_off": frozenset({"servoOFF"}),
+    "clear": frozenset({"clearAlarms"}),
+    "move": MOTIONS | {"resume", "servoON"},
+    "pause": frozenset({"pause"}),
+    "unpause": frozenset({"resume", "stop"}),
+}
+_CLASSES_OF: dict[str, tuple[str, ...]] = {}
+for _cls, _ops in _CAUSES.items():
+    for _op in _ops:
+        _CLASSES_OF[_op] = (*_CLASSES_OF.get(_op, ()), _cls)
+PAUSE_ENDERS = ("unpause", "servo_on", "servo_off", "clear")
+
+# A setting, its setter and getter, and the rule that a get returns the set.
+_SETTINGS: dict[str, tuple[str, str]] = {
+    "setSoftLimitJoint": ("getSoftLimitJoint", "COMMON.LIMIT.2"),
+    "setMaxSpeedJoint": ("getMaxSpeedJoint", "MID.SPEED.3"),
+    "setMaxSpeedCartesian": ("getMaxSpeedCartesian", "MID.SPEED.4"),
+    "setMinAccelTimeJoint": ("getMinAccelTimeJoint", "MID.ACCEL.1"),
+    "setMinAccelTimeCartesian": ("getMinAccelTimeCartesian", "MID.ACCEL.1"),
+    "setSoftLimitCartesian": ("getSoftLimitCartesian", "MID.LIMIT.1"),
+    "setBaseOffset": ("getBaseOffset", "MID.FRAME.1"),
+    "setHome": ("getHome", "MID.HOME.1"),
+}
+_SETTER_OF = {getter: setter for setter, (getter, _) in _SETTINGS.items()}
+
+# Every rule the verifier can judge from traffic; the others need the arm
+# observed in motion or provoked, which only the suite does.
+JUDGED_RULES = (
+    "RET.1",
+    "RET.2",
+    "RET.3",
+    "STATE.SERVO",
+    "STATE.MOVING",
+    "STATE.ALARM",
+    "STATE.PAUSE",
+    "STATE.RESERVED",
+    "COMMON.ALARM.2",
+    "COMMON.ALARM.3",
+    "COMMON.FB.1",
+    "COMMON.FB.2",
+    "COMMON.INFO.1",
+    "COMMON.LIMIT.1",
+    "COMMON.LIMIT.2",
+    "COMMON.LIMIT.3",
+    "COMMON.LIMIT.5",
+    "COMMON.SERVO.1",
+    "COMMON.SERVO.2",
+    "COMMON.SERVO.3",
+    "MID.PTP.J.1",
+    "MID.PTP.J.3",
+    "MID.GRIP.1",
+    "MID.MOVE.1",
+    "MID.MOVE.2",
+    "MID.AXES.1",
+    "MID.FLOW.1",
+    "MID.FLOW.2",
+    "MID.FLOW.3",
+    "MID.SPEED.1",
+    "MID.SPEED.3",
+    "MID.SPEED.4",
+    "MID.ACCEL.1",
+    "MID.ACCEL.2",
+    "MID.LIMIT.1",
+    "MID.FRAME.1",
+    "MID.HOME.1",
+    "MID.HOME.2",
+    "MID.FB.1",
+)
+NOT_EXERCISED = "not exercised: the traffic held no call that tests it"
+NOT_JUDGEABLE = (
+    "not judged from traffic: it needs the arm observed in motion or an alarm "
+    "provoked, which only the suite does (jara-conform run)"
+)
+_BAD_REPLY_CLASSES = frozenset(
+    {
+        "reserved",
+        "invalid",
+        "no_implement",
+        "bad_param",
+        "marshal",
+        "unknown",
+        "other_exception",
+    }
+)
+_LINK_CLASSES = frozenset({"timeout", "transient", "comm_failure", "object_not_exist"})
+
+
+# -- findings ------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Violation:
+    """A reply that broke a rule (FAIL), or passes only leniently (WARNING)."""
+
+    rule_id: str
+    verdict: Verdict
+    seq: int
+    op: str
+    what: str
+    expected: str
+    actual: str
+    evidence: str = ""
+    duration_s: float = 0.0
+
+    def message(self) -> str:
+        text = f"{self.what}\n  expected: {self.expected}\n  actual:   {self.actual}"
+        if self.evidence:
+            text += f"\n  because:  {self.evidence}"
+        return text
+
+    def line(self) -> str:
+        head = "violation" if self.verdict is Verdict.FAIL else "warning"
+        text = (
+            f"{head} {self.rule_id}: call #{self.seq} {self.what}: expected "
+            f"{self.expected}, got {self.actual}"
+        )
+        return text + (f" ({self.evidence})" if self.evidence else "")
+
+
+# The client findings: the application's misuse, not the arm's (kind -> the
+# spec rule it rests on, and what it means).
+CLIENT_FINDINGS: dict[str, tuple[str, str]] = {
+    "CLIENT.SPEED_NOT_SET": (
+        "MID.SPEED.1",
+        "a motion sent before any setSpeed of its kind (the initial ratio is 0 %)",
+    ),
+    "CLIENT.REFUSAL_IGNORED": (
+        "RET.2",
+        "a motion sent right after a refused command, with nothing in between "
+        "to handle the refusal",
+    ),
+    "CLIENT.SERVO_OFF_WHILE_MOVING": (
+        "COMMON.SERVO.1",
+        "servoOFF sent while the arm was moving, without stop first",
+    ),
+    "CLIENT.MOTION_SERVO_OFF": (
+        "MID.MOVE.1",
+        "a motion sent while the servo was off (by the client's own calls)",
+    ),
+    "CLIENT.MOTION_IN_ALARM": (
+        "MID.MOVE.2",
+        "a motion sent while an alarm was active (as the client had read it)",
+    ),
+    "CLIENT.INVALID_ARGUMENT": (
+        "VALUE_ERR (spec 1.1)",
+        "an argument the spec defines as invalid (the arm must refuse it)",
+    ),
+}
+
+
+@dataclass(frozen=True)
+class ClientFinding:
+    kind: str  # a key of CLIENT_FINDINGS
+    seq: int
+    op: str
+    detail: str
+
+    @property
+    def basis(self) -> str:
+        return CLIENT_FINDINGS[self.kind][0]
+
+    def line(self) -> str:
+        return f"client {self.kind}: call #{self.seq} {self.op}: {self.detail}"
+
+    def to_json(self) -> dict:
+        return {
+            "kind": self.kind,
+            "basis": self.basis,
+            "seq": self.seq,
+            "op": self.op,
+            "detail": self.detail,
+        }
+
+
+Finding = Violation | ClientFinding
+
+
+@dataclass
+class RuleTally:
+    passes: int = 0
+    violations: list[Violation] = field(default_factory=list)
+
+    @property
+    def verdict(self) -> Verdict:
+        if any(v.verdict is Verdict.FAIL for v in self.violations):
+            return Verdict.FAIL
+        if self.violations:
+            return Verdict.WARNING
+        return Verdict.PASS if self.passes else Verdict.SKIPPED
+
+
+# -- reading recorded values ---------------------------------------------------------
+
+
+def _num(value: Any) -> float | None:
+    """A recorded number (NaN and the infinities travel as strings)."""
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, (int, float)):
+        return float(value)
+    if value in ("NaN", "Infinity", "-Infinity"):
+        return float(value)
+    return None
+
+
+def _finite(value: Any) -> bool:
+    number = _num(value)
+    return number is not None and math.isfinite(number)
+
+
+def _numbers(value: Any) -> list[float] | None:
+    if not isinstance(value, list):
+        return None
+    out = [_num(v) for v in value]
+    return None if any(v is None for v in out) else out  # type: ignore[misc]
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal up to the last bits of a double, through lists and structs."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, list) and isinstance(b, list):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    x, y = _num(a), _num(b)
+    if x is None or y is None:
+        return a == b
+    if math.isnan(x) or math.isnan(y):
+        return math.isnan(x) and math.isnan(y)
+    return x == y or abs(x - y) <= READBACK_RELATIVE * max(1.0, abs(y))
+
+
+def _rotation_problem(matrix: Any) -> str | None:
+    """Why a recorded 3x4 HgMatrix's rotation is not orthonormal, or None."""
+    if not (
+        isinstance(matrix, list)
+        and len(matrix) == 3
+        and all(isinstance(r, list) and len(r) == 4 for r in matrix)
+    ):
+        return "not a 3x4 matrix"
+    rows = [_numbers(r) for r in matrix]
+    if any(r is None or not all(math.isfinite(x) for x in r) for r in rows):
+        return "not finite"
+    rot = np.array([r[:3] for r in rows], dtype=float)  # type: ignore[index]
+    error = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
+    det = float(np.linalg.det(rot))
+    if (
+        error > SPEC_ORTHONORMAL_TOLERANCE
+        or abs(det - 1.0) > SPEC_ORTHONORMAL_TOLERANCE
+    ):
+        return f"RᵀR deviates from I by {error:.3g}, det R = {det:.6g}"
+    return None
+
+
+def _is_zero_matrix(matrix: Any) -> bool:
+    return isinstance(matrix, list) and all(
+        isinstance(r, list) and all(_num(x) == 0.0 for x in r) for r in matrix
+    )
+
+
+def _limit_problem(value: Any) -> str | None:
+    """Why a recorded LimitValue is invalid (NaN, lower > upper), or None."""
+    if not isinstance(value, dict):
+        return "not a LimitValue"
+    upper, lower = _num(value.get("upper")), _num(value.get("lower"))
+    if upper is None or lower is None:
+        return "not a LimitValue"
+    if math.isnan(upper) or math.isnan(lower):
+        return "NaN"
+    if lower > upper:
+        return f"lower {lower:g} > upper {upper:g}"
+    return None
+
+
+def _state_text(state: int) -> str:
+    return f"state 0x{state:08x}"
+
+
+@dataclass(frozen=True)
+class _Obs:
+    """An observation (or an accepted command) at some instant in its call."""
+
+    seq: int
+    op: str
+    t_start: float
+    t_end: float
+    value: Any = None
+
+
+@dataclass
+class _Setting:
+    known: Any = None  # the value the arm holds, when the traffic tells
+    known_seq: int = 0
+    from_set: bool = False  # known from an OK set (else from a read)
+    refused: list[tuple[int, Any]] = field(default_factory=list)
+
+
+@dataclass
+class _Expectation:
+    """What a later getState must show after an accepted command."""
+
+    source: _Obs
+    rules: tuple[str, ...]
+    mask: int
+    want: int  # the masked bits must equal this
+    after_s: float  # from the source's end: a getState from then on decides
+    cancel: tuple[str, ...]  # cause classes that end the expectation
+    needs_servo_and_no_alarm: bool
+    expected: str
+
+
+@dataclass
+class _Pending:
+    """A judgment of a call that the next getState decides."""
+
+    call: _Obs
+    kind: str  # "limit_while_moving" or "refused_while_paused"
+    code: int
+    args_invalid: bool
+
+
+class Verifier:
+    """Judge the traffic, one call at a time (see the module docstring).
+
+    ``manip_info`` (dict of ManipInfo fields) is what the arm said at the
+    start, when known; a getManipInfo in the traffic also teaches it.
+    ``level`` is "strict" or "lenient"; ``timeout_scale`` the global factor
+    time tolerances are scaled by; ``feedback_noise`` the profile's noise
+    (COMMON.FB.2).
+    """
+
+    def __init__(
+        self,
+        manip_info: dict | None = None,
+        level: str = "strict",
+        timeout_scale: float = 1.0,
+        feedback_noise: float = DEFAULT_FEEDBACK_NOISE_RAD,
+    ) -> None:
+        if level not in ("strict", "lenient"):
+            raise ValueError(f"level must be strict or lenient, not {level!r}")
+        self.level = level
+        self.timeout_scale = timeout_scale
+        self.feedback_noise = feedback_noise
+        self.manip_info: dict | None = None
+        self.timing = Timing(UNKNOWN_CMD_CYCLE_MS / 1000.0, timeout_scale)
+        self.tallies: dict[str, RuleTally] = {r: RuleTally() for r in JUDGED_RULES}
+        self.client_findings: list[ClientFinding] = []
+        self.client_counts: Counter[str] = Counter()
+        self.calls = 0
+        self.unreadable = 0
+        self.not_judged = 0  # replies a rule's check could not decide
+        self._first_info: dict | None = None
+        self._latest: dict[str, float] = {}  # cause class -> latest end (s)
+        self._in_flight: tuple[str, ...] = ()
+        self._found: list[Finding] = []
+        self._codes: dict[str, set[int]] = {}
+        self._settings: dict[str, _Setting] = {s: _Setting() for s in _SETTINGS}
+        self._expectations: list[_Expectation] = []
+        self._pending: list[_Pending] = []
+        self._servo_off: _Obs | None = None
+        self._alarm: _Obs | None = None
+        self._paused: _Obs | None = None
+        self._rest: _Obs | None = None
+        self._rest_reading: tuple[_Obs, list[float]] | None = None
+        self._last_state: _Obs | None = None
+        self._last_alarms: _Obs | None = None
+        self._vendor_bits_seen: set[int] = set()
+        self._last_stop_end = -math.inf
+        self._last_ok_move_end = -math.inf
+        # the client's own view, for the client findings
+        self._client: dict[str, Any] = {
+            "speed": set(),
+            "servo_off": False,
+            "alarm": False,
+            "moving": False,
+            "refusal": None,
+        }
+        if manip_info:
+            self._learn_info(manip_info)
+
+    # -- the public side --------------------------------------------------------------
+    def feed(self, call: dict, in_flight: Sequence[str] = ()) -> list[Finding]:
+        """Judge one call (``CallRecord.to_json()``), fed in the order calls
+        ended; ``in_flight`` names the operations still running when it ended.
+        Returns what it found (violations and client findings)."""
+        self._found = []
+        try:
+            obs = _Obs(
+                int(call.get("seq") or 0),
+                str(call["op"]),
+                float(call["t_start"]),
+                float(call["t_end"]),
+            )
+        except (KeyError, TypeError, ValueError):
+            self.unreadable += 1
+            return []
+        self.calls += 1
+        self._in_flight = tuple(in_flight)
+        self._call = call
+        self._duration = obs.t_end - obs.t_start
+        self._client_before(obs, call)
+        self._judge_reply_code(obs, call)
+        code = call.get("code")
+        if isinstance(code, int) and not isinstance(code, bool):
+            self._judge(obs, code, call.get("args") or [], call.get("outs") or [])
+        self._register_cause(obs, code if isinstance(code, int) else None)
+        self._client_after(obs, code if isinstance(code, int) else None, call)
+        return self._found
+
+    @property
+    def exercised(self) -> list[str]:
+        return [r for r, t in self.tallies.items() if t.verdict is not Verdict.SKIPPED]
+
+    def violations(self) -> list[Violation]:
+        return [v for t in self.tallies.values() for v in t.violations]
+
+    def rule_entries(self, catalogue_ids: Iterable[str]) -> list[dict]:
+        """One entry per rule id (report.json's ``rules``, without the
+        catalogue's text): verdict, cases (each violation, and one for the
+        passes), and why a rule was not judged."""
+        entries = []
+        for rule_id in catalogue_ids:
+            tally = self.tallies.get(rule_id)
+            if tally is None or tally.verdict is Verdict.SKIPPED:
+                reason = NOT_EXERCISED if tally is not None else NOT_JUDGEABLE
+                entries.append(
+                    {
+                        "id": rule_id,
+                        "verdict": "skipped",
+                        "cases": [],
+                        "message": reason,
+                    }
+                )
+                continue
+            cases = [
+                {
+                    "id": f"call #{v.seq} {v.op}",
+                    "verdict": v.verdict.value,
+                    "message": v.message(),
+                    "duration_s": round(v.duration_s, 6),
+                    "operations": [v.op],
+                }
+                for v in tally.violations[:MAX_LISTED_PER_RULE]
+            ]
+            entry: dict = {"id": rule_id, "verdict": tally.verdict.value}
+            if len(tally.violations) > MAX_LISTED_PER_RULE:
+                entry["message"] = (
+                    f"{len(tally.violations)} violations; the first "
+                    f"{MAX_LISTED_PER_RULE} are listed"
+                )
+            if tally.passes:
+                cases.append(
+                    {
+                        "id": "traffic",
+                        "verdict": "pass",
+                        "message": f"{tally.passes} replies judged without violation",
+                        "duration_s": 0.0,
+                        "operations": [],
+                    }
+                )
+            entry["cases"] = cases
+            entries.append(entry)
+        return entries
+
+    # -- bookkeeping ------------------------------------------------------------------
+    def _learn_info(self, info: dict) -> None:
+        try:
+            cycle_ms = int(info["cmdCycle"])
+            info = {
+                "manufactur": str(info["manufactur"]),
+                "type": str(info["type"]),
+                "axisNum": int(info["axisNum"]),
+                "cmdCycle": cycle_ms,
+                "isGripper": bool(info["isGripper"]),
+            }
+        except (KeyError, TypeError, ValueError):
+            return
+        if self.manip_info is None:
+            self.manip_info = info
+            if cycle_ms >= 1:
+                self.timing = Timing(cycle_ms / 1000.0, self.timeout_scale)
+
+    @property
+    def _axes(self) -> int | None:
+        return self.manip_info["axisNum"] if self.manip_info else None
+
+    def _pass(self, rule_id: str) -> None:
+        self.tallies[rule_id].passes += 1
+
+    def _violate(
+        self,
+        rule_id: str,
+        obs: _Obs,
+        what: str,
+        expected: str,
+        actual: str,
+        evidence: str = "",
+        lenient_ok: bool = False,
+    ) -> None:
+        verdict = (
+            Verdict.WARNING
+            if lenient_ok and self.level == "lenient"
+            else (Verdict.FAIL)
+        )
+        violation = Violation(
+            rule_id,
+            verdict,
+            obs.seq,
+            obs.op,
+            what,
+            expected,
+            actual,
+            evidence,
+            obs.t_end - obs.t_start,
+        )
+        self.tallies[rule_id].violations.append(violation)
+        self._found.append(violation)
+
+    def _caused_since(self, classes: Iterable[str], t: float) -> bool:
+        """Whether a cause of ``classes`` may have acted after time ``t``."""
+        classes = tuple(classes)
+        if any(self._latest.get(c, -math.inf) > t for c in classes):
+            return True
+        return any(
+            op in classes or any(c in classes for c in _CLASSES_OF.get(op, ()))
+            for op in self._in_flight
+        )
+
+    def _held(self, fact: _Obs | None, classes: Iterable[str], obs: _Obs) -> bool:
+        """Whether ``fact``, read before ``obs`` began, still held during it."""
+        return (
+            fact is not None
+            and fact.t_end <= obs.t_start
+            and not self._caused_since(classes, fact.t_start - self.timing.state_lag_s)
+        )
+
+    def _register_cause(self, obs: _Obs, code: int | None) -> None:
+        if code is not None and code != OK:
+            if obs.op in MOTIONS:
+                self._latest["refused_move"] = obs.t_end
+            return  # RET.2: a refusal changes nothing
+        for cls in _CLASSES_OF.get(obs.op, ()):
+            self._latest[cls] = obs.t_end
+        if obs.op in _SETTINGS:
+            self._latest[obs.op] = obs.t_end
+            if code is None:  # no reply: the setting may hold either value
+                self._settings[obs.op].known = None
+                self._settings[obs.op].refused = []
+        if code == OK and obs.op in MOTIONS:
+            self._last_ok_move_end = obs.t_end
+        if code == OK and obs.op == "stop":
+            self._last_stop_end = obs.t_end
+
+    # -- RET.1 and RET.3 --------------------------------------------------------------
+    def _judge_reply_code(self, obs: _Obs, call: dict) -> None:
+        code = call.get("code")
+        reply_class = str(call.get("reply_class", ""))
+        if isinstance(code, int) and not isinstance(code, bool):
+            reply_class = classify_code(code).value  # the code decides, not a label
+        if reply_class in _LINK_CLASSES:
+            self.not_judged += 1
+            return
+        if reply_class in _BAD_REPLY_CLASSES:
+            actual = call.get("exception") or code_name(code)
+            self._violate(
+                "RET.1",
+                obs,
+                f"{obs.op} reply",
+                "a defined code (0 to -6) or a vendor code <= -10000",
+                str(actual),
+            )
+            return
+        if isinstance(code, int):
+            self._pass("RET.1")
+            codes = self._codes.setdefault(obs.op, set())
+            before = set(codes)
+            codes.add(code)
+            if NOT_IMPLEMENTED in codes and len(codes) > 1:
+                if len(before) == 1 or NOT_IMPLEMENTED not in before:
+                    others = ", ".join(
+                        code_name(c) for c in sorted(codes) if c != NOT_IMPLEMENTED
+                    )
+                    self._violate(
+                        "RET.3",
+                        obs,
+                        f"{obs.op} reply",
+                        "NOT_IMPLEMENTED every time, once it answered it",
+                        f"NOT_IMPLEMENTED and {others}",
+                    )
+            elif code == NOT_IMPLEMENTED and before == {NOT_IMPLEMENTED}:
+                self._pass("RET.3")
+
+    # -- everything else --------------------------------------------------------------
+    def _judge(self, obs: _Obs, code: int, args: list, outs: list) -> None:
+        op = obs.op
+        if op == "getState":
+            if code == OK and outs and isinstance(outs[0], int):
+                self._on_state(_Obs(obs.seq, op, obs.t_start, obs.t_end, outs[0]))
+            return
+        if op == "getActiveAlarm":
+            if code == OK and outs and isinstance(outs[0], list):
+                self._on_alarms(obs, outs[0])
+            return
+        if op in GETTERS:
+            if (
+                self._held(self._alarm, ("clear",), obs)
+                and code not in (OK, NOT_IMPLEMENTED)
+                and code > VENDOR_CODE_MAX
+            ):
+                self._violate(
+                    "COMMON.ALARM.3",
+                    obs,
+                    f"{op} during an alarm",
+                    "getters still answer OK",
+                    code_name(code),
+                    f"alarm read by call #{self._alarm.seq}",  # type: ignore[union-attr]
+                )
+            if code == OK:
+                self._on_getter(obs, outs)
+            return
+        invalid = self._argument_problem(op, args)
+        if invalid:
+            self._client_finding("CLIENT.INVALID_ARGUMENT", obs, invalid)
+        if op in MOTIONS:
+            self._on_motion(obs, code, args, invalid)
+        elif op in ("servoON", "servoOFF", "pause", "resume", "stop"):
+            self._on_command(obs, code)
+        if op in _SETTINGS or op.startswith(("setSpeed", "setAccelTime")):
+            self._on_setter(obs, code, args, invalid)
+
+    # -- getState ---------------------------------------------------------------------
+    def _on_state(self, g: _Obs) -> None:
+        state: int = g.value
+        lag = self.timing.state_lag_s
+        vendor = state & ~DEFINED_STATE_BITS
+        for bit in range(5, 32):
+            mask = 1 << bit
+            if vendor & mask and mask not in self._vendor_bits_seen:
+                self._vendor_bits_seen.add(mask)
+                self._violate(
+                    "STATE.RESERVED",
+                    g,
+                    "getState",
+                    "bits 0x01-0x10 only (others are the maker's extensions)",
+                    f"vendor bit 0x{mask:x} set ({_state_text(state)})",
+                    lenient_ok=True,
+                )
+        if not vendor:
+            self._pass("STATE.RESERVED")
+        self._resolve_expectations(g, state)
+        self._resolve_pending(g, state)
+        # STATE.ALARM against the latest alarm list.
+        alarms = self._last_alarms
+        if alarms is not None and alarms.t_end <= g.t_start:
+            listed = bool(alarms.value)
+            if listed and not self._caused_since(("clear",), alarms.t_start - lag):
+                if state & STATE_ALARM:
+                    self._pass("STATE.ALARM")
+                else:
+                    self._violate(
+                        "STATE.ALARM",
+                        g,
+                        "getState after getActiveAlarm listed an alarm",
+                        "bit 0x04 = 1 (no clearAlarms in between)",
+                        _state_text(state),
+                        f"call #{alarms.seq} listed {len(alarms.value)} alarm(s)",
+                    )
+            elif not listed and not state & STATE_ALARM:
+                self._pass("STATE.ALARM")
+        # Motion started with no command that could start it.
+        rest = self._rest
+        if (
+            state & STATE_MOVING
+            and rest is not None
+            and rest.t_end <= g.t_start
+            and not self._caused_since(("move",), rest.t_start - lag)
+        ):
+            if self._latest.get("refused_move", -math.inf) > rest.t_start - lag:
+                rule, why = "RET.2", "only refused motion commands were sent since"
+            elif self._last_stop_end > self._last_ok_move_end:
+                rule, why = "MID.FLOW.3", "a stop discarded the stored commands"
+            else:
+                rule, why = "STATE.MOVING", "no motion command was sent since"
+            self._violate(
+                rule,
+                g,
+                "getState after the arm read at rest",
+                "still at rest (bit 0x02 = 0): nothing could start a motion",
+                _state_text(state),
+                f"call #{rest.seq} read at rest; {why}",
+            )
+        elif (
+            rest is not None
+            and rest is not g
+            and rest.t_end <= g.t_start
+            and not self._caused_since(("move",), rest.t_start - lag)
+        ):
+            self._pass("STATE.MOVING")  # at rest, and nothing could move it
+        # STATE.PAUSE: a pause read once lasts until something may end it.
+        paused = self._paused
+        if (
+            self._held(paused, PAUSE_ENDERS, g)
+            and state & STATE_SERVO
+            and not state & STATE_ALARM
+        ):
+            if state & STATE_PAUSED:
+                self._pass("STATE.PAUSE")
+            else:
+                self._violate(
+                    "STATE.PAUSE",
+                    g,
+                    "getState of a paused arm",
+                    "bit 0x10 = 1 until resume or stop",
+                    _state_text(state),
+                    f"call #{paused.seq} read paused; no resume or stop since",  # type: ignore[union-attr]
+                )
+        # What this reading establishes.
+        self._last_state = g
+        self._servo_off = None if state & STATE_SERVO else g
+        self._alarm = g if state & STATE_ALARM else None
+        self._paused = g if state & STATE_PAUSED else None
+        if state & STATE_MOVING:
+            self._rest = None
+            self._rest_reading = None
+        elif self._rest is None or self._caused_since(
+            ("move", "servo_off"), self._rest.t_start - lag
+        ):
+            self._rest = g
+            self._rest_reading = None
+
+    def _resolve_expectations(self, g: _Obs, state: int) -> None:
+        kept = []
+        for e in self._expectations:
+            if g.t_start < e.source.t_end:
+                kept.append(e)
+                continue
+            if self._caused_since(e.cancel, e.source.t_start):
+                continue
+            conditions_hold = not e.needs_servo_and_no_alarm or (
+                state & STATE_SERVO
+                and not state & STATE_ALARM
+                and not self._caused_since(("servo_on", "clear"), e.source.t_end)
+            )
+            if (state & e.mask) == e.want:
+                if conditions_hold:
+                    for rule in e.rules:
+                        self._pass(rule)
+                continue
+            if g.t_start < e.source.t_end + e.after_s:
+                kept.append(e)  # the bit may still be on its way
+                continue
+            if conditions_hold:
+                for rule in e.rules:
+                    self._violate(
+                        rule,
+                        g,
+                        f"getState {g.t_start - e.source.t_end:.3f} s after "
+                        f"{e.source.op}",
+                        e.expected,
+                        _state_text(state),
+                        f"call #{e.source.seq} {e.source.op} answered OK",
+                    )
+        self._expectations = kept
+
+    def _expect(self, source: _Obs, rules, mask, want, after_s, cancel, needs, text):
+        self._expectations.append(
+            _Expectation(
+                source, tuple(rules), mask, want, after_s, tuple(cancel), needs, text
+            )
+        )
+
+    def _resolve_pending(self, g: _Obs, state: int) -> None:
+        kept = []
+        lag = self.timing.state_lag_s
+        for p in self._pending:
+            if g.t_start < p.call.t_end:
+                kept.append(p)
+                continue
+            if p.kind == "limit_while_moving":
+                moving = (
+                    state & STATE_MOVING
+                    and not state & STATE_PAUSED
+                    and not self._caused_since(("move",), p.call.t_start - lag)
+                )
+                if moving:
+                    self._judge_refusal(
+                        "COMMON.LIMIT.5",
+                        p.call,
+                        p.code,
+                        p.args_invalid,
+                        "setSoftLimitJoint while moving",
+                        f"moving throughout: call #{g.seq} read {_state_text(state)} "
+                        "with no motion command since",
+                    )
+            elif p.kind == "refused_while_paused":
+                paused_on = (
+                    state & STATE_PAUSED
+                    and state & STATE_SERVO
+                    and not state & STATE_ALARM
+                    and not self._caused_since(PAUSE_ENDERS, p.call.t_start - lag)
+                )
+                if paused_on:
+                    self._violate(
+                        "MID.FLOW.1",
+                        p.call,
+                        f"{p.call.op} while paused",
+                        "OK (queued until resume)",
+                        code_name(p.code),
+                        f"paused, servo on and no alarm throughout: call #{g.seq} "
+                        f"read {_state_text(state)}",
+                    )
+        self._pending = kept
+
+    # -- getActiveAlarm ---------------------------------------------------------------
+    def _on_alarms(self, obs: _Obs, alarms: list) -> None:
+        problems = []
+        for alarm in alarms:
+            code = alarm.get("code") if isinstance(alarm, dict) else None
+            kind = alarm.get("type") if isinstance(alarm, dict) else None
+            if not isinstance(code, int) or not (
+                code in DEFINED_ALARM_CODES or code >= FIRST_VENDOR_ALARM_CODE
+            ):
+                problems.append(f"code {code!r} (reserved for the system)")
+            if kind not in ALARM_TYPES:
+                problems.append(f"type {kind!r}")
+        if problems:
+            self._violate(
+                "COMMON.ALARM.2",
+                obs,
+                "getActiveAlarm",
+                "codes of spec 1.3 (0x1-0x5, or maker codes from 0x400), type "
+                "FAULT, WARNING or UNKNOWN",
+                "; ".join(problems),
+            )
+        g = self._last_state
+        lag = self.timing.state_lag_s
+        if g is not None and g.t_end <= obs.t_start:
+            if g.value & STATE_ALARM and not self._caused_since(
+                ("clear",), g.t_start - lag
+            ):
+                if alarms:
+                    self._pass("COMMON.ALARM.2")
+                else:
+                    self._violate(
+                        "COMMON.ALARM.2",
+                        obs,
+                        "getActiveAlarm after getState showed an alarm",
+                        "at least one alarm (no clearAlarms in between)",
+                        "an empty list",
+                        f"call #{g.seq} read {_state_text(g.value)}",
+                    )
+            elif not g.value & STATE_ALARM and not alarms and not problems:
+                self._pass("COMMON.ALARM.2")
+        self._last_alarms = _Obs(obs.seq, obs.op, obs.t_start, obs.t_end, alarms)
+        if alarms:
+            self._alarm = self._last_alarms
+        elif self._alarm is not None:
+            self._alarm = None
+
+    # -- other getters ----------------------------------------------------------------
+    def _on_getter(self, obs: _Obs, outs: list) -> None:
+        op = obs.op
+        value = outs[0] if outs else None
+        axes = self._axes
+        if op == "getManipInfo" and isinstance(value, dict):
+            self._judge_info(obs, value)
+        elif op == "getFeedbackPosJoint":
+            self._judge_feedback(obs, value)
+        elif op == "getSoftLimitJoint" and isinstance(value, list):
+            bad = [p for p in map(_limit_problem, value) if p]
+            ok = not bad and (axes is None or len(value) == axes)
+            self._check(
+                "COMMON.LIMIT.1",
+                ok,
+                obs,
+                "getSoftLimitJoint",
+                f"{axes if axes is not None else 'axisNum'} ranges, lower <= upper",
+                f"{len(value)} ranges" + (f"; {bad[0]}" if bad else ""),
+            )
+        elif op == "getHome" and isinstance(value, list) and axes is not None:
+            self._check(
+                "MID.HOME.1",
+                len(value) == axes,
+                obs,
+                "getHome",
+                f"{axes} values",
+                f"{len(value)} values",
+            )
+        elif op == "getMaxSpeedJoint" and isinstance(value, list):
+            nums = _numbers(value) or []
+            ok = len(nums) == len(value) and all(
+                math.isfinite(v) and v > 0 for v in nums
+            )
+            self._check(
+                "MID.SPEED.3",
+                ok and (axes is None or len(value) == axes),
+                obs,
+                "getMaxSpeedJoint",
+                f"{axes if axes is not None else 'axisNum'} positive values",
+                f"{value}",
+            )
+        elif op == "getMaxSpeedCartesian" and isinstance(value, dict):
+            parts = [_num(value.get(k)) for k in ("translation", "rotation")]
+            ok = all(p is not None and math.isfinite(p) and p > 0 for p in parts)
+            self._check(
+                "MID.SPEED.4",
+                ok,
+                obs,
+                "getMaxSpeedCartesian",
+                "positive translation and rotation",
+                f"{value}",
+            )
+        elif op in ("getMinAccelTimeJoint", "getMinAccelTimeCartesian"):
+            number = _num(value)
+            self._check(
+                "MID.ACCEL.1",
+                number is not None and math.isfinite(number) and number > 0,
+                obs,
+                op,
+                "a positive time (s)",
+                f"{value!r}",
+            )
+        elif op == "getSoftLimitCartesian" and len(outs) == 3:
+            bad = [p for p in map(_limit_problem, outs) if p]
+            self._check(
+                "MID.LIMIT.1",
+                not bad,
+                obs,
+                "getSoftLimitCartesian",
+                "x, y, z ranges with lower <= upper",
+                "; ".join(bad),
+            )
+        elif op == "getBaseOffset":
+            problem = _rotation_problem(value)
+            if problem and _is_zero_matrix(value):
+                self._violate(
+                    "MID.FRAME.1",
+                    obs,
+                    "getBaseOffset",
+                    "an orthonormal rotation (identity when never set)",
+                    "an all-zero matrix",
+                    lenient_ok=True,
+                )
+                problem = None
+            else:
+                self._check(
+                    "MID.FRAME.1",
+                    problem is None,
+                    obs,
+                    "getBaseOffset",
+                    "an orthonormal rotation",
+                    problem or "",
+                )
+        elif op == "getFeedbackPosCartesian" and isinstance(value, dict):
+            problem = _rotation_problem(value.get("carPos"))
+            self._check(
+                "MID.FB.1",
+                problem is None,
+                obs,
+                "getFeedbackPosCartesian",
+                f"an orthonormal rotation (within {SPEC_ORTHONORMAL_TOLERANCE:g})",
+                problem or "",
+            )
+        if op in _SETTER_OF:
+            self._judge_readback(obs, _SETTER_OF[op], outs)
+
+    def _check(self, rule, ok, obs, what, expected, actual, evidence="") -> None:
+        if ok:
+            self._pass(rule)
+        else:
+            self._violate(rule, obs, what, expected, actual, evidence)
+
+    def _judge_info(self, obs: _Obs, value: dict) -> None:
+        try:
+            now = {
+                "manufactur": str(value["manufactur"]),
+                "type": str(value["type"]),
+                "axisNum": int(value["axisNum"]),
+                "cmdCycle": int(value["cmdCycle"]),
+                "isGripper": bool(value["isGripper"]),
+            }
+        except (KeyError, TypeError, ValueError):
+            self._violate(
+                "COMMON.INFO.1", obs, "getManipInfo", "a ManipInfo", f"{value!r}"
+            )
+            return
+        problems = []
+        if now["axisNum"] < 1:
+            problems.append(f"axisNum {now['axisNum']}")
+        if now["cmdCycle"] < 1:
+            problems.append(f"cmdCycle {now['cmdCycle']}")
+        if not now["manufactur"].strip() or not now["type"].strip():
+            problems.append("empty manufactur or type")
+        first = self._first_info or self.manip_info
+        if first is not None and now != first:
+            problems.append(f"changed from {first}")
+        self._check(
+            "COMMON.INFO.1",
+            not problems,
+            obs,
+            "getManipInfo",
+            "axisNum >= 1, cmdCycle >= 1, strings non-empty, never changing",
+            "; ".join(problems),
+        )
+        if self._first_info is None:
+            self._first_info = now
+        self._learn_info(now)
+
+    def _judge_feedback(self, obs: _Obs, value: Any) -> None:
+        info = self.manip_info
+        nums = _numbers(value)
+        if nums is None:
+            return
+        finite = all(math.isfinite(v) for v in nums)
+        if info is not None:
+            length = info["axisNum"] + (1 if info["isGripper"] else 0)
+            self._check(
+                "COMMON.FB.1",
+                len(nums) == length and finite,
+                obs,
+                "getFeedbackPosJoint",
+                f"{length} finite values (axisNum + gripper)",
+                f"{len(nums)} values" + ("" if finite else ", not all finite"),
+            )
+        # COMMON.FB.2: at rest since a getState read it, nothing could move it.
+        rest = self._rest
+        if (
+            rest is None
+            or rest.t_end > obs.t_start
+            or self._caused_since(
+                ("move", "servo_off"), rest.t_start - self.timing.state_lag_s
+            )
+        ):
+            return
+        if self._rest_reading is None or self._rest_reading[0] is not rest:
+            self._rest_reading = (rest, nums)
+            return
+        first = self._rest_reading[1]
+        if len(first) != len(nums):
+            return
+        drift = max((abs(a - b) for a, b in zip(first, nums, strict=True)), default=0.0)
+        self._check(
+            "COMMON.FB.2",
+            drift <= self.feedback_noise,
+            obs,
+            "getFeedbackPosJoint at rest",
+            f"the same as before within {self.feedback_noise:g}",
+            f"moved by {drift:.3g}",
+            f"at rest since call #{rest.seq}, no motion command since",
+        )
+
+    def _judge_readback(self, obs: _Obs, setter: str, outs: list) -> None:
+        setting = self._settings[setter]
+        _getter, rule = _SETTINGS[setter]
+        value = (
+            outs if setter == "setSoftLimitCartesian" else (outs[0] if outs else None)
+        )
+        if self._caused_since((setter,), obs.t_start):
+            setting.known, setting.known_seq, setting.from_set = value, obs.seq, False
+            setting.refused = []
+            return  # a set overlapped this read: either value may be right
+        if setting.known is not None:
+            refused_other = [
+                (s, a) for s, a in setting.refused if not _same(a, setting.known)
+            ]
+            if _same(value, setting.known):
+                if setting.from_set:
+                    self._pass(rule)
+                if refused_other:
+                    self._pass("RET.2")
+            elif any(_same(a, value) for _s, a in setting.refused):
+                seq = next(s for s, a in setting.refused if _same(a, value))
+                self._violate(
+                    "RET.2",
+                    obs,
+                    f"{obs.op} after a refused {setter}",
+                    f"the value held before: {setting.known}",
+                    f"{value} (the refused value)",
+                    f"call #{seq} {setter} was refused",
+                )
+            elif setting.from_set:
+                self._violate(
+                    rule,
+                    obs,
+                    f"{obs.op} after {setter} answered OK",
+                    f"{setting.known}",
+                    f"{value}",
+                    f"call #{setting.known_seq} {setter}",
+                )
+            elif refused_other:
+                self._violate(
+                    "RET.2",
+                    obs,
+                    f"{obs.op} after a refused {setter}",
+                    f"the value read before: {setting.known}",
+                    f"{value}",
+                    f"call #{refused_other[0][0]} {setter} was refused",
+                )
+        setting.known, setting.known_seq, setting.from_set = value, obs.seq, False
+        setting.refused = []
+
+    # -- arguments --------------------------------------------------------------------
+    def _argument_problem(self, op: str, args: list) -> str:
+        """Why the arguments are invalid by the spec ("" when valid or unknown)."""
+        axes = self._axes
+        first = args[0] if args else None
+        if op in ("movePTPJointAbs", "movePTPJointRel", "setHome", "setMaxSpeedJoint"):
+            nums = _numbers(first)
+            if nums is None:
+                return ""
+            if axes is not None and len(nums) != axes:
+                return f"{len(nums)} values for {axes} axes"
+            if not all(math.isfinite(v) for v in nums):
+                return "a value is NaN or infinite"
+            if op == "setMaxSpeedJoint" and any(v <= 0 for v in nums):
+                return "a speed <= 0"
+            if op == "setHome":
+                limits = self._settings["setSoftLimitJoint"].known
+                if isinstance(limits, list) and len(limits) == len(nums):
+                    for i, (v, lim) in enumerate(zip(nums, limits, strict=True)):
+                        if not isinstance(lim, dict):
+                            continue
+                        lo, hi = _num(lim.get("lower")), _num(lim.get("upper"))
+                        if lo is not None and hi is not None and not lo <= v <= hi:
+                            return (
+                                f"J{i + 1} = {v:g} outside the soft limit "
+                                f"[{lo:g}, {hi:g}]"
+                            )
+            return ""
+        if op == "setSoftLimitJoint" and isinstance(first, list):
+            if axes is not None and len(first) != axes:
+                return f"{len(first)} ranges for {axes} axes"
+            bad = [p for p in map(_limit_problem, first) if p]
+            return bad[0] if bad else ""
+        if op == "setSoftLimitCartesian":
+            bad = [p for p in map(_limit_problem, args) if p]
+            return bad[0] if bad else ""
+        if op in ("setSpeedJoint", "setSpeedCartesian", "moveGripper"):
+            if isinstance(first, int) and first > SPEED_RATIO_MAX_PERCENT:
+                return f"ratio {first} > 100"
+            return ""
+        if op == "setMaxSpeedCartesian" and isinstance(first, dict):
+            for key in ("translation", "rotation"):
+                v = _num(first.get(key))
+                if v is not None and not (math.isfinite(v) and v > 0):
+                    return f"{key} {first.get(key)} is not positive"
+            return ""
+        if op in (
+            "setMinAccelTimeJoint",
+            "setMinAccelTimeCartesian",
+            "setAccelTimeJoint",
+            "setAccelTimeCartesian",
+        ):
+            v = _num(first)
+            if v is None:
+                return ""
+            if not (math.isfinite(v) and v > 0):
+                return f"time {first} is not positive"
+            if op.startswith("setAccelTime"):
+                minimum = self._settings[op.replace("Accel", "MinAccel")].known
+                low = _num(minimum)
+                if low is not None and v < low * (1 - READBACK_RELATIVE):
+                    return f"{v:g} s below the minimum acceleration time {low:g} s"
+            return ""
+        if op == "setBaseOffset":
+            problem = _rotation_problem(first)
+            return f"the rotation is not orthonormal ({problem})" if problem else ""
+        return ""
+
+    def _judge_refusal(
+        self, rule, obs, code, args_invalid, what, evidence, extra=()
+    ) -> None:
+        """A refusal the state demands: STATUS_ERR (lenient NG)."""
+        allowed = {STATUS_ERR, *extra}
+        if args_invalid:
+            allowed.add(VALUE_ERR)
+        if code in allowed:
+            self._pass(rule)
+        elif code == NG:
+            self._violate(
+                rule,
+                obs,
+                what,
+                "STATUS_ERR",
+                code_name(code),
+                evidence,
+                lenient_ok=True,
+            )
+        elif code == OK:
+            self._violate(rule, obs, what, "STATUS_ERR", code_name(code), evidence)
+        else:
+            self.not_judged += 1
+
+    # -- motions ----------------------------------------------------------------------
+    def _on_motion(self, obs: _Obs, code: int, args: list, invalid: str) -> None:
+        op = obs.op
+        axes = self._axes
+        info = self.manip_info
+        axis_rule = axes is not None and (
+            (op in NG_BELOW_FOUR_AXES and axes <= 3) or (op in CIRCULAR and axes == 1)
+        )
+        maybe_value_err = bool(invalid) or op in CARTESIAN_MOTIONS or op == "goHome"
+        # Reasons that may apply whatever the state (spec 1.1: any passes).
+        extra = {FULL_MOTION_QUEUE_ERR}
+        if maybe_value_err:
+            extra.add(VALUE_ERR)
+        if axis_rule:
+            extra.add(NG)
+        if code == NOT_IMPLEMENTED or code <= VENDOR_CODE_MAX:
+            self.not_judged += 1
+        elif self._held(self._servo_off, ("servo_on",), obs):
+            allowed = {NOT_SV_ON_ERR, STATUS_ERR, *extra}
+            rules = ("MID.MOVE.1", "COMMON.SERVO.3")
+            if code in allowed:
+                for rule in rules:
+                    self._pass(rule)
+            elif code == OK or code == NG:
+                for rule in rules:
+                    self._violate(
+                        rule,
+                        obs,
+                        f"{op} with the servo off",
+                        "NOT_SV_ON_ERR",
+                        code_name(code),
+                        f"call #{self._servo_off.seq} read the servo off",  # type: ignore[union-attr]
+                    )
+        elif self._held(self._alarm, ("clear",), obs):
+            evidence = f"call #{self._alarm.seq} read an alarm"  # type: ignore[union-attr]
+            for rule in ("MID.MOVE.2", "COMMON.ALARM.3"):
+                self._judge_refusal(
+                    rule,
+                    obs,
+                    code,
+                    maybe_value_err,
+                    f"{op} during an alarm",
+                    evidence,
+                    extra={NOT_SV_ON_ERR, *extra},
+                )
+        elif self._held(self._paused, PAUSE_ENDERS, obs):
+            if code == OK:
+                self._pass("MID.FLOW.1")
+            elif code == STATUS_ERR:
+                self._pending.append(
+                    _Pending(obs, "refused_while_paused", code, bool(invalid))
+                )
+        # Argument rules, whatever the state.
+        if op in GRIPPER_OPERATIONS and info is not None and not info["isGripper"]:
+            if code == OK:
+                self._violate(
+                    "MID.GRIP.1",
+                    obs,
+                    f"{op} on an arm without a gripper",
+                    "NOT_IMPLEMENTED",
+                    code_name(code),
+                )
+            elif code == NOT_IMPLEMENTED:
+                self._pass("MID.GRIP.1")
+        elif op == "moveGripper" and invalid:
+            self._judge_invalid("MID.GRIP.1", obs, code, invalid)
+        if op in ("movePTPJointAbs", "movePTPJointRel") and invalid:
+            rule = "MID.PTP.J.1" if op == "movePTPJointAbs" else "MID.PTP.J.3"
+            self._judge_invalid(rule, obs, code, invalid)
+        if axis_rule:
+            if code == NG:
+                self._pass("MID.AXES.1")
+            elif code == OK:
+                self._violate(
+                    "MID.AXES.1",
+                    obs,
+                    f"{op} on a {axes}-axis arm",
+                    "NG (this arm cannot do that kind of motion)",
+                    code_name(code),
+                )
+
+    def _judge_invalid(self, rule: str, obs: _Obs, code: int, problem: str) -> None:
+        if code == VALUE_ERR:
+            self._pass(rule)
+        elif code == OK:
+            self._violate(
+                rule,
+                obs,
+                f"{obs.op} with an invalid argument",
+                "VALUE_ERR",
+                "OK",
+                problem,
+            )
+        else:
+            self.not_judged += 1  # another reason to refuse may apply
+
+    # -- servo and flow commands ------------------------------------------------------
+    def _on_command(self, obs: _Obs, code: int) -> None:
+        op = obs.op
+        timing = self.timing
+        if op == "servoON" and self._held(self._alarm, ("clear",), obs):
+            self._judge_refusal(
+                "COMMON.ALARM.3",
+                obs,
+                code,
+                False,
+                "servoON during an alarm",
+                f"call #{self._alarm.seq} read an alarm",  # type: ignore[union-attr]
+            )
+            return
+        if code != OK:
+            return
+        if op == "servoOFF":
+            self._expect(
+                obs,
+                ("COMMON.SERVO.1", "STATE.SERVO"),
+                STATE_SERVO,
+                0,
+                timing.settle_s,
+                ("servo_on",),
+                False,
+                "bit 0x01 = 0 once every axis is off",
+            )
+        elif op == "servoON":
+            self._expect(
+                obs,
+                ("COMMON.SERVO.2", "STATE.SERVO"),
+                STATE_SERVO,
+                STATE_SERVO,
+                timing.settle_s,
+                ("servo_off",),
+                True,
+                "bit 0x01 = 1 once every axis is on (no alarm came)",
+            )
+        elif op == "resume":
+            self._expect(
+                obs,
+                ("MID.FLOW.2", "STATE.PAUSE"),
+                STATE_PAUSED,
+                0,
+                timing.state_lag_s,
+                ("pause",),
+                True,
+                "bit 0x10 = 0 after resume",
+            )
+        elif op == "stop":
+            self._expect(
+                obs,
+                ("MID.FLOW.3", "STATE.PAUSE"),
+                STATE_PAUSED,
+                0,
+                timing.state_lag_s,
+                ("pause",),
+                True,
+                "bit 0x10 = 0 after stop",
+            )
+            self._expect(
+                obs,
+                ("MID.FLOW.3",),
+                STATE_MOVING,
+                0,
+                timing.settle_s,
+                ("move",),
+                True,
+                "bit 0x02 = 0 once the stopped arm is at rest",
+            )
+
+    # -- setters ----------------------------------------------------------------------
+    def _on_setter(self, obs: _Obs, code: int, args: list, invalid: str) -> None:
+        op = obs.op
+        first = args[0] if args else None
+        if op == "setSoftLimitJoint":
+            if invalid:
+                self._judge_invalid("COMMON.LIMIT.3", obs, code, invalid)
+            if self._held(self._alarm, ("clear",), obs):
+                self._judge_refusal(
+                    "COMMON.LIMIT.5",
+                    obs,
+                    code,
+                    bool(invalid),
+                    "setSoftLimitJoint during an alarm",
+                    f"call #{self._alarm.seq} read an alarm",  # type: ignore[union-attr]
+                )
+            else:
+                self._pending.append(
+                    _Pending(obs, "limit_while_moving", code, bool(invalid))
+                )
+        elif op in ("setSpeedJoint", "setSpeedCartesian"):
+            if invalid:
+                self._judge_invalid("MID.SPEED.1", obs, code, invalid)
+            elif first == 0:
+                if code == OK:
+                    self._pass("MID.SPEED.1")
+                elif code == VALUE_ERR:
+                    self._violate(
+                        "MID.SPEED.1",
+                        obs,
+                        f"{op}(0)",
+                        "OK (Ruling: 0 is accepted)",
+                        code_name(code),
+                        lenient_ok=True,
+                    )
+        elif invalid:
+            rule = {
+                "setMaxSpeedJoint": "MID.SPEED.3",
+                "setMaxSpeedCartesian": "MID.SPEED.4",
+                "setMinAccelTimeJoint": "MID.ACCEL.1",
+                "setMinAccelTimeCartesian": "MID.ACCEL.1",
+                "setAccelTimeJoint": "MID.ACCEL.2",
+                "setAccelTimeCartesian": "MID.ACCEL.2",
+                "setSoftLimitCartesian": "MID.LIMIT.1",
+                "setBaseOffset": "MID.FRAME.1",
+                "setHome": "MID.HOME.2",
+            }.get(op)
+            if rule:
+                self._judge_invalid(rule, obs, code, invalid)
+        if op in _SETTINGS:
+            setting = self._settings[op]
+            value = args if op == "setSoftLimitCartesian" else first
+            if self._caused_since((op,), obs.t_start):
+                setting.known = None  # overlapping sets: unknown which won
+                setting.refused = []
+            elif code == OK:
+                setting.known, setting.known_seq, setting.from_set = (
+                    value,
+                    obs.seq,
+                    True,
+                )
+                setting.refused = []
+            elif setting.known is not None:
+                setting.refused.append((obs.seq, value))
+
+    # -- client findings --------------------------------------------------------------
+    def _client_finding(self, kind: str, obs: _Obs, detail: str) -> None:
+        self.client_counts[kind] += 1
+        finding = ClientFinding(kind, obs.seq, obs.op, detail)
+        self.client_findings.append(finding)
+        self._found.append(finding)
+
+    def _client_before(self, obs: _Obs, call: dict) -> None:
+        view = self._client
+        op = obs.op
+        if op in MOTIONS:
+            kind = (
+                "joint"
+                if op in JOINT_SPEED_MOTIONS
+                else "cartesian"
+                if op in CARTESIAN_SPEED_MOTIONS
+                else None
+            )
+            if kind and kind not in view["speed"]:
+                setter = "setSpeedJoint" if kind == "joint" else "setSpeedCartesian"
+                self._client_finding(
+                    "CLIENT.SPEED_NOT_SET",
+                    obs,
+                    f"no {setter} was accepted before it (the initial ratio is 0 %)",
+                )
+                view["speed"].add(kind)  # said once per kind
+            refusal = view["refusal"]
+            if refusal is not None:
+                seq, refused_op, code = refusal
+                self._client_finding(
+                    "CLIENT.REFUSAL_IGNORED",
+                    obs,
+                    f"sent right after call #{seq} {refused_op} answered "
+                    f"{code_name(code)}, with no call to handle it",
+                )
+            if view["servo_off"]:
+                self._client_finding(
+                    "CLIENT.MOTION_SERVO_OFF",
+                    obs,
+                    "the servo was off (no servoON since)",
+                )
+            elif view["alarm"]:
+                self._client_finding(
+                    "CLIENT.MOTION_IN_ALARM",
+                    obs,
+                    "an alarm had been read (no clearAlarms since)",
+                )
+        if op == "servoOFF" and view["moving"]:
+            self._client_finding(
+                "CLIENT.SERVO_OFF_WHILE_MOVING",
+                obs,
+                "the arm was last seen moving (or a motion was accepted since it "
+                "was seen at rest) and no stop was sent",
+            )
+
+    def _client_after(self, obs: _Obs, code: int | None, call: dict) -> None:
+        view = self._client
+        op = obs.op
+        outs = call.get("outs") or []
+        view["refusal"] = (
+            (obs.seq, op, code)
+            if code is not None and code != OK and op not in GETTERS
+            else None
+        )
+        if code != OK:
+            return
+        if op == "setSpeedJoint":
+            view["speed"].add("joint")
+        elif op == "setSpeedCartesian":
+            view["speed"].add("cartesian")
+        elif op == "servoOFF":
+            view["servo_off"], view["moving"] = True, False
+        elif op == "servoON":
+            view["servo_off"] = False
+        elif op == "clearAlarms":
+            view["alarm"] = False
+        elif op == "stop":
+            view["moving"] = False
+        elif op in MOTIONS:
+            view["moving"] = True
+        elif op == "getState" and outs and isinstance(outs[0], int):
+            state = outs[0]
+            view["servo_off"] = not state & STATE_SERVO
+            view["alarm"] = bool(state & STATE_ALARM)
+            view["moving"] = bool(state & STATE_MOVING)
+        elif op == "getActiveAlarm" and outs and isinstance(outs[0], list):
+            view["alarm"] = bool(outs[0])
+
+
+# -- offline -------------------------------------------------------------------------
+
+
+def ordered_calls(calls: list[dict]) -> list[tuple[dict, tuple[str, ...]]]:
+    """The calls of a trace in the order the verifier is fed (by end, then
+    seq), each with the operations still in flight when it ended: started
+    before its end and ending after it, as the proxy sees them live."""
+    readable = [
+        c
+        for c in calls
+        if _num(c.get("t_start")) is not None and _num(c.get("t_end")) is not None
+    ]
+    readable.sort(key=lambda c: (float(c["t_end"]), int(c.get("seq") or 0)))
+    # One sweep over starts and ends; at equal times an end goes first, since
+    # a call that starts exactly when another ends was not in flight.
+    events = []
+    for i, c in enumerate(readable):
+        events.append((float(c["t_start"]), 1, i))
+        events.append((float(c["t_end"]), 0, i))
+    events.sort()
+    active: set[int] = set()
+    flying: dict[int, tuple[str, ...]] = {}
+    for t, kind, i in events:
+        if kind == 1:
+            active.add(i)
+            continue
+        active.discard(i)
+        flying[i] = tuple(
+            str(readable[j].get("op"))
+            for j in active
+            if float(readable[j]["t_end"]) > t
+        )
+    return [(c, flying[i]) for i, c in enumerate(readable)]
+
+
+def verify_calls(verifier: Verifier, calls: list[dict]) -> list[Finding]:
+    """Feed a whole trace's calls; returns every finding in order."""
+    found: list[Finding] = []
+    for call, flying in ordered_calls(calls):
+        found.extend(verifier.feed(call, flying))
+    return found
+
+
+# -- reports (live and offline alike) --------------------------------------------------
+
+
+def client_findings_json(verifier: Verifier) -> dict:
+    kinds = {}
+    for kind, count in verifier.client_counts.items():
+        basis, meaning = CLIENT_FINDINGS[kind]
+        first = [f for f in verifier.client_findings if f.kind == kind]
+        kinds[kind] = {
+            "basis": basis,
+            "meaning": meaning,
+            "count": count,
+            "first": [f.to_json() for f in first[:LISTED_CLIENT_FINDINGS_PER_KIND]],
+        }
+    return {"count": sum(verifier.client_counts.values()), "kinds": kinds}
+
+
+def verifier_report(
+    verifier: Verifier,
+    *,
+    target: dict,
+    started: str,
+    duration_s: float,
+    completed: bool,
+    source: dict,
+    abort_reason: str | None = None,
+) -> dict:
+    """report.json of a verifier run (live or offline): the same builder."""
+    from conformance.report.json_report import build_verifier
+    from conformance.rules import load_catalogue
+
+    ids = load_catalogue().ids()
+    violations = verifier.violations()
+    return build_verifier(
+        rules=verifier.rule_entries(ids),
+        target=target,
+        level=verifier.level,
+        started=started,
+        duration_s=duration_s,
+        completed=completed,
+        verifier={
+            **source,
+            "calls": verifier.calls,
+            "unreadable_calls": verifier.unreadable,
+            "exercised": len(verifier.exercised),
+            "exercised_rules": verifier.exercised,
+            "judgeable_rules": len(JUDGED_RULES),
+            "violations": sum(v.verdict is Verdict.FAIL for v in violations),
+            "warnings": sum(v.verdict is Verdict.WARNING for v in violations),
+            "replies_not_judged": verifier.not_judged,
+            "timeout_scale": verifier.timeout_scale,
+            "feedback_noise": verifier.feedback_noise,
+        },
+        client_findings=client_findings_json(verifier),
+        abort_reason=abort_reason,
+    )
+
+
+def summary_lines(report: dict) -> list[str]:
+    """What the terminal says at the end of a verifier run."""
+    summary = report["summary"]
+    counts = summary["counts"]
+    lines = [
+        f"verifier: {report['verifier']['calls']} calls judged; the traffic "
+        f"exercised {summary['exercised']} of {len(report['rules'])} rules: "
+        f"{counts['pass']} pass, {counts['fail']} fail, {counts['warning']} warning",
+    ]
+    for rule in report["rules"]:
+        if rule["verdict"] in ("fail", "warning"):
+            lines.append(f"  {rule['verdict']:<8} {rule['id']}")
+    findings = report["client_findings"]
+    if findings["count"]:
+        lines.append(f"client findings: {findings['count']}")
+        for kind, item in findings["kinds"].items():
+            lines.append(f"  {item['count']:>5} {kind}")
+    lines.append(
+        "a verifier report judges only the traffic it saw: it claims no "
+        "conformance (run jara-conform run for that)"
+    )
+    return lines
+
+
+def exit_status(report: dict) -> int:
+    return EXIT_VIOLATIONS if report["summary"]["counts"]["fail"] else EXIT_CLEAN
+
+
+def verify_trace(
+    path: Path,
+    *,
+    level: str | None = None,
+    timeout_scale: float | None = None,
+    feedback_noise: float | None = None,
+) -> tuple[dict, list[dict], list[Finding]]:
+    """Judge a trace the suite or the proxy wrote: (report, records, findings).
+
+    Level, scale and noise default to what the trace's run used, so a proxy's
+    trace gives the verdicts the proxy gave. Raises ``TraceError``.
+    """
+    from conformance.report.mcap_trace import read_trace
+
+    started = time.monotonic()
+    trace = read_trace(path)
+    run = trace.metadata.get("jara.run", {})
+    manip_info = trace.metadata.get("jara.target", {}).get("manip_info")
+    level = level or (run.get("level") if run.get("level") in LEVELS else "strict")
+    scale = timeout_scale or _positive(run.get("timeout_scale")) or 1.0
+    noise = feedback_noise
+    if noise is None:
+        noise = _positive(run.get("feedback_noise"), allow_zero=True)
+    verifier = Verifier(
+        manip_info if isinstance(manip_info, dict) else None,
+        level,
+        scale,
+        DEFAULT_FEEDBACK_NOISE_RAD if noise is None else noise,
+    )
+    found = verify_calls(verifier, trace.calls)
+    report = verifier_report(
+        verifier,
+        target={
+            "common": str(run.get("common") or "(unknown)"),
+            "middle": run.get("middle") or None,
+            "manip_info": verifier.manip_info,
+        },
+        started=datetime.now(timezone.utc).isoformat(timespec="seconds"),
+        duration_s=time.monotonic() - started,
+        completed=trace.complete,
+        source={
+            "source": "trace",
+            "trace": str(path),
+            "trace_kind": str(run.get("kind") or "suite"),
+            "trace_complete": trace.complete,
+        },
+        abort_reason=trace.problem or None,
+    )
+    return report, trace.records(), found
+
+
+def _positive(value: Any, allow_zero: bool = False) -> float | None:
+    number = _num(value)
+    if number is None or not math.isfinite(number):
+        return None
+    return number if number > 0 or (allow_zero and number == 0) else None
+
+
+def verify_command(args: Any) -> int:
+    """``jara-conform verify TRACE.mcap``: the proxy's judgement, offline."""
+    from conformance.report import write_verifier_reports
+    from conformance.report.mcap_trace import TraceError
+
+    def say(text: str, err: bool = False) -> None:
+        print(text, file=sys.stderr if err else sys.stdout, flush=True)
+
+    scale = args.timeout_scale
+    if scale is not None and not (math.isfinite(scale) and scale > 0):
+        say("jara-conform verify: --timeout-scale must be a positive number", True)
+        return EXIT_USAGE
+    path = Path(args.trace)
+    if not path.is_file():
+        say(f"jara-conform verify: {path} is not a file", True)
+        return EXIT_USAGE
+    try:
+        report, records, found = verify_trace(
+            path, level=args.level, timeout_scale=scale
+        )
+    except TraceError as exc:
+        say(f"jara-conform verify: {exc}", True)
+        return EXIT_USAGE
+    shown: Counter[str] = Counter()
+    for finding in found:
+        if isinstance(finding, ClientFinding):
+            shown[finding.kind] += 1
+            if shown[finding.kind] > PRINTED_CLIENT_FINDINGS_PER_KIND:
+                continue
+        say(finding.line())
+    if args.report_dir:
+        folder = Path(args.report_dir)
+    else:
+        stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+        folder = Path("reports") / f"{stamp}-verify"
+    try:
+        write_verifier_reports(report, records, folder)
+    except OSError as exc:
+        say(f"jara-conform verify: cannot write {folder}: {exc}", True)
+        return EXIT_USAGE
+    for line in summary_lines(report):
+        say(line)
+    say(f"reports: {folder}")
+    return exit_status(report)

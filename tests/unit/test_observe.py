@@ -1,0 +1,339 @@
+"""conformance.observe: the sampler over a stand-in arm, and every check on
+synthetic traces whose truth is known (a trapezoid, a line, an arc)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from conformance import observe as ob
+from conformance.records import Recorder, ReplyClass, SampleRecord
+from conformance.tolerances import Timing
+
+CYCLE_S = 0.002
+TIMING = Timing(cmd_cycle_s=CYCLE_S)
+LINK = ob.LinkStats(
+    rtt_median_s=2e-4, rtt_p95_s=4e-4, sample_period_s=CYCLE_S, sample_jitter_s=1e-4
+)
+TOL = ob.MotionTolerances(TIMING, LINK, noise=1e-6)
+V_MAX = 0.5  # rad/s
+ACCEL_TIME_S = 0.1
+
+
+def trapezoid(distance: float, t: np.ndarray, v: float = V_MAX) -> np.ndarray:
+    """Position along a trapezoid of ``distance`` at ``v`` reached in
+    ACCEL_TIME_S, started at t = 0."""
+    a = v / ACCEL_TIME_S
+    t_acc = ACCEL_TIME_S
+    d_acc = 0.5 * a * t_acc**2
+    t_cruise = (distance - 2 * d_acc) / v
+    total = 2 * t_acc + t_cruise
+    out = np.empty_like(t)
+    for i, x in enumerate(t):
+        if x <= 0:
+            out[i] = 0.0
+        elif x < t_acc:
+            out[i] = 0.5 * a * x * x
+        elif x < t_acc + t_cruise:
+            out[i] = d_acc + v * (x - t_acc)
+        elif x < total:
+            r = total - x
+            out[i] = distance - 0.5 * a * r * r
+        else:
+            out[i] = distance
+    return out
+
+
+def times(duration_s: float, jitter_s: float = 0.0, seed: int = 1) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    t = np.arange(-0.02, duration_s + 0.15, CYCLE_S)
+    return t + rng.uniform(-jitter_s, jitter_s, len(t))
+
+
+def joint_trace(t: np.ndarray, q: np.ndarray, states=None) -> ob.Trace:
+    trace = ob.Trace(t_start=float(t[0]), t_end=float(t[-1]))
+    trace.joints = [
+        ob.JointSample(float(x), tuple(row)) for x, row in zip(t, q, strict=True)
+    ]
+    if states is not None:
+        trace.states = [
+            ob.StateSample(float(x), int(b)) for x, b in zip(t, states, strict=True)
+        ]
+    return trace
+
+
+def pose_trace(t: np.ndarray, positions: np.ndarray, rotations=None) -> ob.Trace:
+    trace = ob.Trace(t_start=float(t[0]), t_end=float(t[-1]))
+    for i, (x, p) in enumerate(zip(t, positions, strict=True)):
+        rot = np.eye(3) if rotations is None else rotations[i]
+        pose = np.hstack([rot, np.asarray(p, float).reshape(3, 1)])
+        trace.poses.append(ob.PoseSample(float(x), pose, 0.0, 0))
+    return trace
+
+
+def rot_z(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+# -- PTP: reached, synchronised, speed, acceleration ------------------------------
+
+
+def ptp(distances=(0.15, 0.3), jitter_s=1e-4, lag_axis_s=0.0):
+    total = ACCEL_TIME_S * 2 + (max(distances) - V_MAX * ACCEL_TIME_S) / V_MAX
+    t = times(total, jitter_s)
+    # Synchronised: every axis follows the slowest one's law, scaled.
+    law = trapezoid(max(distances), t) / max(distances)
+    cols = [law * d for d in distances]
+    if lag_axis_s:
+        cols[0] = (
+            trapezoid(max(distances), t - lag_axis_s) / max(distances) * (distances[0])
+        )
+    return t, np.stack(cols, axis=1)
+
+
+def test_reached_and_synchronised_on_a_synchronised_ptp():
+    t, q = ptp()
+    trace = joint_trace(t, q)
+    assert ob.reached_joint(trace, [0.15, 0.3], TOL.reached_rad, "ptp").ok
+    assert not ob.reached_joint(trace, [0.15, 0.31], TOL.reached_rad, "ptp").ok
+    assert ob.synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
+
+
+def test_an_axis_that_starts_late_is_not_synchronised():
+    t, q = ptp(lag_axis_s=0.05)
+    finding = ob.synchronised(joint_trace(t, q), [0, 0], [0.15, 0.3], TOL, "ptp")
+    assert not finding.ok
+    assert "of their way" in finding.actual
+
+
+def test_synchronised_needs_a_motion():
+    t = times(0.2)
+    trace = joint_trace(t, np.zeros((len(t), 2)))
+    assert not ob.synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
+
+
+def test_peak_speed_by_fits_matches_the_cruise_speed():
+    t, q = ptp(distances=(0.3,))
+    est = ob.peak_speed_joint(joint_trace(t, q), 1, TOL)
+    assert est.windows > 5
+    assert abs(est.peak[0] - V_MAX) <= 0.01 * V_MAX
+    assert est.uncertainty[0] < 0.05 * V_MAX
+    assert ob.speed_within(est, [V_MAX], 0.05, "speed", "rad/s").ok
+    assert not ob.speed_within(est, [0.8 * V_MAX], 0.05, "speed", "rad/s").ok
+
+
+def test_peak_acceleration_and_cruise_time():
+    t, q = ptp(distances=(0.3,))
+    trace = joint_trace(t, q)
+    est = ob.peak_accel_joint(trace, 1, TOL)
+    limit = V_MAX / ACCEL_TIME_S
+    assert abs(est.peak[0] - limit) <= 0.1 * limit
+    assert ob.accel_within(est, [limit], 0.05, "accel", "rad/s2").ok
+    assert not ob.accel_within(est, [0.5 * limit], 0.05, "accel", "rad/s2").ok
+    assert ob.cruise_not_before(trace, 1, ACCEL_TIME_S, TOL, "accel").ok
+    # An arm that reached cruise in a third of the time breaks it.
+    assert not ob.cruise_not_before(trace, 1, 3 * ACCEL_TIME_S, TOL, "accel").ok
+
+
+def test_noise_widens_the_speed_uncertainty():
+    t, q = ptp(distances=(0.3,))
+    noisy = q + np.random.default_rng(3).normal(0, 1e-4, q.shape)
+    clean = ob.peak_speed_joint(joint_trace(t, q), 1, TOL)
+    rough = ob.peak_speed_joint(joint_trace(t, noisy), 1, TOL)
+    assert rough.uncertainty[0] > clean.uncertainty[0]
+
+
+def test_fastest_ptp_duration():
+    # Cruising: d / v + accel time; triangular: 2 sqrt(d / a).
+    assert ob.fastest_ptp_duration_s([0.3], [0.5], 0.1) == pytest.approx(0.7)
+    assert ob.fastest_ptp_duration_s([0.01], [0.5], 0.1) == pytest.approx(
+        2 * math.sqrt(0.01 / 5.0)
+    )
+    assert ob.fastest_ptp_duration_s([0.0, 0.3], [0.5, 1.0], 0.1) == pytest.approx(0.4)
+
+
+# -- state bits and order ---------------------------------------------------------
+
+
+def test_moving_bit_over_a_motion():
+    t, q = ptp()
+    window = ob.motion_window(joint_trace(t, q), 2, TOL.departure)
+    moving = [(window.departed - 0.004 <= x <= window.arrived) for x in t]
+    good = [0x03 if m else 0x01 for m in moving]
+    assert ob.moving_bit_over_motion(joint_trace(t, q, good), 2, TOL, "bit").ok
+    mid = len(t) // 2
+    dropped = [0x01 if i == mid else b for i, b in enumerate(good)]
+    assert not ob.moving_bit_over_motion(joint_trace(t, q, dropped), 2, TOL, "b").ok
+    stuck = [0x03 if x >= window.departed - 0.004 else 0x01 for x in t]
+    finding = ob.moving_bit_over_motion(joint_trace(t, q, stuck), 2, TOL, "bit")
+    assert not finding.ok and "0x02 = 0" in finding.expected
+
+
+def test_visits_in_order():
+    t = times(0.6)
+    law = np.clip(t / 0.3, 0, 1)
+    back = np.clip((t - 0.3) / 0.3, 0, 1)
+    q = (0.2 * law - 0.3 * back).reshape(-1, 1)
+    trace = joint_trace(t, q)
+    assert ob.visits_in_order(trace, [[0.2], [-0.1]], 1e-3, "order").ok
+    assert not ob.visits_in_order(trace, [[-0.1], [0.2]], 1e-3, "order").ok
+
+
+# -- line and arc ------------------------------------------------------------------
+
+
+def test_straight_line_with_orientation():
+    t = times(0.4)
+    s = np.clip(t / 0.4, 0, 1)
+    a, b = np.array([0.5, 0.0, 0.5]), np.array([0.5, 0.1, 0.45])
+    positions = a + s[:, None] * (b - a)
+    rotations = [rot_z(0.3 * x) for x in s]
+    trace = pose_trace(t, positions, rotations)
+    start = np.hstack([np.eye(3), a.reshape(3, 1)])
+    target = np.hstack([rot_z(0.3), b.reshape(3, 1)])
+    assert ob.straight_line(trace, start, target, TOL, "line").ok
+    bowed = positions + np.sin(np.pi * s)[:, None] * np.array([0.0, 0.0, 0.005])
+    assert not ob.straight_line(
+        pose_trace(t, bowed, rotations), start, target, TOL, "line"
+    ).ok
+    # Orientation done at the start, position at the end: progress disagrees.
+    early = [rot_z(0.3 * min(1.0, 3 * x)) for x in s]
+    finding = ob.straight_line(pose_trace(t, positions, early), start, target, TOL, "l")
+    assert not finding.ok and "progress" in finding.expected
+
+
+def arc_points(phi_end: float, via_phi: float, n_t: np.ndarray, reverse=False):
+    centre, r = np.array([0.4, 0.0, 0.3]), 0.05
+    sign = -1.0 if reverse else 1.0
+
+    def at(phi):
+        return centre + r * np.array([math.cos(phi), math.sin(phi), 0.0])
+
+    positions = np.array([at(sign * phi_end * x) for x in n_t])
+    return at(0.0), at(via_phi), at(phi_end), positions
+
+
+def test_arc_through_the_via_point():
+    t = times(0.4)
+    s = np.clip(t / 0.4, 0, 1)
+    p0, via, pt, positions = arc_points(2.0, 1.0, s)
+    poses = [np.hstack([np.eye(3), p.reshape(3, 1)]) for p in (p0, via, pt)]
+    trace = pose_trace(t, positions)
+    assert ob.on_arc(trace, *poses, TOL, "arc").ok
+    # The long way round: away from the via point, the other direction.
+    _, _, _, reverse = arc_points(2 * math.pi - 2.0, 1.0, s, reverse=True)
+    assert not ob.on_arc(pose_trace(t, reverse, None), *poses, TOL, "arc").ok
+    # A straight chord misses the circle.
+    chord = p0 + s[:, None] * (pt - p0)
+    assert not ob.on_arc(pose_trace(t, chord), *poses, TOL, "arc").ok
+
+
+def test_circle_through_collinear_points_is_none():
+    a = np.zeros(3)
+    assert ob.circle_through(a, a + 1, a + 2) is None
+    c = ob.circle_through(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), -np.ones(3))
+    assert c is not None
+
+
+def test_pose_error_by_task():
+    a = np.hstack([rot_z(0.5), np.array([[0.1], [0.2], [0.3]])])
+    b = np.hstack([np.eye(3), np.array([[0.1], [0.2], [0.5]])])
+    assert ob.pose_error(a, b, "xy") == (pytest.approx(0.0), 0.0)
+    assert ob.pose_error(a, b, "position")[1] == 0.0
+    assert ob.pose_error(a, b, "scara")[1] == pytest.approx(0.5)
+    assert ob.pose_error(a, b, "position_approach")[1] == pytest.approx(0.0)
+    assert ob.pose_error(a, b, "full")[1] == pytest.approx(0.5)
+    with pytest.raises(ValueError):
+        ob.pose_error(a, b, "banana")
+
+
+def test_stayed_in_box():
+    t = times(0.1)
+    positions = np.array([[0.1 * x, 0.0, 0.0] for x in np.clip(t / 0.1, 0, 1)])
+    trace = pose_trace(t, positions)
+    box = [(-0.01, 0.2), (-0.1, 0.1), (-0.1, 0.1)]
+    assert ob.stayed_in_box(trace, box, 1e-3, "box").ok
+    assert not ob.stayed_in_box(trace, [(-0.01, 0.05)] + box[1:], 1e-3, "box").ok
+
+
+# -- the sampler -------------------------------------------------------------------
+
+
+@dataclass
+class _Record:
+    op: str
+    t_start: float
+    t_end: float
+    wall_start: float
+
+
+@dataclass
+class _Reply:
+    code: int | None
+    outs: tuple
+    reply_class: ReplyClass
+    record: _Record
+    comment: str = ""
+    exception: str | None = None
+
+    @property
+    def is_exception(self) -> bool:
+        return self.exception is not None
+
+
+class FakeArm:
+    """A stand-in client: a joint ramp of 1 rad/s; moving for 0.05 s."""
+
+    def __init__(self, recorder: Recorder, broken_after: int | None = None):
+        self.recorder = recorder
+        self.t0 = time.monotonic()
+        self.calls = 0
+        self.broken_after = broken_after
+
+    def call(self, op: str, *args):
+        self.calls += 1
+        t0 = time.monotonic()
+        elapsed = min(t0 - self.t0, 0.05)
+        rec = _Record(op, t0, time.monotonic(), time.time())
+        if self.broken_after is not None and self.calls > self.broken_after:
+            return _Reply(None, (), ReplyClass.COMM_FAILURE, rec, exception="COMM")
+        if op == "getFeedbackPosJoint":
+            return _Reply(0, ([elapsed, 0.0],), ReplyClass.OK, rec)
+        if op == "getState":
+            bits = 0x03 if t0 - self.t0 < 0.05 else 0x01
+            return _Reply(0, (bits,), ReplyClass.OK, rec)
+        raise AssertionError(op)
+
+
+def test_sampler_samples_records_and_waits_for_rest():
+    recorder = Recorder()
+    arm = FakeArm(recorder)
+    sampler = ob.Sampler(arm, None, recorder, TIMING)
+    assert sampler.kinds == ("joint", "state")  # no Middle: no Cartesian
+    with sampler:
+        assert sampler.wait_rest(timeout_s=2.0)
+    trace = sampler.trace
+    assert len(trace.joints) >= 5 and len(trace.states) >= 5
+    stamps = [s.t for s in trace.joints]
+    assert stamps == sorted(stamps)
+    samples = [r for r in recorder.records if isinstance(r, SampleRecord)]
+    assert {r.kind for r in samples} == {"joint", "state"}
+    assert len(samples) == len(trace.joints) + len(trace.states)
+    assert not trace.states[-1].bits & ob.STATE_MOVING
+    assert trace.link_error is None
+
+
+def test_sampler_keeps_a_broken_link():
+    recorder = Recorder()
+    sampler = ob.Sampler(FakeArm(recorder, broken_after=4), None, recorder, TIMING)
+    with sampler:
+        sampler.wait_for(lambda tr: tr.link_error is not None, 2.0)
+    assert "getFeedbackPosJoint" in (sampler.trace.link_error or "") or (
+        "getState" in (sampler.trace.link_error or "")
+    )
+    assert not sampler.running
