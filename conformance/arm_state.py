@@ -20,7 +20,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from conformance.checks import BROKEN_LINK, OK, describe_reply
+from conformance.checks import BROKEN_LINK, NOT_IMPLEMENTED, OK, describe_reply
 from conformance.client import ArmClient, Reply
 from conformance.tolerances import (
     ALARM_ARC_RADIUS_M,
@@ -85,8 +85,12 @@ class ArmState:
         axis_num: int,
         timing: Timing,
         speed_ratio_percent: int,
+        optional_operations: frozenset[str] = frozenset(),
     ) -> None:
         self.jara = jara
+        # NOT_IMPLEMENTED from these is the arm's right (its profile says so):
+        # the reset does without them.
+        self.optional_operations = optional_operations
         self.common = common
         self.middle = middle
         self.axis_num = axis_num
@@ -187,6 +191,8 @@ class ArmState:
     # -- bringing back --------------------------------------------------------
     def _must(self, client: ArmClient, op: str, *args) -> None:
         reply = self._get(client, op, *args)
+        if reply.code == NOT_IMPLEMENTED and op in self.optional_operations:
+            return
         if reply.code != OK:
             raise ArmStateError(f"{op} answered {describe_reply(reply)}")
 
@@ -299,9 +305,17 @@ class ArmState:
             base.min_accel_time_cartesian,
             base.min_accel_time_cartesian,
         )
-        self._restore(
-            m, "getBaseOffset", "setBaseOffset", base.base_offset, base.base_offset
-        )
+        offset = base.base_offset
+        if offset is not None and not any(x for row in offset for x in row):
+            # An all-zero offset read at the start means "no offset" (MID.FRAME.1,
+            # lenient); it is not a transform an arm must accept back.
+            offset = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+            if self._plain("getBaseOffset", self._value(m, "getBaseOffset")) in (
+                base.base_offset,
+                offset,
+            ):
+                return
+        self._restore(m, "getBaseOffset", "setBaseOffset", offset, offset)
 
     def go_to(self, joints: list[float]) -> None:
         """Move (PTP joint) to ``joints`` unless already there, and wait."""

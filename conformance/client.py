@@ -232,6 +232,10 @@ class ArmClient:
     def call(self, op: str, *args: Any) -> Reply:
         """Call ``op`` on the arm and return what happened; never raises for
         anything the arm does (see the module docstring)."""
+        if self.guard is not None and self.guard.interrupting:
+            # Ctrl-C or SIGTERM: the case ends here, at a call, never inside
+            # one (an ORB up-call would swallow the interruption).
+            raise KeyboardInterrupt(self.guard.interrupting)
         args = self._prepare(op, args)
         # The envelope: raises EnvelopeRefusal (nothing sent) for a command
         # that would leave it.

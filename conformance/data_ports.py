@@ -47,6 +47,9 @@ PULL_DRAIN_MAX = 64
 # than MIN_POLL_S), so it drains a one-value buffer before the next value.
 PULL_POLL_SHARE = 0.5
 MIN_POLL_S = 0.001
+# The buffer the suite asks a pull connector for: a reader held up for this
+# many cycles loses nothing.
+PULL_BUFFER_LENGTH = 64
 # Feedback samples kept per session (a minute at 1 ms).
 FEEDBACK_HISTORY_MAX = 60_000
 
@@ -272,7 +275,12 @@ class FeedbackReader:
 
     def start(self) -> None:
         if self.dataflow == "pull":
-            self.connector = connect_port(self.port, "pull", self.byte_order)
+            self.connector = connect_port(
+                self.port,
+                "pull",
+                self.byte_order,
+                {"dataport.buffer.length": str(PULL_BUFFER_LENGTH)},
+            )
             ior = self.connector.properties.get(OUTPORT_IOR_KEY, "")
             if not ior:
                 self.connector.remove()

@@ -314,6 +314,9 @@ class EnvelopeGuard:
         # How far (m) relative Cartesian motions may have taken the tool from
         # where the joints were last known inside the box; None: unknown.
         self._drift_m: float | None = 0.0
+        self._halted: str | None = None
+        self._cleaning_up = False
+        self._halting_thread: int | None = None
         self.refusals: list[EnvelopeRefusal] = []
         self.notes: list[str] = []
 
@@ -322,6 +325,25 @@ class EnvelopeGuard:
         with self._lock:
             self.case_id = case_id
             self.invalid_allowed = invalid_allowed
+
+    def halt(self, reason: str) -> None:
+        """From now on no motion is sent, and until :meth:`clean_up` every
+        call raises KeyboardInterrupt in the caller (the run is over)."""
+        with self._lock:
+            self._halted = reason
+            self._halting_thread = threading.get_ident()
+
+    def clean_up(self) -> None:
+        """The run's own way out: stops, settings and getters go again."""
+        with self._lock:
+            self._cleaning_up = True
+
+    @property
+    def interrupting(self) -> str | None:
+        """Why calls are refused now (the run was interrupted), or None."""
+        if self._cleaning_up or threading.get_ident() == self._halting_thread:
+            return None  # the run's way out, or the thread sending the stop
+        return self._halted
 
     def resync(self, joints: Sequence[float]) -> None:
         """The arm stands still at ``joints`` with nothing queued."""
@@ -351,6 +373,8 @@ class EnvelopeGuard:
         raise refusal
 
     def _decide(self, op: str, args: list) -> _Ticket | None:
+        if self._halted is not None and op in MOTIONS + ("resume",):
+            self._refuse(op, self._halted)
         if op in JOINT_MOTIONS:
             return self._joint_motion(op, args[0])
         if op in CARTESIAN_MOTIONS:

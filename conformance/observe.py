@@ -80,6 +80,8 @@ from conformance.tolerances import (
     PROGRESS_TOLERANCE,
     REST_CONFIRM_SAMPLES,
     SYNC_MIN_DISPLACEMENT_RAD,
+    TIMELY_FACTOR,
+    TIMELY_FLOOR_S,
     Timing,
 )
 
@@ -93,6 +95,7 @@ STATE_MOVING = 0x02
 class JointSample:
     t: float  # monotonic midpoint of the call (s)
     q: tuple[float, ...]
+    half_s: float = 0.0  # half the call's duration: how far off t may be
 
 
 @dataclass(frozen=True)
@@ -101,6 +104,7 @@ class PoseSample:
     pose: np.ndarray  # 3x4: rotation and translation (m), robot frame
     elbow: float
     struct_flag: int
+    half_s: float = 0.0  # half the call's duration: how far off t may be
 
     @property
     def position(self) -> np.ndarray:
@@ -127,6 +131,29 @@ class Trace:
     t_start: float = 0.0
     t_end: float = 0.0
     link_error: str | None = None
+
+    def timely(self) -> Trace:
+        """The trace without the samples whose call took far longer than its
+        peers: a stalled call's midpoint is no good time for a rate fit (on a
+        loaded host one such sample makes a fitted acceleration several times
+        too high). Positions are judged from every sample; rates from these.
+        """
+
+        def keep(samples: list) -> list:
+            if len(samples) < FIT_MIN_SAMPLES:
+                return samples
+            typical = float(np.median([s.half_s for s in samples]))
+            bound = max(TIMELY_FACTOR * typical, TIMELY_FLOOR_S)
+            return [s for s in samples if s.half_s <= bound]
+
+        return Trace(
+            joints=keep(self.joints),
+            poses=keep(self.poses),
+            states=self.states,
+            t_start=self.t_start,
+            t_end=self.t_end,
+            link_error=self.link_error,
+        )
 
     def joint_array(self, axes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Times (n,) and joint values (n, axes)."""
@@ -467,7 +494,7 @@ class Sampler:
         t = (rec.t_start + rec.t_end) / 2.0
         value = reply.outs[0]
         try:
-            sample, jsonable = _sample(kind, t, value)
+            sample, jsonable = _sample(kind, t, value, (rec.t_end - rec.t_start) / 2)
         except (TypeError, ValueError):
             return True  # a malformed value: the getter cases judge it
         with self._lock:
@@ -490,15 +517,15 @@ class Sampler:
         return True
 
 
-def _sample(kind: str, t: float, value):
+def _sample(kind: str, t: float, value, half_s: float = 0.0):
     if kind == "joint":
         q = tuple(float(x) for x in value)
-        return JointSample(t, q), list(q)
+        return JointSample(t, q, half_s), list(q)
     if kind == "cartesian":
         pose = pose_matrix(value.carPos)
         if pose.shape != (3, 4):
             raise ValueError("not a 3x4 matrix")
-        sample = PoseSample(t, pose, float(value.elbow), int(value.structFlag))
+        sample = PoseSample(t, pose, float(value.elbow), int(value.structFlag), half_s)
         return sample, pose.tolist() + [[sample.elbow, sample.struct_flag]]
     bits = int(value)
     return StateSample(t, bits), bits
@@ -1030,6 +1057,7 @@ def peak_speed_joint(
     trace: Trace, axes: int, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak |speed| per arm axis (rad/s or m/s) from windowed linear fits."""
+    trace = trace.timely()
     window = window_s or tol.fit_window_s
     t, q = trace.joint_array(axes)
     fits = windowed_fits(t, q, window)
@@ -1077,6 +1105,7 @@ def peak_speed_cartesian(
     trace: Trace, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak tool speed: channel 0 translation (m/s), 1 rotation (rad/s)."""
+    trace = trace.timely()
     window = window_s or tol.fit_window_s
     pos_fits, rot_fits = _cartesian_fits(trace, window, quadratic=False)
     rel = tol.rate_relative_uncertainty(window)
@@ -1105,6 +1134,7 @@ def peak_accel_joint(
     trace: Trace, axes: int, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak |acceleration| per arm axis from windowed quadratic fits."""
+    trace = trace.timely()
     window = window_s or 2.0 * tol.fit_window_s
     t, q = trace.joint_array(axes)
     fits = windowed_fits(t, q, window, quadratic=True)
@@ -1116,6 +1146,7 @@ def peak_accel_cartesian(
     trace: Trace, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak tool acceleration: 0 translation (m/s²), 1 rotation (rad/s²)."""
+    trace = trace.timely()
     window = window_s or 2.0 * tol.fit_window_s
     pos_fits, rot_fits = _cartesian_fits(trace, window, quadratic=True)
     rel = tol.rate_relative_uncertainty(window)
@@ -1162,7 +1193,7 @@ def cruise_not_before(
     ``reach_fraction`` of its peak speed (the acceleration time is honoured;
     meaningful for a motion that cruises)."""
     window = tol.fit_window_s
-    t, q = trace.joint_array(axes)
+    t, q = trace.timely().joint_array(axes)
     fits = windowed_fits(t, q, window)
     moved = motion_window(trace, axes, tol.departure)
     if not fits or moved.departed is None:

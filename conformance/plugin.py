@@ -173,6 +173,10 @@ def pytest_configure(config: pytest.Config) -> None:
         feedback_port_ref=config.getoption("jara_feedback_port"),
         no_data_ports_reason=config.getoption("jara_no_data_ports"),
     )
+    if options.bundled_reference and config.getoption("jara_profile") is None:
+        from conformance.profile import for_bundled_reference
+
+        options.profile = for_bundled_reference(options.profile)
     session = Session(
         options=options,
         catalogue=catalogue,
@@ -306,6 +310,7 @@ def _open(run: Session) -> None:
         int(info.axisNum),
         run.timing,
         speed_ratio_percent=run.profile.envelope.speed_ratio_cap_percent,
+        optional_operations=run.optional_operations(),
     )
     try:
         run.arm.read_baseline()
@@ -379,9 +384,12 @@ def _confirm_motion(run: Session) -> None:
 
 class _StopOnSignal:
     """Ctrl-C or SIGTERM at any moment: ``stop`` goes to the arm at once,
-    from a thread of its own (the main thread may be waiting on a call), and
-    the run ends through pytest's KeyboardInterrupt path with its partial
-    report; SIGTERM is turned into that same path."""
+    from a thread of its own (the main thread may be waiting on a call); the
+    guard then refuses every motion, and the case ends with KeyboardInterrupt
+    at its next call (or the run at the next case), through pytest's
+    interruption path, with the partial report. Both signals take that one
+    path: raised from a signal handler, the interruption could land inside an
+    ORB up-call, which swallows it."""
 
     _active: _StopOnSignal | None = None
 
@@ -394,7 +402,8 @@ class _StopOnSignal:
         self.reader, self.writer = socket.socketpair()
         self.writer.setblocking(False)
         self.previous_fd = signal.set_wakeup_fd(self.writer.fileno())
-        self.previous_term = signal.signal(signal.SIGTERM, _interrupt)
+        self.previous_term = signal.signal(signal.SIGTERM, _note_signal)
+        self.previous_int = signal.signal(signal.SIGINT, _note_signal)
         self.thread = threading.Thread(
             target=self._watch, name="jara-stop-on-signal", daemon=True
         )
@@ -421,7 +430,10 @@ class _StopOnSignal:
             if not data:
                 return  # closed: the run is over
             if {signal.SIGINT, signal.SIGTERM} & set(data):
+                # No motion after this one stop, whatever the case goes on to
+                # do before the interruption reaches it.
                 self.run.interrupted = True
+                self.run.guard.halt("the run was interrupted (Ctrl-C or SIGTERM)")
                 self.run.middle.call("stop")
 
     @classmethod
@@ -433,12 +445,13 @@ class _StopOnSignal:
             return
         signal.set_wakeup_fd(active.previous_fd)
         signal.signal(signal.SIGTERM, active.previous_term)
+        signal.signal(signal.SIGINT, active.previous_int)
         active.writer.close()
         active.reader.close()
 
 
-def _interrupt(signum, frame) -> None:
-    raise KeyboardInterrupt(f"signal {signum}")
+def _note_signal(signum, frame) -> None:
+    """Nothing here: the wakeup fd wakes the watcher thread, which acts."""
 
 
 def invalid_motion_allowed(run: Session) -> bool:
@@ -609,8 +622,8 @@ def arm(request: pytest.FixtureRequest):
     except ArmStateError as exc:
         raise _SetupBroken(f"could not bring the arm to a known state: {exc}") from exc
     yield run.arm
-    if run.target_dead:
-        return
+    if run.target_dead or run.interrupted:
+        return  # gone, or stopped where it is: nothing is moved back
     run.arm.operator_release(terminal.ask)
     # Put the arm back now, so that the case's time includes its own cleanup
     # and the arm is never left moving; a failure here shows in the next
@@ -686,6 +699,10 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem) -> None:
     run = _session(item.config)
     if run is None or run.common is None:
         return None
+    if run.interrupted:
+        # The signal's KeyboardInterrupt can be lost inside an ORB up-call;
+        # the flag the watcher set ends the run here all the same.
+        raise KeyboardInterrupt("the run was interrupted")
     if run.target_dead:
         rules = case_rules(item)
         _add_result(
@@ -735,6 +752,10 @@ def _from_exception(rules, outcomes, excinfo, phase: str):
     if isinstance(exc, CaseStop):
         message = exc.message + (f"\n{notes}" if notes else "")
         outcomes = dict(outcomes)
+        if exc.verdict == Verdict.FAIL:
+            # A pass recorded before the failure may be only a step on the way
+            # to that rule's real check: it is not a verdict of this case.
+            outcomes = {r: o for r, o in outcomes.items() if o[0] != Verdict.PASS}
         outcomes[exc.rule_id] = (exc.verdict, message)
         for rule_id in rules:
             if rule_id in outcomes:
@@ -763,6 +784,13 @@ def _from_exception(rules, outcomes, excinfo, phase: str):
 
 def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
     case_id = case_id_of(item)
+    if run.interrupted:
+        # Whatever the case saw once the arm was stopped under it is no
+        # verdict on the arm.
+        outcomes = {
+            r: (Verdict.ERROR, "the run was interrupted during this case")
+            for r in outcomes
+        }
     ops = sorted(
         {
             rec.op
@@ -770,6 +798,7 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
             if getattr(rec, "case_id", None) == case_id and hasattr(rec, "op")
         }
     )
+    judge = item.stash.get(JUDGE_KEY, None)
     result = CaseResult(
         case_id=case_id,
         nodeid=item.nodeid,
@@ -777,6 +806,7 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
         outcomes=outcomes,
         duration_s=duration_s,
         operations=ops,
+        notes=list(judge.notes) if judge is not None else [],
     )
     run.results.append(result)
     terminal.case_line(result)
@@ -874,6 +904,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         from conformance.arm_state import ArmStateError
 
         run.recorder.case_id = "run:interrupted"
+        if run.guard is not None:
+            run.guard.clean_up()
         if run.middle is not None:
             run.middle.call("stop")
         try:

@@ -352,3 +352,20 @@ def _from_table(data: dict, path: Path) -> Profile:
         data_ports=data.get("data_ports", base.data_ports),
         source=str(path),
     )
+
+
+# The bundled reference is simulated and may use its full range (issue 4):
+# the suite moves it faster than an unknown arm, which keeps a run short.
+BUNDLED_REFERENCE_SPEED_RATIO_CAP_PERCENT = 50
+
+
+def for_bundled_reference(profile: Profile) -> Profile:
+    """The default profile with the envelope the bundled reference allows."""
+    envelope = replace(
+        profile.envelope,
+        speed_ratio_cap_percent=max(
+            profile.envelope.speed_ratio_cap_percent,
+            BUNDLED_REFERENCE_SPEED_RATIO_CAP_PERCENT,
+        ),
+    )
+    return replace(profile, envelope=envelope)

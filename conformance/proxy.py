@@ -18,8 +18,10 @@ builds the record, writes it and judges it.
 from __future__ import annotations
 
 import argparse
+import gc
 import itertools
 import math
+import os
 import queue
 import signal
 import sys
@@ -351,11 +353,17 @@ class ProxyHandle:
         if self.trace is not None:
             self.trace.close(report)
         write_verifier_reports(report, self.judging.records(), self.report_dir)
-        try:
-            self.orb.shutdown(True)
-            self.orb.destroy()
-        except Exception:  # noqa: BLE001 - the process ends anyway
-            pass
+        # Withdraw the servants and drop the arm's references before the ORB
+        # goes: an object released after the ORB is destroyed aborts omniORB.
+        for key in (COMMON_KEY, MIDDLE_KEY):
+            try:
+                self.poa.deactivate_object(key.encode())
+            except Exception:  # noqa: BLE001 - not served (no Middle object)
+                pass
+        self.forwarder.targets.clear()
+        gc.collect()
+        self.orb.shutdown(True)
+        self.orb.destroy()
         return report
 
 
@@ -531,4 +539,11 @@ def proxy_command(args: argparse.Namespace) -> int:
     for line in summary_lines(report):
         _say(line)
     _say(f"reports: {report_dir}")
-    return exit_status(report)
+    status = exit_status(report)
+    # Everything is written and closed, and the ORB is destroyed; omniORB's
+    # C++ teardown at interpreter exit can still abort ("terminate called
+    # without an active exception") when the machine is loaded, turning a
+    # clean run's status into SIGABRT. So end here, with the status.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(status)

@@ -26,6 +26,7 @@ class CaseVerdict:
     message: str
     duration_s: float
     operations: list[str]
+    notes: list[str] = field(default_factory=list)  # what the case reported
 
 
 @dataclass
@@ -48,6 +49,7 @@ def rule_results(session: Session) -> list[RuleResult]:
                     message,
                     round(result.duration_s, 4),
                     list(result.operations),
+                    [n for n in result.notes if n.startswith(f"{rule_id}:")],
                 )
             )
     has_middle = session.options.middle_ref is not None

@@ -77,6 +77,7 @@ class Timing:
         """The longest the suite waits for a small motion to come to rest."""
         return SETTLE_MOTION_LIMIT_S * self.scale
 
+
 # -- data ports (spec section 4, conformance/cases/test_s4_ports.py) ----------
 # PORT.FB.1: the median period of the feedback stamps within this share of
 # cmdCycle (the spec's 10 %).
@@ -110,3 +111,10 @@ PORT_HOLD_CYCLES = 20
 # failure (the case is an error, never the arm's fail).
 PORT_SENDER_LATE_CYCLES = 0.5
 PORT_SENDER_LATE_SHARE = 0.05
+
+
+# A sampled call that took more than this many times the trace's median call
+# time (and more than the floor, in s) is left out of rate fits: its midpoint
+# timestamp is too uncertain (a stalled client or link, not the arm).
+TIMELY_FACTOR = 3.0
+TIMELY_FLOOR_S = 0.0005

@@ -205,6 +205,14 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
     limit = depth + 1 if depth else QUEUE_PROBE_LIMIT
     refused = None
     full_state = None
+    state = state_of(judge, "STATE.BUFFER", common)
+    judge.check(
+        "STATE.BUFFER",
+        not state & STATE_BUFFER_FULL,
+        "getState at rest with nothing queued",
+        "bit 0x08 = 0",
+        f"state 0x{state:08x}",
+    )
     for i in range(limit):
         reply = middle.call("movePTPJointAbs", near if i % 2 == 0 else start)
         if reply.code == FULL_MOTION_QUEUE_ERR:
@@ -212,15 +220,6 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
             full_state = state_of(judge, "STATE.BUFFER", common)
             break
         judge.expect_code("MID.MOVE.3", reply, (OK,), f"motion {i + 1} into the queue")
-        if i == 0:
-            state = state_of(judge, "STATE.BUFFER", common)
-            judge.check(
-                "STATE.BUFFER",
-                not state & STATE_BUFFER_FULL,
-                "getState with one motion queued",
-                "bit 0x08 = 0",
-                f"state 0x{state:08x}",
-            )
     if refused is None:
         middle.call("stop")
         judge.not_applicable(

@@ -33,6 +33,7 @@ from conformance.cases._helpers import (
 )
 from conformance.cases.test_s2_common import _need_alarm
 from conformance.checks import (
+    FULL_MOTION_QUEUE_ERR,
     NG,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
@@ -62,6 +63,8 @@ from conformance.verdicts import Verdict
 # Joint step (rad or m) of a case's motion: small, so a motion takes tenths
 # of a second at the speed cap, and far above every tolerance.
 MOTION_STEP_RAD = 0.05
+# The linear cases' step, in MOTION_STEP_RAD (bounded by the envelope's step).
+LINE_STEP_FACTOR = 4.0
 # MID.MOVE.8 sends a motion that would last at least this long (s) and stops
 # it once the reply is in; the reply must come back within this fraction of
 # the motion's duration.
@@ -285,7 +288,13 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
         r1 = middle.call("movePTPJointAbs", first)
         if r1.code != OK:
             return r1
-        return middle.call("movePTPJointRel", delta)
+        r2 = middle.call("movePTPJointRel", delta)
+        if r2.code == FULL_MOTION_QUEUE_ERR:
+            # A queue of depth 1 (the spec leaves the depth to the arm): send
+            # the relative motion once the first has ended.
+            arm.wait_at_rest()
+            r2 = middle.call("movePTPJointRel", delta)
+        return r2
 
     reply, trace = watch_motion(session_, send)
     judge.expect_code("MID.PTP.J.3", reply, OK, "movePTPJointAbs then movePTPJointRel")
@@ -332,6 +341,12 @@ def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
         return reply
 
     reply, trace = watch_motion(session_, send)
+    if reply.code == FULL_MOTION_QUEUE_ERR:
+        judge.not_applicable(
+            "MID.MOVE.5",
+            "the arm queues no motion behind the running one "
+            "(FULL_MOTION_QUEUE_ERR for the second): nothing to run in order",
+        )
     judge.expect_code("MID.MOVE.5", reply, OK, "queued movePTPJointAbs commands")
     require_trace(judge, "MID.MOVE.5", trace)
     judge_finding(
@@ -453,7 +468,11 @@ def _linear(arm, judge, jara, middle, session_, rule, op: str):
     cartesian_or_na(judge, rule, n)
     start_pose, _e, _f = current_pose(judge, rule, middle)
     for axes in axis_sets(n):
-        pose, elbow, flag = _taught_target(arm, judge, rule, middle, session_, axes)
+        # A longer line than the other cases use: between poses a few joint
+        # hundredths apart, a joint-interpolated path is straight to within
+        # the tolerance, and a linear move done as PTP would pass unseen.
+        target_j = step(arm, session_, axes=axes, factor=LINE_STEP_FACTOR)
+        pose, elbow, flag = teach(arm, judge, rule, middle, target_j)
         arg = pose if op.endswith("Abs") else _relative_delta(start_pose, pose)
         reply, trace = watch_motion(
             session_,

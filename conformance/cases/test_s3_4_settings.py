@@ -486,6 +486,8 @@ ACCEL_MARGIN = 0.3
 LOWERED_MAX_FRACTION = 0.5
 # The acceleration time MID.ACCEL.3 sets: this many times the minimum.
 ACCEL_TEST_FACTOR = 2.0
+# How much longer than the acceleration phases a move must last to cruise.
+CRUISE_MARGIN = 1.5
 # Accelerations are fitted over windows of this fraction of the acceleration
 # time: inside the phase a quadratic fit is exact, and a wide window keeps the
 # timestamps' jitter from inflating a second derivative.
@@ -509,6 +511,20 @@ def _step_rad(session_) -> float:
 
 def _accel_window_s(tol: MotionTolerances, accel_s: float) -> float:
     return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * accel_s)
+
+
+def _cruising_ratio(arm, target, vmax, accel_s: float) -> int:
+    """The highest ratio (up to the reset's) at which a move to ``target``
+    cruises: every axis that moves needs longer than the acceleration time at
+    that speed, or "cruise no sooner than the acceleration time" means nothing
+    (a short, triangular profile never cruises)."""
+    start = np.asarray(arm.baseline.start_joint[: arm.axis_num])
+    travel = np.abs(np.asarray(target) - start)
+    moving = travel > 1e-9
+    if not moving.any():
+        return arm.speed_ratio_percent
+    fits = travel[moving] / (vmax[moving] * accel_s * CRUISE_MARGIN)
+    return max(1, min(arm.speed_ratio_percent, int(100 * float(fits.min()))))
 
 
 def _ratio_fraction(arm) -> float:
@@ -757,8 +773,12 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
         )
         envelope = session_.profile.envelope
         target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+        ratio = _cruising_ratio(arm, target, vmax, accel_s)
+        judge.expect_code(
+            rule, middle.call("setSpeedJoint", ratio), OK, f"setSpeedJoint({ratio})"
+        )
         trace = _joint_move(judge, rule, session_, middle, target)
-        limit = vmax * _ratio_fraction(arm) / accel_s
+        limit = vmax * (ratio / 100.0) / accel_s
         judge_finding(
             judge,
             rule,

@@ -73,6 +73,8 @@ from conformance.checks import (
     code_name,
     describe_reply,
 )
+from conformance.client import Reply
+from conformance.envelope import EnvelopeRefusal
 from conformance.verdicts import Verdict
 
 # -- the model ------------------------------------------------------------------
@@ -538,9 +540,14 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
                         note[1],
                     )
 
-        def send(self, cmd: Command, op: str, *args) -> object:
+        def send(self, cmd: Command, op: str, *args) -> Reply | None:
             client = common if op in _COMMON_OPS else middle
-            reply = client.call(op, *args)
+            try:
+                reply = client.call(op, *args)
+            except EnvelopeRefusal:
+                # The safety guard could not prove this command stays inside
+                # the envelope, and did not send it: the machine draws on.
+                return None
             check_reply(self.model, cmd, reply, f"{op}{tuple(args) if args else '()'}")
             self.settle_bits(op)
             return reply
@@ -560,12 +567,14 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
             return self.model.certainly(lambda p: p.stored < MAX_STORED)
 
         # -- motions ---------------------------------------------------------------
-        def move(self, op: str, *args) -> None:
+        def move(self, op: str, *args) -> bool:
+            """Send a motion; True when the arm accepted it."""
             cmd = Command("move", cannot=_cannot(op, info, optional))
-            return self.send(cmd, op, *args)
+            reply = self.send(cmd, op, *args)
+            return reply is not None and reply.code == OK
 
         def move_joint_abs(self, i: int) -> None:
-            if self.move("movePTPJointAbs", points[i]).code == OK:
+            if self.move("movePTPJointAbs", points[i]):
                 self.queue_end = list(points[i])
 
         def move_joint_rel(self, i: int) -> None:
@@ -573,21 +582,21 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
             delta = [
                 (p - q) * REL_FRACTION for p, q in zip(points[i], end, strict=True)
             ]
-            if self.move("movePTPJointRel", delta).code == OK:
+            if self.move("movePTPJointRel", delta):
                 self.queue_end = [q + d for q, d in zip(end, delta, strict=True)]
 
         def go_home(self) -> None:
-            if self.move("goHome").code == OK:
+            if self.move("goHome"):
                 self.queue_end = list(home)
 
         def move_cartesian_abs(self, op: str) -> None:
-            if self.move(op, self.start_pose).code == OK:
+            if self.move(op, self.start_pose):
                 self.queue_end = None  # the arm's IK picks the joints
 
         def move_cartesian_rel(self, op: str) -> None:
             delta = zero_delta(jara)
             delta.carPos[2][3] = self.cart_sign * CART_REL_STEP_M
-            if self.move(op, delta).code == OK:
+            if self.move(op, delta):
                 self.cart_rel_left -= 1
                 self.cart_sign = -self.cart_sign
                 self.queue_end = None
@@ -603,7 +612,8 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
             self.send(Command("resume"), "resume")
 
         def stop(self) -> None:
-            if self.send(Command("stop"), "stop").code == OK:
+            reply = self.send(Command("stop"), "stop")
+            if reply is not None and reply.code == OK:
                 self.queue_end = None
 
         @rule()

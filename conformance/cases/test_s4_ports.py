@@ -84,6 +84,29 @@ class ServoCase:
         """How long after a command the feedback must show it (PORT.CMD.1)."""
         return self.cycles_s(PORT_FOLLOW_CYCLES) + self.latency_s
 
+    def produced(self, samples) -> list[tuple[float, tuple[float, ...]]]:
+        """(when each sample was taken, on the suite's clock; its values).
+
+        The component's stamps are mapped to the suite's clock by the least
+        delay seen (receive time minus stamp): a reader held up by the
+        machine's load then never makes a prompt arm look late.
+        """
+        offset = min(s.t_recv - s.sample.t_s for s in samples)
+        return [(s.sample.t_s + offset, s.sample.pos) for s in samples]
+
+    def samples_after(self, t: float) -> list:
+        """Every feedback sample so far, once one taken after ``t`` (suite
+        clock) has arrived, or after the settle time."""
+        limit = time.monotonic() + self.arm.timing.settle_s
+        while True:
+            samples = self.ports.feedback.samples()
+            decoded = [s for s in samples if s.sample is not None]
+            if len(decoded) != len(samples) or time.monotonic() > limit:
+                return samples
+            if decoded and max(t_ for t_, _ in self.produced(decoded)) > t:
+                return samples
+            time.sleep(self.cycle_s)
+
     # -- positions --------------------------------------------------------
     def here(self) -> list[float]:
         """The newest feedback of the port (all axes), else of the getter."""
@@ -148,12 +171,15 @@ def servo(arm, ports, common, session_, manip_info):
 
 
 @contextlib.contextmanager
-def _judged_on(judge, rule: str, case: ServoCase, report: SendReport):
-    """Judge the arm on a stream of the suite's sender. A failure found while
-    the sender itself was off its period (late sends, missed slots) is the
-    suite's ``error``, not the arm's ``fail``: the arm is never blamed for the
-    suite's lateness. Commands the component refused, or a link that broke,
-    are judged first."""
+def _judged_on(
+    judge, rule: str, case: ServoCase, report: SendReport, timed: bool = True
+):
+    """Judge the arm on a stream of the suite's sender. With ``timed`` (the
+    check depends on the commands' timing), a failure found while the sender
+    itself was off its period (late sends, missed slots) is the suite's
+    ``error``, not the arm's ``fail``: the arm is never blamed for the suite's
+    lateness. Commands the component refused, or a link that broke, are
+    judged first."""
     try:
         broken = [c for c in report.failed() if c.status.startswith("CORBA.")]
         if broken:
@@ -172,7 +198,7 @@ def _judged_on(judge, rule: str, case: ServoCase, report: SendReport):
         yield
     except CheckFailed as exc:
         late = report.late_share(case.cycles_s(PORT_SENDER_LATE_CYCLES))
-        if late > PORT_SENDER_LATE_SHARE:
+        if timed and late > PORT_SENDER_LATE_SHARE:
             raise CaseError(
                 rule,
                 f"{exc.message}\n  but the suite's own sender did not keep the "
@@ -287,17 +313,18 @@ def test_feedback_agrees_with_getter(servo, judge, common):
         time.sleep(2 * servo.cycle_s)  # pacing only: the sender needs the GIL
     report = stream.join()
     with _judged_on(judge, rule, servo, report):
-        time.sleep(servo.latency_s)  # the last readings' samples arrive
-        samples = _decoded(judge, rule, servo.ports.feedback.samples())
+        # Wait for the samples taken after the last reading (the reader may
+        # lag behind on a loaded machine; that is no fault of the arm).
+        samples = servo.samples_after(readings[-1][1] + servo.cycles_s(1) * 2)
+        samples = _decoded(judge, rule, samples)
         # One cycle of motion at the commanded speed, and the feedback's noise.
         tolerance = (
             servo.ramp_speed * servo.cycle_s + 2 * servo.noise + POSE_REACHED_RAD
         )
         window = servo.cycles_s(1) + servo.latency_s
+        taken = servo.produced(samples)
         for t0, t1, q in readings:
-            near = [
-                s.sample.pos for s in samples if t0 - window <= s.t_recv <= t1 + window
-            ]
+            near = [pos for t, pos in taken if t0 - window <= t <= t1 + window]
             if not near:
                 judge.error(rule, "no feedback sample arrived around a getter call")
             for axis in range(min(len(q), len(near[0]))):
@@ -334,18 +361,17 @@ def test_commands_are_followed(servo, judge):
         samples = _decoded(judge, rule, servo.ports.feedback.samples())
         step = servo.ramp_speed * servo.cycle_s
         tolerance = step + POSE_REACHED_RAD
+        taken = servo.produced(samples)
         for sent in report.sent:
             due = sent.t_sent + servo.follow_s
             reached = any(
-                sent.t_sent <= s.t_recv <= due
-                and max(
-                    abs(a - b) for a, b in zip(s.sample.pos, sent.pos, strict=False)
-                )
+                sent.t_sent <= t <= due
+                and max(abs(a - b) for a, b in zip(pos, sent.pos, strict=False))
                 <= tolerance
-                for s in samples
+                for t, pos in taken
             )
             if not reached:
-                after = [s.sample.pos for s in samples if s.t_recv >= sent.t_sent]
+                after = [pos for t, pos in taken if t >= sent.t_sent]
                 judge.fail(
                     rule,
                     f"command {sent.slot + 1} of {len(positions)} ({list(sent.pos)})",
@@ -386,7 +412,7 @@ def test_command_outside_soft_limits(servo, judge, common, jara):
     goal = list(here)
     goal[0] = here[0] + sign * 2 * PORT_LIMIT_MARGIN_RAD
     report = servo.stream(goal)
-    with _judged_on(judge, rule, servo, report):
+    with _judged_on(judge, rule, servo, report, timed=False):
         time.sleep(servo.follow_s)
         samples = _decoded(judge, rule, servo.ports.feedback.samples())
         beyond = [
@@ -439,7 +465,7 @@ def test_overspeed_step(servo, judge, common):
     hold = math.ceil(PORT_OVERSPEED_FACTOR) + PORT_HOLD_CYCLES
     since = time.monotonic()
     report = servo.ports.commands.send([goal] * hold)
-    with _judged_on(judge, rule, servo, report):
+    with _judged_on(judge, rule, servo, report, timed=False):
         time.sleep(servo.follow_s)
         samples = _decoded(judge, rule, servo.ports.feedback.samples(since))
         values = [s.sample for s in samples]
@@ -498,7 +524,7 @@ def test_servo_off_commands_not_followed(servo, judge, common):
     goal = servo.with_arm(servo.arm.step_target(PORT_RAMP_STEP_RAD), here)
     since = time.monotonic()
     report = servo.stream(goal)
-    with _judged_on(judge, rule, servo, report):
+    with _judged_on(judge, rule, servo, report, timed=False):
         time.sleep(servo.follow_s)
         _still(judge, rule, servo, since, "commands sent with the servo off")
         # Back on, the arm must not catch up with what it was sent while off.
@@ -537,6 +563,6 @@ def test_alarm_commands_not_followed(servo, judge, common, jara):
     inside[0] = stopped[0] - PORT_LIMIT_MARGIN_RAD
     since = time.monotonic()
     report = servo.stream(inside)
-    with _judged_on(judge, rule, servo, report):
+    with _judged_on(judge, rule, servo, report, timed=False):
         time.sleep(servo.follow_s)
         _still(judge, rule, servo, since, "commands sent with an alarm active")

@@ -40,6 +40,7 @@ def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
                     "message": case.message,
                     "duration_s": case.duration_s,
                     "operations": case.operations,
+                    **({"notes": case.notes} if case.notes else {}),
                 }
                 for case in result.cases
             ],

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -224,7 +225,9 @@ def test_a_motion_call_that_blocks_fails_with_its_latency(serve, tmp_path):
     assert done.returncode == 1, done.stdout + done.stderr
     case = cases_of(report, "MID.MOVE.8")[0]
     assert case["verdict"] == "fail", case
-    assert " s" in case["message"] and "reply" in case["message"].lower(), case
+    # The measured acknowledgement latency is in the message.
+    assert "reply time" in case["message"], case
+    assert re.search(r"\d+\.\d{4} s", case["message"]), case
 
 
 def test_shift_jis_comments_never_break_the_suite_or_the_report(serve, tmp_path):
@@ -324,8 +327,9 @@ def test_dry_run_lists_motions_and_the_envelope_and_moves_nothing(tmp_path):
 
 
 @pytest.mark.timing
-def test_sigterm_stops_the_arm_and_leaves_a_partial_report(
-    serve, suite_process, client_orb, tmp_path
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT], ids=["TERM", "INT"])
+def test_a_signal_stops_the_arm_and_leaves_a_partial_report(
+    serve, suite_process, client_orb, tmp_path, signum
 ):
     arm = serve()
     folder = tmp_path / "report"
@@ -334,7 +338,7 @@ def test_sigterm_stops_the_arm_and_leaves_a_partial_report(
         tmp_path / "out",
     )
     run.wait_for_line("pass ", RUN_TIMEOUT_S)
-    os.kill(run.proc.pid, signal.SIGTERM)
+    os.kill(run.proc.pid, signum)
     signalled_at = time.monotonic()
     code = run.wait(timeout_s=END_WITHIN_S + RUN_TIMEOUT_S)
     assert time.monotonic() - signalled_at < END_WITHIN_S

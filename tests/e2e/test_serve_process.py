@@ -143,7 +143,7 @@ BAD_OPTIONS = {
     "port out of range": ["--port", "70000"],
     "unknown option": ["--bogus"],
     "naming later": ["--naming", "127.0.0.1:2809"],
-    "servo later": ["--servo"],
+    "unknown servo variant": ["--servo", "--fault", "no-such-variant"],
     "out file folder missing": ["--out", "/nonexistent-folder/refs"],
 }
 

@@ -111,18 +111,9 @@ DEFAULT_TIER = frozenset(
 
 # Findings about the suite, not yet fixed in it: each test fails until the
 # suite is fixed, and then (strict xfail) fails again until its entry goes.
-SUITE_FINDINGS = {
-    "queue_depth_1": "s1_2 buffer_full_bit expects bit 0x08 = 0 with one motion "
-    "queued, and s3_1 ptp_joint_rel_after_a_queued_motion and "
-    "queued_motions_run_in_order expect OK for a second queued command: all "
-    "three assume a queue deeper than 1",
-    "joint_only_not_implemented": "ArmState.reset requires setSpeedCartesian "
-    "to answer OK, though profile joint-only makes it optional",
-    "linear_as_ptp": "the linear cases move the tool by centimetres from "
-    "joint steps of 0.05 rad, where a joint-interpolated path stays within "
-    "PATH_DEVIATION_M (1 mm) of the straight segment",
-    "base_offset_zero_default": "ArmState.reset restores an all-zero baseline "
-    "base offset with setBaseOffset(zeros), which an arm refuses (VALUE_ERR)",
+SUITE_FINDINGS: dict[str, str] = {
+    # name of a variant the suite is known to judge wrongly -> why. Each is a
+    # strict xfail, so that fixing the suite turns it into a failure to remove.
 }
 
 
@@ -155,7 +146,10 @@ def test_fault_is_caught(fault: Fault, serve: Any, tmp_path: Path) -> None:
         + _explain(done, report)
     )
     if fault.lenient_warning:
-        done, report = run_suite(fault, arm.out_file, tmp_path / "lenient", "lenient")
+        # A fresh arm: the strict run has put its settings back its own way
+        # (an all-zero base offset comes back as the identity).
+        again = serve("--fault", fault.name)
+        done, report = run_suite(fault, again.out_file, tmp_path / "lenient", "lenient")
         found = verdicts(report)
         warned = [rule for rule in fault.rules if found.get(rule) == "warning"]
         assert warned, f"no warning on {fault.rules} at lenient\n" + _explain(

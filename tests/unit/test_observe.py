@@ -287,17 +287,21 @@ class _Reply:
 
 
 class FakeArm:
-    """A stand-in client: a joint ramp of 1 rad/s; moving for 0.05 s."""
+    """A stand-in client: a joint ramp of 1 rad/s; moving for 0.05 s from the
+    first call (not from its creation: a sampler thread that starts late on a
+    loaded host must still see the motion)."""
 
     def __init__(self, recorder: Recorder, broken_after: int | None = None):
         self.recorder = recorder
-        self.t0 = time.monotonic()
+        self.t0: float | None = None
         self.calls = 0
         self.broken_after = broken_after
 
     def call(self, op: str, *args):
         self.calls += 1
         t0 = time.monotonic()
+        if self.t0 is None:
+            self.t0 = t0
         elapsed = min(t0 - self.t0, 0.05)
         rec = _Record(op, t0, time.monotonic(), time.time())
         if self.broken_after is not None and self.calls > self.broken_after:
