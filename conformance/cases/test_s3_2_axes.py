@@ -13,7 +13,13 @@ import math
 import numpy as np
 import pytest
 
-from conformance.cases._helpers import CIRCULAR, NG_BELOW_FOUR_AXES, joints_of, read
+from conformance.cases._helpers import (
+    CIRCULAR,
+    NG_BELOW_FOUR_AXES,
+    joints_of,
+    read,
+    zero_delta,
+)
 from conformance.cases.test_s3_1_motions import (
     _circular,
     axis_sets,
@@ -61,7 +67,9 @@ def test_few_axes_answer_ng(arm, common, middle, judge, jara, session_):
     here = car_pos(jara, pose, elbow, flag)
     ops = list(NG_BELOW_FOUR_AXES) + (list(CIRCULAR) if n == 1 else [])
     for op in ops:
-        args = (here, here) if op in CIRCULAR else (here,)
+        # Where the motion would end if it ran: here (a zero delta when relative).
+        arg = zero_delta(jara) if op.endswith("Rel") else here
+        args = (arg, arg) if op in CIRCULAR else (arg,)
         judge.expect_code(rule, middle.call(op, *args), NG, f"{op} on {n} axes")
     after = joints_of(judge, rule, common)
     judge.check(
