@@ -123,3 +123,24 @@ def is_finite_seq(values) -> bool:
 
 def send(client: ArmClient, op: str, *args) -> Reply:
     return client.call(op, *args)
+
+
+def start_motion(arm: ArmState, common, middle, judge: Judge, rule_id: str, session_):
+    """Send a PTP joint step inside the envelope and wait until it is seen
+    moving; the case is not applicable when the motion ends unseen. Returns
+    the target."""
+    envelope = session_.profile.envelope
+    target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+    judge.expect_code(
+        rule_id, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
+    )
+    state, _ = watch_state(
+        common,
+        rule_id,
+        lambda s: bool(s & STATE_MOVING),
+        arm.timing.state_lag_s,
+        arm.timing.poll_interval_s,
+    )
+    if state is None:
+        judge.not_applicable(rule_id, "the motion ended before it could be seen moving")
+    return target

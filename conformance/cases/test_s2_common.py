@@ -33,6 +33,7 @@ from conformance.cases._helpers import (
     max_abs_diff,
     motion_args,
     read,
+    start_motion,
     state_of,
     wait_rest,
     watch_state,
@@ -361,22 +362,7 @@ def test_motion_never_leaves_the_soft_limits(
 def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
     before = limits(read(judge, rule, common, "getSoftLimitJoint"))
-    target = arm.step_target(
-        session_.profile.envelope.max_step_rad,
-        envelope_box=session_.profile.envelope.joint_box,
-    )
-    judge.expect_code(
-        rule, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
-    )
-    state, _ = watch_state(
-        common,
-        rule,
-        lambda s: bool(s & STATE_MOVING),
-        arm.timing.state_lag_s,
-        arm.timing.poll_interval_s,
-    )
-    if state is None:
-        judge.not_applicable(rule, "the motion ended before it could be seen moving")
+    start_motion(arm, common, middle, judge, rule, session_)
     reply = common.call("setSoftLimitJoint", limit_seq(jara, before))
     still = state_of(judge, rule, common) & STATE_MOVING
     if reply.code == OK and not still:
@@ -492,22 +478,7 @@ def test_servo_off_clears_bit(arm, common, judge):
 @pytest.mark.invalid_motion("servoOFF while the arm moves")
 def test_servo_off_stops_motion(arm, common, middle, judge, session_):
     rule = "COMMON.SERVO.1"
-    target = arm.step_target(
-        session_.profile.envelope.max_step_rad,
-        envelope_box=session_.profile.envelope.joint_box,
-    )
-    judge.expect_code(
-        rule, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
-    )
-    state, _ = watch_state(
-        common,
-        rule,
-        lambda s: bool(s & STATE_MOVING),
-        arm.timing.state_lag_s,
-        arm.timing.poll_interval_s,
-    )
-    if state is None:
-        judge.not_applicable(rule, "the motion ended before it could be seen moving")
+    target = start_motion(arm, common, middle, judge, rule, session_)
     judge.expect_code(rule, common.call("servoOFF"), OK, "servoOFF while moving")
     stopped = wait_rest(common, rule, arm)
     judge.check(
