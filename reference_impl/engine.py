@@ -465,22 +465,16 @@ class Engine:
                 return refused
             if len(limits) != self._n:
                 return Reply(VALUE_ERR, f"expected {self._n} ranges, got {len(limits)}")
-            parsed = []
-            for i, (lo, up) in enumerate(limits):
-                lo, up = float(lo), float(up)
-                hard_lo, hard_up = self.model.lower[i], self.model.upper[i]
-                if not (math.isfinite(lo) and math.isfinite(up)):
-                    return Reply(VALUE_ERR, f"J{i + 1}: limits must be finite")
-                if lo > up:
-                    return Reply(VALUE_ERR, f"J{i + 1}: lower {lo} > upper {up}")
-                if lo < hard_lo or up > hard_up:
-                    return Reply(
-                        VALUE_ERR,
-                        f"J{i + 1}: [{lo}, {up}] leaves the hard limits "
-                        f"[{hard_lo}, {hard_up}]",
-                    )
-                parsed.append((lo, up))
-            self._soft_joint = tuple(parsed)
+            parsed = _parse_ranges(
+                [f"J{i + 1}" for i in range(self._n)],
+                limits,
+                zip(self.model.lower, self.model.upper, strict=True),
+                "",
+                "the hard limits",
+            )
+            if isinstance(parsed, Reply):
+                return parsed
+            self._soft_joint = parsed
             return _OK
 
     def manip_info(self) -> tuple[str, str, int, int, bool]:
@@ -1091,23 +1085,16 @@ class Engine:
             refused = self._refuse_while_busy("Cartesian soft limits", True)
             if refused:
                 return refused
-            parsed = []
-            for axis, (lo, up), (hard_lo, hard_up) in zip(
-                "xyz", (x, y, z), self.model.cartesian_box, strict=True
-            ):
-                lo, up = float(lo), float(up)
-                if not (math.isfinite(lo) and math.isfinite(up)):
-                    return Reply(VALUE_ERR, f"{axis}: limits must be finite")
-                if lo > up:
-                    return Reply(VALUE_ERR, f"{axis}: lower {lo} > upper {up}")
-                if lo < hard_lo or up > hard_up:
-                    return Reply(
-                        VALUE_ERR,
-                        f"{axis}: [{lo}, {up}] m leaves the arm's workspace box "
-                        f"[{hard_lo}, {hard_up}] m",
-                    )
-                parsed.append((lo, up))
-            self._soft_cartesian = tuple(parsed)
+            parsed = _parse_ranges(
+                "xyz",
+                (x, y, z),
+                self.model.cartesian_box,
+                " m",
+                "the arm's workspace box",
+            )
+            if isinstance(parsed, Reply):
+                return parsed
+            self._soft_cartesian = parsed
             return _OK
 
     def base_offset(self) -> np.ndarray:
@@ -1254,3 +1241,23 @@ class Engine:
                 if seg.t0 <= t_monotonic:
                     return seg.qdot_at(t_monotonic).tolist()
             return [0.0] * len(self._rest_q)
+
+
+def _parse_ranges(names, ranges, bounds, unit: str, bound_name: str):
+    """Soft-limit ranges as (lower, upper) floats, or the VALUE_ERR that says
+    which one is not finite, inverted, or outside its bound."""
+    parsed = []
+    for name, (lo, up), (hard_lo, hard_up) in zip(names, ranges, bounds, strict=True):
+        lo, up = float(lo), float(up)
+        if not (math.isfinite(lo) and math.isfinite(up)):
+            return Reply(VALUE_ERR, f"{name}: limits must be finite")
+        if lo > up:
+            return Reply(VALUE_ERR, f"{name}: lower {lo} > upper {up}")
+        if lo < hard_lo or up > hard_up:
+            return Reply(
+                VALUE_ERR,
+                f"{name}: [{lo}, {up}]{unit} leaves {bound_name} "
+                f"[{hard_lo}, {hard_up}]{unit}",
+            )
+        parsed.append((lo, up))
+    return tuple(parsed)

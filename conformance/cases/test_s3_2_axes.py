@@ -159,25 +159,17 @@ def test_scara_uses_only_the_yaw(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.4"
     _only(judge, rule, arm.axis_num, (4,), "SCARA arms (4 axes)")
 
-    def tilted(pose: np.ndarray) -> np.ndarray:
-        out = pose.copy()
-        out[:, :3] = pose[:, :3] @ _rot_x(IGNORED_TURN_RAD)
-        return out
-
-    pose, _e, trace = _ptp_to(arm, judge, jara, middle, session_, rule, tilted)
-    tol = tolerances(session_)
-    judge_finding(
+    _ignored_turn_reached(
+        arm,
         judge,
+        jara,
+        middle,
+        session_,
         rule,
-        reached_pose(
-            trace.poses[-1].pose,
-            pose,
-            tol.reached_m,
-            tol.reached_rot_rad,
-            f"final pose after a target tilted by {IGNORED_TURN_RAD} rad "
-            "about X (position and yaw judged)",
-            "scara",
-        ),
+        lambda r: r @ _rot_x(IGNORED_TURN_RAD),
+        f"final pose after a target tilted by {IGNORED_TURN_RAD} rad "
+        "about X (position and yaw judged)",
+        "scara",
     )
 
 
@@ -186,24 +178,38 @@ def test_five_axis_position_and_approach(arm, common, middle, judge, jara, sessi
     rule = "MID.AXES.5"
     _only(judge, rule, arm.axis_num, (5,), "arms of 5 axes")
 
-    def rolled(pose: np.ndarray) -> np.ndarray:
+    _ignored_turn_reached(
+        arm,
+        judge,
+        jara,
+        middle,
+        session_,
+        rule,
+        lambda r: r @ _rot_z(IGNORED_TURN_RAD),  # the same approach (Z)
+        f"final pose after a target rolled by {IGNORED_TURN_RAD} rad about "
+        "the tool axis (position and approach judged)",
+        "position_approach",
+    )
+
+
+def _ignored_turn_reached(
+    arm, judge, jara, middle, session_, rule, turn, what: str, task: str
+) -> None:
+    """Send a PTP target whose rotation is turned where the arm ignores it, and
+    judge the final pose on the components the arm controls (``task``)."""
+
+    def turned(pose: np.ndarray) -> np.ndarray:
         out = pose.copy()
-        out[:, :3] = pose[:, :3] @ _rot_z(IGNORED_TURN_RAD)  # same approach (Z)
+        out[:, :3] = turn(pose[:, :3])
         return out
 
-    pose, _e, trace = _ptp_to(arm, judge, jara, middle, session_, rule, rolled)
+    pose, _e, trace = _ptp_to(arm, judge, jara, middle, session_, rule, turned)
     tol = tolerances(session_)
     judge_finding(
         judge,
         rule,
         reached_pose(
-            trace.poses[-1].pose,
-            pose,
-            tol.reached_m,
-            tol.reached_rot_rad,
-            f"final pose after a target rolled by {IGNORED_TURN_RAD} rad about "
-            "the tool axis (position and approach judged)",
-            "position_approach",
+            trace.poses[-1].pose, pose, tol.reached_m, tol.reached_rot_rad, what, task
         ),
     )
 
