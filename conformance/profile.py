@@ -34,6 +34,8 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
+import jara_idl
+
 from conformance.rules import ALL_OPERATIONS, load_catalogue
 
 if sys.version_info >= (3, 11):
@@ -106,29 +108,8 @@ class ProfileError(ValueError):
     """A profile that cannot be used, with a one-line message for the user."""
 
 
-_GRIPPER = frozenset({"openGripper", "closeGripper", "moveGripper"})
-_CARTESIAN_AND_FRAME = frozenset(
-    {
-        "movePTPCartesianAbs",
-        "movePTPCartesianRel",
-        "moveLinearCartesianAbs",
-        "moveLinearCartesianRel",
-        "moveCircularCartesianAbs",
-        "moveCircularCartesianRel",
-        "setBaseOffset",
-        "getBaseOffset",
-        "setControlPointOffset",
-        "getFeedbackPosCartesian",
-        "setSoftLimitCartesian",
-        "getSoftLimitCartesian",
-        "setSpeedCartesian",
-        "setMaxSpeedCartesian",
-        "getMaxSpeedCartesian",
-        "setMinAccelTimeCartesian",
-        "getMinAccelTimeCartesian",
-        "setAccelTimeCartesian",
-    }
-)
+_GRIPPER = jara_idl.GRIPPER_OPERATIONS
+_CARTESIAN_AND_FRAME = jara_idl.CARTESIAN_AND_FRAME_OPERATIONS
 
 _BUILTINS: dict[str, Profile] = {
     "full": Profile(name="full"),

@@ -36,6 +36,33 @@ MIDDLE_REPO_ID = "IDL:JARA_ARM/ManipulatorCommonInterface_Middle:1.0"
 COMMON_REPO_ID_2012 = "IDL:ManipulatorCommonInterface_Common:1.0"
 MIDDLE_REPO_ID_2012 = "IDL:ManipulatorCommonInterface_Middle:1.0"
 
+# Spec section 5: the operations the built-in profiles no-gripper and
+# joint-only make optional. Both sides need them (the suite's profiles, the
+# reference's benign variants), and neither may import the other.
+GRIPPER_OPERATIONS = frozenset({"openGripper", "closeGripper", "moveGripper"})
+CARTESIAN_AND_FRAME_OPERATIONS = frozenset(
+    {
+        "movePTPCartesianAbs",
+        "movePTPCartesianRel",
+        "moveLinearCartesianAbs",
+        "moveLinearCartesianRel",
+        "moveCircularCartesianAbs",
+        "moveCircularCartesianRel",
+        "setBaseOffset",
+        "getBaseOffset",
+        "setControlPointOffset",
+        "getFeedbackPosCartesian",
+        "setSoftLimitCartesian",
+        "getSoftLimitCartesian",
+        "setSpeedCartesian",
+        "setMaxSpeedCartesian",
+        "getMaxSpeedCartesian",
+        "setMinAccelTimeCartesian",
+        "getMinAccelTimeCartesian",
+        "setAccelTimeCartesian",
+    }
+)
+
 
 class StubError(RuntimeError):
     """The stubs could not be generated or imported (a broken install)."""

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import jara_idl
 import numpy as np
 
 from reference_impl import engine as eng
@@ -715,30 +716,8 @@ def _not_implemented(base: type, operations: frozenset[str]) -> type:
     return type(f"Optional{base.__name__}", (base,), names)
 
 
-# Spec section 5: the operations the built-in profiles make optional.
-GRIPPER_OPERATIONS = frozenset({"openGripper", "closeGripper", "moveGripper"})
-CARTESIAN_AND_FRAME_OPERATIONS = frozenset(
-    {
-        "movePTPCartesianAbs",
-        "movePTPCartesianRel",
-        "moveLinearCartesianAbs",
-        "moveLinearCartesianRel",
-        "moveCircularCartesianAbs",
-        "moveCircularCartesianRel",
-        "setBaseOffset",
-        "getBaseOffset",
-        "setControlPointOffset",
-        "getFeedbackPosCartesian",
-        "setSoftLimitCartesian",
-        "getSoftLimitCartesian",
-        "setSpeedCartesian",
-        "setMaxSpeedCartesian",
-        "getMaxSpeedCartesian",
-        "setMinAccelTimeCartesian",
-        "getMinAccelTimeCartesian",
-        "setAccelTimeCartesian",
-    }
-)
+GRIPPER_OPERATIONS = jara_idl.GRIPPER_OPERATIONS
+CARTESIAN_AND_FRAME_OPERATIONS = jara_idl.CARTESIAN_AND_FRAME_OPERATIONS
 
 FAULTS: tuple[Fault, ...] = (
     # -- return codes and CORBA exceptions
