@@ -145,8 +145,18 @@ def stub_dir() -> Path:
     return target
 
 
+_loaded: tuple[ModuleType, ModuleType] | None = None
+
+
 def load() -> tuple[ModuleType, ModuleType]:
-    """Import and return ``(JARA_ARM, JARA_ARM__POA)``, generating on first use."""
+    """Import and return ``(JARA_ARM, JARA_ARM__POA)``, generating on first use.
+
+    Later calls return the same modules at once: callers on a per-call path
+    (the proxy's judge, the client) need not keep their own copy.
+    """
+    global _loaded
+    if _loaded is not None:
+        return _loaded
     folder = str(stub_dir())
     if folder not in sys.path:
         sys.path.insert(0, folder)
@@ -159,4 +169,5 @@ def load() -> tuple[ModuleType, ModuleType]:
         raise StubError(
             f"the generated stubs in {folder} do not import: {exc}"
         ) from exc
-    return JARA_ARM, JARA_ARM__POA
+    _loaded = (JARA_ARM, JARA_ARM__POA)
+    return _loaded
