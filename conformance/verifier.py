@@ -503,6 +503,9 @@ class Verifier:
         self._pending: list[_Pending] = []
         self._servo_off: _Obs | None = None
         self._alarm: _Obs | None = None
+        # The latest reading that showed no alarm (getState bit 0x04 = 0, or
+        # getActiveAlarm empty), None once one showed an alarm.
+        self._no_alarm: _Obs | None = None
         self._paused: _Obs | None = None
         self._rest: _Obs | None = None
         self._rest_reading: tuple[_Obs, list[float]] | None = None
@@ -862,6 +865,7 @@ class Verifier:
         self._last_state = g
         self._servo_off = None if state & STATE_SERVO else g
         self._alarm = g if state & STATE_ALARM else None
+        self._no_alarm = None if state & STATE_ALARM else g
         self._paused = g if state & STATE_PAUSED else None
         if state & STATE_MOVING:
             self._rest = None
@@ -998,8 +1002,10 @@ class Verifier:
         self._last_alarms = _Obs(obs.seq, obs.op, obs.t_start, obs.t_end, alarms)
         if alarms:
             self._alarm = self._last_alarms
-        elif self._alarm is not None:
+            self._no_alarm = None
+        else:
             self._alarm = None
+            self._no_alarm = self._last_alarms
 
     # -- other getters ----------------------------------------------------------------
     def _on_getter(self, obs: _Obs, outs: list) -> None:
@@ -1353,12 +1359,21 @@ class Verifier:
         if code == NOT_IMPLEMENTED or code <= VENDOR_CODE_MAX:
             self.not_judged += 1
         elif self._held(self._servo_off, ("servo_on",), obs):
-            allowed = {NOT_SV_ON_ERR, STATUS_ERR, *extra}
+            # STATUS_ERR is the code of an alarm (which may also have turned
+            # the servo off): it passes unless a reading showed no alarm and
+            # nothing that could raise one (a motion) came since.
+            alarm_excluded = self._held(self._no_alarm, ("move",), obs)
+            allowed = {NOT_SV_ON_ERR, *extra}
+            if not alarm_excluded:
+                allowed.add(STATUS_ERR)
             rules = ("MID.MOVE.1", "COMMON.SERVO.3")
+            evidence = f"call #{self._servo_off.seq} read the servo off"  # type: ignore[union-attr]
+            if code == STATUS_ERR and alarm_excluded:
+                evidence += f"; call #{self._no_alarm.seq} read no alarm"  # type: ignore[union-attr]
             if code in allowed:
                 for rule in rules:
                     self._pass(rule)
-            elif code == OK or code == NG:
+            elif code in (OK, NG, STATUS_ERR):
                 for rule in rules:
                     self._violate(
                         rule,
@@ -1366,7 +1381,7 @@ class Verifier:
                         f"{op} with the servo off",
                         "NOT_SV_ON_ERR",
                         code_name(code),
-                        f"call #{self._servo_off.seq} read the servo off",  # type: ignore[union-attr]
+                        evidence,
                     )
         elif self._held(self._alarm, ("clear",), obs):
             evidence = f"call #{self._alarm.seq} read an alarm"  # type: ignore[union-attr]

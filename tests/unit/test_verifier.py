@@ -116,6 +116,36 @@ def test_motion_accepted_with_the_servo_read_off_fails():
     assert t.verdict("COMMON.SERVO.1") is Verdict.PASS  # the bit did clear
 
 
+def test_servo_off_status_err_is_a_violation_only_without_an_alarm():
+    """STATUS_ERR is the alarm's code: with the servo off it passes while an
+    alarm may be active, and is a violation once a reading showed none."""
+    t = Traffic()
+    t.call("servoOFF")
+    t.state(0x04)  # servo off, and an alarm
+    t.call("movePTPJointAbs", code=-2, args=[[0.1, 0.2]])
+    assert not t.violated()
+    t = Traffic()
+    t.call("servoOFF")
+    t.call("movePTPJointAbs", code=-2, args=[[0.1, 0.2]])  # nothing read yet
+    assert not t.violated()
+    t.state(0)  # servo off, no alarm
+    t.call("movePTPJointAbs", code=-2, args=[[0.1, 0.2]])
+    assert {"MID.MOVE.1", "COMMON.SERVO.3"} <= t.violated()
+    violation = next(f for f in t.found if isinstance(f, Violation))
+    assert "read no alarm" in violation.line()
+
+
+def test_servo_off_status_err_after_an_empty_alarm_list():
+    t = Traffic()
+    t.call("servoOFF")
+    t.state(0x04)
+    t.call("clearAlarms")
+    t.call("getActiveAlarm", outs=[[]])
+    t.state(0)
+    t.call("movePTPJointAbs", code=-2, args=[[0.1, 0.2]])
+    assert "MID.MOVE.1" in t.violated()
+
+
 def test_servo_on_seen_late_is_not_blamed():
     """A servoON just before the reading: the bit may lag, so a motion that
     the arm accepts is no violation."""
