@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("file", metavar="FILE", help="the package (.tar.gz)")
 
-    # -- the protocol verifier (conformance/proxy.py, conformance/verifier.py)
+    # -- the protocol verifier (conformance/proxy.py, proxy_judge.py, verifier.py)
     proxy = sub.add_parser(
         "proxy",
         help="stand between an application and an arm: forward, record, judge",
@@ -220,7 +220,8 @@ def build_parser() -> argparse.ArgumentParser:
         "records it to trace.mcap and judges every reply by the rules traffic "
         "can show; each violation is printed as it happens. SIGINT/SIGTERM "
         "write report.json and report.html. Exit 0: no violation, 1: some, "
-        "2: could not start.",
+        "2: could not start, or the judge process was lost (calls are still "
+        "forwarded; the report says what was judged).",
     )
     proxy.add_argument("--common", metavar="REF", required=True, help="the arm's")
     proxy.add_argument("--middle", metavar="REF", help="the arm's Middle object")

@@ -2,31 +2,39 @@
 
 The proxy serves one Common and one Middle object (corbaloc keys, like
 ``serve``), forwards every call to the arm unchanged (a CORBA exception from
-the arm is raised to the application as it came), records every call to
-``trace.mcap`` and feeds it to the :class:`~conformance.verifier.Verifier`,
-which prints each violation and client finding as it happens. On SIGINT or
-SIGTERM it writes report.json and report.html and exits: 0 when no rule was
-violated, 1 when one was, 2 when it could not start.
+the arm is raised to the application as it came) and hands each call to its
+judge, a child process (:mod:`conformance.proxy_judge`) that records it to
+``trace.mcap``, judges it with the :class:`~conformance.verifier.Verifier`
+and prints each violation and client finding. On SIGINT or SIGTERM the proxy
+stops forwarding and closes the judge's input; the judge writes report.json
+and report.html, and the proxy exits with its status: 0 when no rule was
+violated, 1 when one was, 2 when it could not start or the judge was lost.
 
-Only the forwarding is on the call's path: the servant stamps the call's
-start and end under one lock (so the order calls are judged in is the order
-they ended, which a trace reproduces exactly, see
-``verifier.ordered_calls``) and hands the raw reply to a worker thread that
-builds the record, writes it and judges it.
+Only forwarding happens in this process. At a call's end the servant stamps
+it and pickles its CORBA values under one lock (so the judge sees calls in
+the order they ended, which a trace reproduces exactly, see
+``verifier.ordered_calls``); a feeder thread writes the pickles to the judge
+only when no call is in flight and none ended for ``FEED_QUIET_S``, so that
+neither the write nor the judging (on another core, in another interpreter)
+competes with a call on its way (``benchmarks/proxy_latency.py`` measures
+what is left). Under traffic that never pauses, it writes at least every
+``FEED_MAX_DELAY_S``, so findings are printed promptly all the same.
 """
 
 from __future__ import annotations
 
 import argparse
+import fcntl
 import gc
 import itertools
 import math
 import os
-import queue
 import signal
+import subprocess
 import sys
 import threading
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
@@ -34,8 +42,8 @@ from typing import Any
 
 import jara_idl
 
-from conformance import __version__
-from conformance.records import CallRecord, classify_code, safe_text, to_jsonable
+from conformance.proxy_judge import READY_LINE, UNRECORDED, frame
+from conformance.records import to_jsonable
 
 COMMON_KEY = "JARA_ARM_Common"
 MIDDLE_KEY = "JARA_ARM_Middle"
@@ -44,8 +52,22 @@ LOOPBACK_HOST = "127.0.0.1"
 # longer than any application's, so the application's deadline decides.
 FORWARD_DEADLINE_S = 30.0
 EXIT_USAGE = 2
+EXIT_JUDGE_LOST = 2
 _TAG_INTERNET_IOP = 0  # the IIOP profile of an IOR, which holds host and port
-_STOP = object()  # tells the worker to end
+# The feeder looks this often (s), and writes to the judge at the latest this
+# long after a call ended, whatever the traffic: findings print this promptly.
+FEED_MAX_DELAY_S = 0.1
+# ... but, traffic allowing, only once no call has been in flight for this
+# long (s): past the reply's way back and the next call of a burst, well
+# inside an application's polling period of 1 ms.
+FEED_QUIET_S = 0.0003
+# Calls wait for the judge once this much waits for it (bytes, some 20 000
+# calls): the judge's backlog, and the proxy's memory, stay bounded.
+FEED_MAX_PENDING_BYTES = 4 << 20
+# The pipe to the judge holds this much (bytes), where the system lets it.
+FEED_PIPE_BYTES = 1 << 20
+JUDGE_START_TIMEOUT_S = 60.0
+JUDGE_END_TIMEOUT_S = 120.0
 
 
 class ProxyError(Exception):
@@ -93,26 +115,110 @@ def _corbaloc(host: str, port: int, key: str) -> str:
     return f"corbaloc::{shown}:{port}/{key}"
 
 
-def _n_outs(interface: str, op: str) -> int:
-    jara_arm, _ = jara_idl.load()
-    cls = getattr(jara_arm, f"ManipulatorCommonInterface_{interface.capitalize()}")
-    return len(getattr(cls, f"_d_{op}")[1]) - 1
+class JudgeFeed:
+    """Writes the captured calls to the judge's pipe when the proxy is quiet.
+
+    :meth:`add` is called at each call's end, under the forwarder's lock, and
+    only appends: it wakes nobody, so nothing competes with the reply on its
+    way out. The feeder thread looks every ``FEED_MAX_DELAY_S`` and writes
+    what waits once ``busy()`` is false and no call ended for
+    ``FEED_QUIET_S`` (under traffic that never pauses, when the oldest call
+    waited ``FEED_MAX_DELAY_S``). When the judge falls
+    ``FEED_MAX_PENDING_BYTES`` behind, :meth:`add` waits for it: calls are
+    slowed to the judge's pace rather than any being lost or memory growing
+    without bound. A judge that is gone (its pipe broken) is said once;
+    calls are still forwarded, no longer judged.
+    """
+
+    def __init__(self, fd: int, busy: Callable[[], bool], say: Any) -> None:
+        self._fd = fd
+        self._busy = busy
+        self._say = say
+        self._cond = threading.Condition()
+        self._pending: list[bytes] = []
+        self._pending_bytes = 0
+        self._first_end = 0.0  # when the oldest waiting call ended
+        self._last_end = 0.0
+        self._closing = False
+        self.lost: str | None = None
+        self._thread = threading.Thread(target=self._run, name="proxy-feed")
+        self._thread.daemon = True
+        self._thread.start()
+
+    def add(self, blob: bytes, t_end: float) -> None:
+        with self._cond:
+            while self._pending_bytes >= FEED_MAX_PENDING_BYTES and not self.lost:
+                self._cond.notify()
+                self._cond.wait()
+            if self.lost is not None:
+                return
+            if not self._pending:
+                self._first_end = t_end
+            self._pending.append(blob)
+            self._pending_bytes += len(blob)
+            self._last_end = t_end
+
+    def close(self, last: bytes) -> None:
+        """Write what waits, then ``last``; close the pipe (the judge's end)."""
+        with self._cond:
+            self._closing = True
+            self._cond.notify_all()
+        self._thread.join()
+        self._write(last)
+        os.close(self._fd)
+
+    def _wait_s(self, now: float) -> float:
+        """0 when what waits is to be written now, else how long to wait (s)."""
+        if self._closing or self._pending_bytes >= FEED_MAX_PENDING_BYTES:
+            return 0.0
+        if not self._pending:
+            return FEED_MAX_DELAY_S
+        latest = self._first_end + FEED_MAX_DELAY_S - now
+        if latest <= 0:
+            return 0.0
+        quiet = self._last_end + FEED_QUIET_S - now
+        if self._busy():
+            quiet = max(quiet, FEED_QUIET_S)
+        return max(0.0, min(quiet, latest))
+
+    def _run(self) -> None:
+        while True:
+            with self._cond:
+                wait_s = self._wait_s(time.monotonic())
+                if wait_s > 0:
+                    self._cond.wait(wait_s)
+                    continue
+                batch, self._pending, self._pending_bytes = self._pending, [], 0
+                closing = self._closing
+                self._cond.notify_all()  # a call waiting in add() may go on
+            if batch:
+                self._write(b"".join(batch))
+            if closing:
+                return
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view and self.lost is None:
+            try:
+                view = view[os.write(self._fd, view) :]
+            except InterruptedError:
+                continue
+            except OSError as exc:
+                with self._cond:
+                    self.lost = f"{type(exc).__name__}: {exc}"
+                    self._pending, self._pending_bytes = [], 0
+                    self._cond.notify_all()
+                self._say(
+                    "jara-conform proxy: the judge process is gone; calls are "
+                    "still forwarded but no longer recorded or judged",
+                    err=True,
+                )
 
 
-@dataclass
-class _Done:
-    """A forwarded call as the servant saw it, before it becomes a record."""
+def _describe_error(exc: BaseException) -> tuple[str, str]:
+    from conformance.client import classify_exception, describe_exception
 
-    seq: int
-    interface: str
-    op: str
-    args: tuple
-    result: Any
-    error: BaseException | None
-    t_start: float
-    t_end: float
-    wall_start: float
-    in_flight: tuple[str, ...]
+    return classify_exception(exc).value, describe_exception(exc)
 
 
 @dataclass
@@ -120,16 +226,20 @@ class Forwarder:
     """The forwarding core: both servants call :meth:`forward`."""
 
     targets: dict[str, Any]  # interface -> narrowed object of the arm
-    on_done: Any  # callable(_Done), called from the call's thread
+    on_done: Any  # callable(frame bytes, t_end), called under the lock
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _tokens: Any = field(default_factory=itertools.count)
     _seq: Any = field(default_factory=lambda: itertools.count(1))
     _in_flight: dict[int, str] = field(default_factory=dict)
     _idle: threading.Condition = field(init=False)
     stopping: bool = False
+    unrecorded: int = 0
 
     def __post_init__(self) -> None:
         self._idle = threading.Condition(self._lock)
+
+    def busy(self) -> bool:
+        return bool(self._in_flight)
 
     def forward(self, interface: str, op: str, args: tuple) -> Any:
         from omniORB import CORBA
@@ -150,19 +260,25 @@ class Forwarder:
         with self._lock:
             t_end = time.monotonic()
             del self._in_flight[token]
-            done = _Done(
-                next(self._seq),
+            seq = next(self._seq)
+            captured = (
+                seq,
                 interface,
                 op,
                 args,
-                result,
-                error,
+                result if error is None else None,
+                None if error is None else _describe_error(error),
                 t_start,
                 t_end,
                 wall_start,
                 tuple(self._in_flight.values()),
             )
-            self.on_done(done)
+            try:
+                blob = frame(captured)
+            except Exception as exc:  # noqa: BLE001 - omniORB values pickle
+                self.unrecorded += 1
+                blob = frame((UNRECORDED, seq, op, f"{type(exc).__name__}: {exc}"))
+            self.on_done(blob, t_end)
             if not self._in_flight:
                 self._idle.notify_all()
         if error is not None:
@@ -195,120 +311,72 @@ def servant_class(interface: str, forwarder: Forwarder) -> type:
     return type(f"Forwarding{interface.capitalize()}", (base,), namespace)
 
 
-def record_of(done: _Done) -> CallRecord:
-    """The call record of a forwarded call (what the suite's client records)."""
-    from conformance.client import classify_exception, describe_exception
-    from conformance.records import ReplyClass
-
-    code: int | None = None
-    comment: str | None = None
-    outs: list = []
-    exception = None
-    if done.error is not None:
-        reply_class = classify_exception(done.error)
-        exception = describe_exception(done.error)
-    else:
-        n_outs = _n_outs(done.interface, done.op)
-        result = done.result
-        ret = result[0] if n_outs and isinstance(result, tuple) else result
-        if n_outs and isinstance(result, tuple):
-            outs = list(result[1:])
-        if isinstance(getattr(ret, "id", None), int) and isinstance(
-            getattr(ret, "comment", None), str
-        ):
-            code, comment = ret.id, safe_text(ret.comment)
-            reply_class = classify_code(code)
-        else:
-            reply_class = ReplyClass.INVALID
-            exception = safe_text(f"the reply is not a RETURN_ID: {result!r}"[:500])
-            outs = []
-    return CallRecord(
-        seq=done.seq,
-        interface=done.interface,
-        op=done.op,
-        args=to_jsonable(list(done.args)),
-        code=code,
-        comment=comment,
-        outs=to_jsonable(outs),
-        reply_class=reply_class,
-        exception=exception,
-        t_start=done.t_start,
-        t_end=done.t_end,
-        wall_start=done.wall_start,
-        case_id=None,
-    )
-
-
-class Judging:
-    """The worker: record, write and judge each forwarded call, in order."""
-
-    def __init__(self, verifier: Any, trace: Any, say: Any) -> None:
-        self.verifier = verifier
-        self.trace = trace
-        self.say = say
-        self.op_counts: dict[str, int] = {}
-        self.printed: dict[str, int] = {}
-        self._queue: queue.SimpleQueue = queue.SimpleQueue()
-        self._thread = threading.Thread(target=self._run, name="proxy-judge")
-        self._thread.daemon = True
-        self._thread.start()
-
-    def submit(self, done: _Done) -> None:
-        self._queue.put(done)
-
-    def close(self) -> None:
-        self._queue.put(_STOP)
-        self._thread.join()
-
-    def _run(self) -> None:
-        while True:
-            done = self._queue.get()
-            if done is _STOP:
-                return
-            try:
-                self._one(done)
-            except Exception as exc:  # noqa: BLE001 - one bad call, not the proxy
-                self.say(
-                    f"jara-conform proxy: call #{done.seq} {done.op} could not be "
-                    f"judged: {type(exc).__name__}: {exc}",
-                    err=True,
-                )
-
-    def _one(self, done: _Done) -> None:
-        from conformance.verifier import PRINTED_CLIENT_FINDINGS_PER_KIND, ClientFinding
-
-        record = record_of(done)
-        if self.trace is not None:
-            self.trace(record)
-        self.op_counts[record.op] = self.op_counts.get(record.op, 0) + 1
-        for finding in self.verifier.feed(record.to_json(), done.in_flight):
-            if isinstance(finding, ClientFinding):
-                shown = self.printed.get(finding.kind, 0)
-                self.printed[finding.kind] = shown + 1
-                if shown < PRINTED_CLIENT_FINDINGS_PER_KIND:
-                    self.say(finding.line())
-                elif shown == PRINTED_CLIENT_FINDINGS_PER_KIND:
-                    self.say(
-                        f"client {finding.kind}: further findings of this kind are "
-                        "counted in the report"
-                    )
-            else:
-                self.say(finding.line())
-
-    def records(self) -> list[dict]:
-        """What the HTML report needs of the calls: one entry per call."""
-        out: list[dict] = []
-        for op, count in self.op_counts.items():
-            out.extend([{"type": "call", "op": op, "case_id": None}] * count)
-        return out
-
-
 def _say(text: str, err: bool = False) -> None:
     stream = sys.stderr if err else sys.stdout
     try:
         print(text, file=stream, flush=True)
     except BrokenPipeError:
         pass  # nobody reads: the proxy still forwards
+
+
+def start_judge(start: dict) -> tuple[subprocess.Popen, int]:
+    """The judge process, given its start; it and the write end of its feed.
+
+    Raises :class:`ProxyError` with the judge's own reason when it cannot
+    start (a report folder it cannot write, say).
+    """
+    read_fd, write_fd = os.pipe()
+    ready_read, ready_write = os.pipe()
+    try:
+        fcntl.fcntl(write_fd, fcntl.F_SETPIPE_SZ, FEED_PIPE_BYTES)
+    except (AttributeError, OSError):
+        pass  # the system's default size; a full pipe only makes the feeder wait
+    try:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "conformance.proxy_judge", str(ready_write)],
+            stdin=read_fd,
+            pass_fds=(ready_write,),
+            cwd=os.getcwd(),
+        )
+    finally:
+        os.close(read_fd)
+        os.close(ready_write)
+    os.write(write_fd, frame(start))
+    answer = _read_line(ready_read, JUDGE_START_TIMEOUT_S)
+    os.close(ready_read)
+    if answer != READY_LINE:
+        os.close(write_fd)
+        _end(process)
+        reason = answer.decode(errors="replace").strip().removeprefix("error: ")
+        raise ProxyError(reason or "the judge process did not start")
+    return process, write_fd
+
+
+def _read_line(fd: int, timeout_s: float) -> bytes:
+    import selectors
+
+    data = b""
+    limit = time.monotonic() + timeout_s
+    with selectors.DefaultSelector() as selector:
+        selector.register(fd, selectors.EVENT_READ)
+        while not data.endswith(b"\n"):
+            left = limit - time.monotonic()
+            if left <= 0 or not selector.select(left):
+                return data
+            chunk = os.read(fd, 4096)
+            if not chunk:
+                return data
+            data += chunk
+    return data
+
+
+def _end(process: subprocess.Popen, timeout_s: float = 5.0) -> int | None:
+    try:
+        return process.wait(timeout_s)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+        return None
 
 
 @dataclass
@@ -318,15 +386,12 @@ class ProxyHandle:
     orb: Any
     poa: Any
     forwarder: Forwarder
-    judging: Judging
-    verifier: Any
-    trace: Any
+    feed: JudgeFeed
+    judge: subprocess.Popen
     report_dir: Path
-    target: dict
     common_url: str
     middle_url: str | None
-    started: str
-    t0: float
+    say: Any = _say
 
     def lines(self) -> str:
         text = f"common: {self.common_url}\n"
@@ -334,25 +399,23 @@ class ProxyHandle:
             text += f"middle: {self.middle_url}\n"
         return text
 
-    def stop(self) -> dict:
-        """Stop forwarding, judge what is left, write the reports; the report."""
-        from conformance.report import write_verifier_reports
-        from conformance.verifier import verifier_report
-
+    def stop(self) -> int:
+        """Stop forwarding; the judge writes the reports; its exit status."""
         drained = self.forwarder.drain(FORWARD_DEADLINE_S)
-        self.judging.close()
-        report = verifier_report(
-            self.verifier,
-            target=self.target,
-            started=self.started,
-            duration_s=time.monotonic() - self.t0,
-            completed=drained,
-            source={"source": "proxy", "trace": str(self.report_dir / "trace.mcap")},
-            abort_reason=None if drained else "calls were still in flight at the end",
+        reasons = []
+        if not drained:
+            reasons.append("calls were still in flight at the end")
+        if self.forwarder.unrecorded:
+            reasons.append(f"{self.forwarder.unrecorded} calls could not be recorded")
+        self.feed.close(
+            frame(
+                {
+                    "completed": drained and not self.forwarder.unrecorded,
+                    "abort_reason": "; ".join(reasons) or None,
+                }
+            )
         )
-        if self.trace is not None:
-            self.trace.close(report)
-        write_verifier_reports(report, self.judging.records(), self.report_dir)
+        status = _end(self.judge, JUDGE_END_TIMEOUT_S)
         # Withdraw the servants and drop the arm's references before the ORB
         # goes: an object released after the ORB is destroyed aborts omniORB.
         for key in (COMMON_KEY, MIDDLE_KEY):
@@ -364,7 +427,44 @@ class ProxyHandle:
         gc.collect()
         self.orb.shutdown(True)
         self.orb.destroy()
-        return report
+        if status in (0, 1) and self.feed.lost is None:
+            return status
+        self._report_from_trace(status)
+        return EXIT_JUDGE_LOST
+
+    def _report_from_trace(self, status: int | None) -> None:
+        """The judge was lost: judge what it recorded, offline, and say so.
+
+        The trace is flushed as it grows, so it holds the calls the judge
+        recorded before it ended; the calls after were forwarded unjudged.
+        """
+        from conformance.report import write_verifier_reports
+        from conformance.report.mcap_trace import TraceError
+        from conformance.verifier import summary_lines, verify_trace
+
+        how = "was killed" if status is None or status < 0 else f"exited {status}"
+        reason = (
+            f"the judge process {how} before the end; the calls after the last one "
+            "in the trace were forwarded but not judged"
+        )
+        trace = self.report_dir / "trace.mcap"
+        try:
+            report, records, _ = verify_trace(trace)
+        except (TraceError, OSError) as exc:
+            self.say(f"jara-conform proxy: {reason}; no report: {exc}", err=True)
+            return
+        report["summary"]["completed"] = False
+        report["abort_reason"] = reason
+        report["verifier"]["source"] = "proxy"
+        try:
+            write_verifier_reports(report, records, self.report_dir)
+        except OSError as exc:
+            self.say(f"jara-conform proxy: cannot write the report: {exc}", err=True)
+            return
+        self.say(f"jara-conform proxy: {reason}", err=True)
+        for line in summary_lines(report):
+            self.say(line)
+        self.say(f"reports: {self.report_dir}")
 
 
 def start_proxy(
@@ -379,7 +479,7 @@ def start_proxy(
     feedback_noise: float | None = None,
     say: Any = _say,
 ) -> ProxyHandle:
-    """Reach the arm, serve the two forwarding objects, start recording.
+    """Reach the arm, start the judge, serve the two forwarding objects.
 
     Raises :class:`ProxyError` (or ``conformance.target.TargetError``) when
     it cannot; the process must not have an ORB yet.
@@ -389,9 +489,7 @@ def start_proxy(
 
     from conformance.orb import FALLBACK_CALL_TIMEOUT_S
     from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
-    from conformance.report.mcap_trace import TraceWriter
     from conformance.target import open_target
-    from conformance.verifier import Verifier
 
     if omniORB.orb is not None:
         raise ProxyError("this process already has an ORB: the proxy needs its own")
@@ -412,68 +510,76 @@ def start_proxy(
         poa = orb.resolve_initial_references("omniINSPOA")
     except CORBA.INITIALIZE as exc:
         raise ProxyError(f"cannot listen on {host} port {port}: {exc}") from exc
-    deadline_s = FORWARD_DEADLINE_S * timeout_scale
-    target = open_target(common_ref, middle_ref, deadline_s)
+    try:
+        return _serve(
+            orb,
+            poa,
+            open_target(common_ref, middle_ref, FORWARD_DEADLINE_S * timeout_scale),
+            host,
+            report_dir,
+            say,
+            {
+                "level": level,
+                "timeout_scale": timeout_scale,
+                "feedback_noise": DEFAULT_FEEDBACK_NOISE_RAD
+                if feedback_noise is None
+                else feedback_noise,
+            },
+        )
+    except BaseException:
+        orb.destroy()
+        raise
+
+
+def _serve(orb, poa, target, host: str, report_dir: Path, say, judging: dict):
+    """Ask the arm who it is, start the judge, then serve (the ORB is ours)."""
+    from omniORB import CORBA
+
     try:
         ret, info = target.common.getManipInfo()
     except CORBA.Exception as exc:
         raise ProxyError(f"the arm's getManipInfo failed: {exc}") from exc
     manip_info = to_jsonable(info) if ret.id == 0 else None
-    noise = DEFAULT_FEEDBACK_NOISE_RAD if feedback_noise is None else feedback_noise
-    verifier = Verifier(manip_info, level, timeout_scale, noise)
-    started = datetime.now(timezone.utc).isoformat(timespec="seconds")
-    report_dir.mkdir(parents=True, exist_ok=True)
-    trace = TraceWriter(
-        report_dir / "trace.mcap",
-        {
-            "kind": "proxy",
-            "suite_version": __version__,
-            "started": started,
-            "common": target.common_ref,
-            "middle": target.middle_ref or "",
-            "level": level,
-            "timeout_scale": timeout_scale,
-            "feedback_noise": noise,
-        },
-    )
-    trace.add_metadata("jara.target", {"manip_info": manip_info})
-    judging = Judging(verifier, trace, say)
     targets = {"common": target.common}
     if target.middle is not None:
         targets["middle"] = target.middle
-    forwarder = Forwarder(targets, judging.submit)
     keys = {"common": COMMON_KEY, "middle": MIDDLE_KEY}
+    forwarder = Forwarder(targets, None)
     for interface in targets:
         servant = servant_class(interface, forwarder)()
         poa.activate_object_with_id(keys[interface].encode(), servant)
-    poa._get_the_POAManager().activate()
     ior = orb.object_to_string(poa.id_to_reference(COMMON_KEY.encode()))
     real_port = _iiop_port(ior)
+    urls = {
+        interface: _corbaloc(host, real_port, keys[interface]) for interface in targets
+    }
+    judge, feed_fd = start_judge(
+        {
+            **judging,
+            "report_dir": str(report_dir),
+            "manip_info": manip_info,
+            "started": datetime.now(timezone.utc).isoformat(timespec="seconds"),
+            "target": {
+                "common": target.common_ref,
+                "middle": target.middle_ref,
+                "manip_info": manip_info,
+                "proxy": {"common": urls["common"], "middle": urls.get("middle")},
+            },
+        }
+    )
+    feed = JudgeFeed(feed_fd, forwarder.busy, say)
+    forwarder.on_done = feed.add
+    poa._get_the_POAManager().activate()
     return ProxyHandle(
         orb=orb,
         poa=poa,
         forwarder=forwarder,
-        judging=judging,
-        verifier=verifier,
-        trace=trace,
+        feed=feed,
+        judge=judge,
         report_dir=report_dir,
-        target={
-            "common": target.common_ref,
-            "middle": target.middle_ref,
-            "manip_info": manip_info,
-            "proxy": {
-                "common": _corbaloc(host, real_port, COMMON_KEY),
-                "middle": _corbaloc(host, real_port, MIDDLE_KEY)
-                if target.middle is not None
-                else None,
-            },
-        },
-        common_url=_corbaloc(host, real_port, COMMON_KEY),
-        middle_url=_corbaloc(host, real_port, MIDDLE_KEY)
-        if target.middle is not None
-        else None,
-        started=started,
-        t0=time.monotonic(),
+        common_url=urls["common"],
+        middle_url=urls.get("middle"),
+        say=say,
     )
 
 
@@ -533,13 +639,7 @@ def proxy_command(args: argparse.Namespace) -> int:
     _say(f"proxy: forwarding to {common}; trace and reports in {report_dir}", err=True)
     while not stop.wait(timeout=1.0):
         pass
-    from conformance.verifier import exit_status, summary_lines
-
-    report = handle.stop()
-    for line in summary_lines(report):
-        _say(line)
-    _say(f"reports: {report_dir}")
-    status = exit_status(report)
+    status = handle.stop()  # the judge prints the summary and where the reports are
     # Everything is written and closed, and the ORB is destroyed; omniORB's
     # C++ teardown at interpreter exit can still abort ("terminate called
     # without an active exception") when the machine is loaded, turning a
