@@ -1,15 +1,23 @@
 """What the protocol verifier's proxy adds to a call: direct against proxied.
 
-    python benchmarks/proxy_latency.py [--json] [--calls N] [--ops OP,...]
+    python benchmarks/proxy_latency.py [--json] [--rounds N] [--ops OP,...]
 
-Starts the reference arm (``jara-conform serve``) and a proxy in front of it
-(``jara-conform proxy``), both child processes on loopback ports the OS
-chooses, then calls each operation from this process alternately in blocks of
-``BLOCK`` calls on the arm directly and through the proxy, so both see the
-same noise. Reports, per operation, the median round trip direct and proxied,
-the median added latency (proxied - direct) and its ratio to the direct round
-trip, against the target ratio ``TARGET_ADDED_RATIO``. The proxy records and
-judges every call as it would for an application (its report is thrown away).
+Starts the reference arm (``jara-conform serve``), a proxy in front of it
+(``jara-conform proxy``, recording and judging every call as it would for an
+application) and a bare forwarder (``bare_forwarder.py``: a servant that only
+forwards, the floor of any Python hop), all child processes on loopback ports
+the OS chooses. Then, from this process, for each operation and each pacing
+(one call per ``PACED_INTERVAL_S``, as an application polls, and back to
+back), ``--rounds`` rounds of one block of ``BLOCK`` calls on each path:
+direct, through the proxy, through the bare forwarder, in an order rotated
+every round, so the three see the same noise. A round gives the median round
+trip of each path; the figures are the medians over the rounds of:
+
+- ``added/direct``: (proxied - direct) / direct, the issue's target ratio
+  (``TARGET_ADDED_RATIO``);
+- ``floor/direct``: (bare - direct) / direct, what one more process on the
+  way costs on this host, whoever forwards;
+- ``own``: proxied - bare, in µs: what the proxy's own work adds.
 """
 
 from __future__ import annotations
@@ -27,17 +35,17 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-DEFAULT_CALLS = 2000
-# Calls back to back saturate the proxy's judging thread (it spends more
-# Python time per call than a loopback round trip takes); an application polls
-# at its own period, so the paced figure calls once per this interval (s).
+DEFAULT_ROUNDS = 20
+# An application polls at its own period, about the arm's cmdCycle (s).
 PACED_INTERVAL_S = 0.001
 DEFAULT_OPS = ("getState", "getFeedbackPosJoint")
-BLOCK = 100  # calls per path before switching, to share the noise
+BLOCK = 100  # calls per path per round
+WARM_CALLS = 200  # per path before measuring: connections up, caches warm
 TARGET_ADDED_RATIO = 2.0  # the issue's target: added <= 2x the direct round trip
 START_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 30.0
 DEADLINE_S = 5.0
+PATHS = ("direct", "proxied", "bare")
 
 
 def _start(argv: list[str], out: Path, log: Path) -> subprocess.Popen:
@@ -62,13 +70,11 @@ def _stop(process: subprocess.Popen) -> None:
             process.wait()
 
 
-def _refs(path: Path) -> tuple[str, str]:
-    lines = dict(line.split(": ", 1) for line in path.read_text().splitlines())
-    return lines["common"], lines["middle"]
+def _refs(path: Path) -> dict[str, str]:
+    return dict(line.split(": ", 1) for line in path.read_text().splitlines())
 
 
-def _round_trips(obj, op: str, count: int, interval_s: float = 0.0) -> list[float]:
-    method = getattr(obj, op)
+def _round_trips(method, count: int, interval_s: float) -> list[float]:
     times = []
     for _ in range(count):
         t0 = time.perf_counter()
@@ -80,90 +86,140 @@ def _round_trips(obj, op: str, count: int, interval_s: float = 0.0) -> list[floa
     return times
 
 
-def measure(calls: int, ops: tuple[str, ...]) -> dict:
+def _figures(rounds: list[dict[str, float]]) -> dict:
+    """The medians over rounds of each path's median and of the ratios."""
+
+    def over_rounds(value) -> float:
+        return statistics.median(value(r) for r in rounds)
+
+    return {
+        "rounds": len(rounds),
+        "calls_per_path": len(rounds) * BLOCK,
+        "direct_median_us": over_rounds(lambda r: r["direct"]) * 1e6,
+        "proxied_median_us": over_rounds(lambda r: r["proxied"]) * 1e6,
+        "bare_median_us": over_rounds(lambda r: r["bare"]) * 1e6,
+        "added_ratio": over_rounds(
+            lambda r: (r["proxied"] - r["direct"]) / r["direct"]
+        ),
+        "floor_ratio": over_rounds(lambda r: (r["bare"] - r["direct"]) / r["direct"]),
+        "own_us": over_rounds(lambda r: r["proxied"] - r["bare"]) * 1e6,
+        "rounds_within_target": sum(
+            (r["proxied"] - r["direct"]) / r["direct"] <= TARGET_ADDED_RATIO
+            for r in rounds
+        ),
+        "target_ratio": TARGET_ADDED_RATIO,
+    }
+
+
+def measure(rounds: int, ops: tuple[str, ...]) -> dict:
     from conformance.target import open_target
 
     python = sys.executable
+    here = Path(__file__).resolve().parent
     with tempfile.TemporaryDirectory(prefix="proxy-latency-") as tmp:
         folder = Path(tmp)
-        arm = _start(
-            [python, "-m", "reference_impl", "--out", str(folder / "arm.txt")],
-            folder / "arm.txt",
-            folder / "arm.log",
-        )
-        proxy = None
+        started: list[subprocess.Popen] = []
         try:
-            common, middle = _refs(folder / "arm.txt")
-            proxy = _start(
-                [
-                    python,
-                    "-m",
-                    "conformance.cli",
-                    "proxy",
-                    "--common",
-                    common,
-                    "--middle",
-                    middle,
-                    "--out",
-                    str(folder / "proxy.txt"),
-                    "--report-dir",
-                    str(folder / "report"),
-                ],
-                folder / "proxy.txt",
-                folder / "proxy.log",
+            started.append(
+                _start(
+                    [python, "-m", "reference_impl", "--out", str(folder / "arm")],
+                    folder / "arm",
+                    folder / "arm.log",
+                )
             )
-            direct = open_target(common, middle, DEADLINE_S)
-            via = open_target(*_refs(folder / "proxy.txt"), DEADLINE_S)
+            arm = _refs(folder / "arm")
+            started.append(
+                _start(
+                    [
+                        python,
+                        "-m",
+                        "conformance.cli",
+                        "proxy",
+                        "--common",
+                        arm["common"],
+                        "--middle",
+                        arm["middle"],
+                        "--out",
+                        str(folder / "proxy"),
+                        "--report-dir",
+                        str(folder / "report"),
+                    ],
+                    folder / "proxy",
+                    folder / "proxy.log",
+                )
+            )
+            started.append(
+                _start(
+                    [
+                        python,
+                        str(here / "bare_forwarder.py"),
+                        arm["common"],
+                        str(folder / "bare"),
+                    ],
+                    folder / "bare",
+                    folder / "bare.log",
+                )
+            )
+            objects = {
+                "direct": open_target(arm["common"], None, DEADLINE_S).common,
+                "proxied": open_target(
+                    _refs(folder / "proxy")["common"], None, DEADLINE_S
+                ).common,
+                "bare": open_target(
+                    _refs(folder / "bare")["common"], None, DEADLINE_S
+                ).common,
+            }
             results = {}
-            for pacing, interval_s in (("paced 1 ms", PACED_INTERVAL_S), ("b2b", 0)):
+            for pacing, interval_s in (("paced 1 ms", PACED_INTERVAL_S), ("b2b", 0.0)):
                 for op in ops:
-                    times: dict[str, list[float]] = {"direct": [], "proxied": []}
-                    _round_trips(direct.common, op, BLOCK)  # warm both connections
-                    _round_trips(via.common, op, BLOCK)
-                    for _ in range(max(1, calls // BLOCK)):
-                        for path, obj in (("direct", direct), ("proxied", via)):
-                            times[path] += _round_trips(
-                                obj.common, op, BLOCK, interval_s
-                            )
-                    d = statistics.median(times["direct"])
-                    p = statistics.median(times["proxied"])
-                    results[f"{op} {pacing}"] = {
-                        "calls_each": len(times["direct"]),
-                        "direct_median_us": d * 1e6,
-                        "proxied_median_us": p * 1e6,
-                        "added_median_us": (p - d) * 1e6,
-                        "added_ratio": (p - d) / d,
-                        "target_ratio": TARGET_ADDED_RATIO,
-                    }
+                    methods = {path: getattr(objects[path], op) for path in PATHS}
+                    for method in methods.values():
+                        _round_trips(method, WARM_CALLS, interval_s)
+                    measured: list[dict[str, float]] = []
+                    for index in range(rounds):
+                        order = PATHS[index % 3 :] + PATHS[: index % 3]
+                        measured.append(
+                            {
+                                path: statistics.median(
+                                    _round_trips(methods[path], BLOCK, interval_s)
+                                )
+                                for path in order
+                            }
+                        )
+                    results[f"{op} {pacing}"] = _figures(measured)
             return results
         finally:
-            if proxy is not None:
-                _stop(proxy)
-            _stop(arm)
+            for process in reversed(started):
+                _stop(process)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--json", action="store_true")
-    parser.add_argument("--calls", type=int, default=DEFAULT_CALLS)
+    parser.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS)
     parser.add_argument("--ops", default=",".join(DEFAULT_OPS))
     args = parser.parse_args()
+    if args.rounds < 1:
+        parser.error("--rounds must be at least 1")
     ops = tuple(op.strip() for op in args.ops.split(",") if op.strip())
-    results = measure(args.calls, ops)
+    results = measure(args.rounds, ops)
     if args.json:
         print(json.dumps(results, indent=2))
         return 0
     print(
-        f"{'operation, pacing':<32}{'direct µs':>11}{'proxied µs':>12}{'added µs':>10}"
-        f"{'added/direct':>14}  target"
+        f"{'operation, pacing':<32}{'direct':>8}{'proxied':>9}{'bare':>8}"
+        f"{'added/direct':>14}{'floor/direct':>14}{'own µs':>8}  target"
     )
-    for op, r in results.items():
+    for name, r in results.items():
         verdict = "ok" if r["added_ratio"] <= TARGET_ADDED_RATIO else "OVER"
         print(
-            f"{op:<32}{r['direct_median_us']:>11.1f}{r['proxied_median_us']:>12.1f}"
-            f"{r['added_median_us']:>10.1f}{r['added_ratio']:>14.2f}  "
-            f"<= {TARGET_ADDED_RATIO:g} {verdict}"
+            f"{name:<32}{r['direct_median_us']:>8.1f}{r['proxied_median_us']:>9.1f}"
+            f"{r['bare_median_us']:>8.1f}{r['added_ratio']:>14.2f}"
+            f"{r['floor_ratio']:>14.2f}{r['own_us']:>8.1f}  "
+            f"<= {TARGET_ADDED_RATIO:g} {verdict} "
+            f"({r['rounds_within_target']}/{r['rounds']} rounds)"
         )
+    print("round trips in µs, medians over rounds of each round's median")
     return 0
 
 
