@@ -1,7 +1,7 @@
 """The suite against the whole catalogue of faulty and benign arms.
 
     python benchmarks/kill_rate.py [--concerned] [--quick] [--only NAME,...]
-                                   [--seed N] [--json]
+                                   [--seed N] [--json] [--verify] [--keep DIR]
 
 For every variant of ``reference_impl/faults.py`` it starts ``jara-conform
 serve --fault NAME`` as a process of its own, runs ``jara-conform run``
@@ -14,6 +14,18 @@ table, then the kill rate (faults caught / faults), the false-positive rate
 (benign variants accused / benign variants) and the time the catalogue took.
 Exit status 0 exactly when the kill rate is 100 % and the false-positive rate
 0 %.
+
+``--verify`` also judges the protocol verifier: after each suite run it runs
+``jara-conform verify`` on the run's trace.mcap. A fault is *judgeable from
+traffic* when one of its rules is in ``conformance.verifier.JUDGED_RULES``
+(otherwise its verifier outcome is ``n/a``); the verifier *catches* it when one
+of those rules has the verdict the suite must give (``fail``; ``warning`` for a
+lenient-only fault in a lenient trace), and *accuses* a benign variant when any
+rule is ``fail``. It prints the verifier kill rate (caught / judgeable faults),
+its false-positive rate (accused / benign variants) and the faults it missed.
+These figures are informational: they leave the exit status alone. ``--keep
+DIR`` keeps the folders (serve stderr, suite report and trace, verify report)
+of the variants the suite or the verifier got wrong in DIR.
 """
 
 from __future__ import annotations
@@ -21,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -38,8 +51,27 @@ SERVE_START_TIMEOUT_S = 60.0
 SERVE_STOP_TIMEOUT_S = 10.0
 # A full strict run against a fault whose calls time out takes minutes.
 RUN_TIMEOUT_S = 1200.0
+# Judging a recorded trace offline takes seconds; a full-depth trace, longer.
+VERIFY_TIMEOUT_S = 600.0
 POLL_S = 0.05
 DEFAULT_SEED = 1
+
+
+@dataclass
+class VerifierOutcome:
+    """What ``jara-conform verify`` made of one variant's suite trace."""
+
+    # fault: "caught" | "missed" | "n/a"; benign: "clean" | "accused";
+    # either: "error" when verify gave no report
+    outcome: str
+    expected: str  # the verdict a judgeable rule of a fault must get
+    judgeable: list[str]  # the fault's rules in JUDGED_RULES
+    rules_hit: list[str]  # fault: judgeable rules with the verdict; benign: fail
+    verdicts: dict[str, str]  # what verify said of each judgeable rule
+    failed: list[str]  # every rule verify gave fail
+    exit_status: int | None
+    seconds: float
+    note: str = ""
 
 
 @dataclass
@@ -52,6 +84,16 @@ class Outcome:
     ok: bool
     seconds: float
     note: str = ""
+    verifier: VerifierOutcome | None = None
+
+    @property
+    def verifier_wrong(self) -> bool:
+        """Whether the verifier missed, accused or failed on this variant."""
+        return self.verifier is not None and self.verifier.outcome in (
+            "missed",
+            "accused",
+            "error",
+        )
 
 
 def _serve(fault: Fault, folder: Path) -> subprocess.Popen[bytes]:
@@ -126,6 +168,69 @@ def _run(fault: Fault, folder: Path, args: argparse.Namespace) -> tuple[int, dic
     return done.returncode, json.loads(report.read_text()) if report.exists() else {}
 
 
+def _verify(fault: Fault, folder: Path) -> VerifierOutcome:
+    """Run ``jara-conform verify`` on the suite's trace and judge its report."""
+    from conformance.verifier import JUDGED_RULES
+
+    judgeable = [r for r in fault.rules if r in JUDGED_RULES]
+    t0 = time.monotonic()
+    trace = folder / "report" / "trace.mcap"
+    out = folder / "verify"
+    status: int | None = None
+    note = ""
+    report: dict = {}
+    if not trace.is_file():
+        note = "the suite wrote no trace.mcap"
+    else:
+        command = [
+            sys.executable,
+            "-m",
+            "conformance.cli",
+            "verify",
+            str(trace),
+            "--report-dir",
+            str(out),
+        ]
+        with (folder / "verify.stderr").open("wb") as stderr:
+            try:
+                done = subprocess.run(
+                    command,
+                    stdout=subprocess.DEVNULL,
+                    stderr=stderr,
+                    stdin=subprocess.DEVNULL,
+                    timeout=VERIFY_TIMEOUT_S,
+                    cwd=REPO_ROOT,
+                )
+                status = done.returncode
+            except subprocess.TimeoutExpired:
+                note = f"verify timed out after {VERIFY_TIMEOUT_S:.0f} s"
+        path = out / "report.json"
+        if path.exists():
+            report = json.loads(path.read_text())
+        elif not note:
+            stderr = (folder / "verify.stderr").read_text(errors="replace")
+            note = f"verify wrote no report.json (exit {status}): {stderr[-300:]}"
+    seconds = time.monotonic() - t0
+    found = {rule["id"]: rule["verdict"] for rule in report.get("rules", [])}
+    failed = sorted(r for r, v in found.items() if v == "fail")
+    verdicts = {r: found.get(r, "absent") for r in judgeable}
+    # The suite runs strict, so a fault must get fail; only a lenient trace
+    # lets a lenient-only fault get warning (as the suite at --level lenient).
+    lenient = fault.lenient_warning and report.get("level") == "lenient"
+    expected = "pass" if fault.benign else ("warning" if lenient else "fail")
+    if fault.benign:
+        hit = failed
+        outcome = "accused" if hit else "clean"
+    else:
+        hit = [r for r in judgeable if found.get(r) == expected]
+        outcome = "n/a" if not judgeable else "caught" if hit else "missed"
+    if not report and outcome != "n/a":
+        outcome = "error"
+    return VerifierOutcome(
+        outcome, expected, judgeable, hit, verdicts, failed, status, seconds, note
+    )
+
+
 def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
     folder = root / fault.name
     folder.mkdir()
@@ -135,7 +240,10 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
     try:
         proc = _serve(fault, folder)
     except RuntimeError as exc:
-        return Outcome(fault.name, kind, expected, None, [], False, 0.0, str(exc))
+        failed = Outcome(fault.name, kind, expected, None, [], False, 0.0, str(exc))
+        if args.verify:
+            failed.verifier = _verify(fault, folder)
+        return failed
     try:
         status, report = _run(fault, folder, args)
     finally:
@@ -149,7 +257,74 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
         hit = [r for r in fault.rules if found.get(r) == expected]
         ok = status == 1 and bool(hit)
     note = "" if report else "no report.json"
-    return Outcome(fault.name, kind, expected, status, hit, ok, seconds, note)
+    outcome = Outcome(fault.name, kind, expected, status, hit, ok, seconds, note)
+    if args.verify:
+        outcome.verifier = _verify(fault, folder)
+    return outcome
+
+
+def _verifier_column(outcome: Outcome) -> str:
+    """The table's verifier column for one variant."""
+    v = outcome.verifier
+    if v is None:
+        return ""
+    if v.outcome == "n/a":
+        return "| verify n/a (no rule judgeable from traffic)"
+    if v.outcome == "error":
+        return f"| verify ERROR {v.note}"
+    if v.outcome in ("caught", "missed"):
+        said = ",".join(f"{r}={verdict}" for r, verdict in v.verdicts.items())
+        mark = "caught" if v.outcome == "caught" else "MISSED"
+        return f"| verify {mark} {v.expected}: {','.join(v.rules_hit) or '-'} ({said})"
+    return f"| verify {v.outcome}: {','.join(v.rules_hit) or '-'}"
+
+
+def _verifier_summary(outcomes: list[Outcome]) -> dict:
+    """The verifier's figures over the catalogue (informational)."""
+    judged = [o for o in outcomes if o.verifier is not None]
+    faults = [
+        o
+        for o in judged
+        if o.kind == "fault" and o.verifier and o.verifier.outcome != "n/a"
+    ]
+    benign = [o for o in judged if o.kind == "benign"]
+    caught = [o for o in faults if o.verifier and o.verifier.outcome == "caught"]
+    accused = [o for o in benign if o.verifier and o.verifier.outcome != "clean"]
+    not_judgeable = [
+        o.name
+        for o in judged
+        if o.kind == "fault" and o.verifier and o.verifier.outcome == "n/a"
+    ]
+    missed = [
+        {
+            "name": o.name,
+            "rules": o.verifier.judgeable,
+            "verdicts": o.verifier.verdicts,
+            "note": o.verifier.note,
+        }
+        for o in faults
+        if o.verifier and o.verifier.outcome != "caught"
+    ]
+    return {
+        "kill_rate": len(caught) / len(faults) if faults else 1.0,
+        "false_positive_rate": len(accused) / len(benign) if benign else 0.0,
+        "caught": len(caught),
+        "judgeable_faults": len(faults),
+        "accused": len(accused),
+        "benign": len(benign),
+        "missed": missed,
+        "accused_variants": [
+            {
+                "name": o.name,
+                "rules": o.verifier.rules_hit,
+                "note": o.verifier.note,
+            }
+            for o in accused
+            if o.verifier
+        ],
+        "not_judgeable": not_judgeable,
+        "seconds": sum(o.verifier.seconds for o in judged if o.verifier),
+    }
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -163,25 +338,51 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", default="", help="comma-separated variant names")
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--json", action="store_true", help="print JSON, not a table")
+    parser.add_argument(
+        "--verify",
+        action="store_true",
+        help="also run jara-conform verify on each suite trace and judge it "
+        "(informational: the exit status stays the suite's)",
+    )
+    parser.add_argument(
+        "--keep",
+        metavar="DIR",
+        type=Path,
+        help="keep the folders of the variants the suite or the verifier got "
+        "wrong in DIR (created if missing)",
+    )
     args = parser.parse_args(argv)
     names = {n.strip() for n in args.only.split(",") if n.strip()}
     unknown = names - {f.name for f in FAULTS}
     if unknown:
         parser.error(f"unknown variants: {', '.join(sorted(unknown))}")
     chosen = [f for f in FAULTS if not names or f.name in names]
+    if args.keep is not None:
+        if args.keep.exists() and not args.keep.is_dir():
+            parser.error(f"--keep {args.keep}: not a directory")
+        taken = sorted(f.name for f in chosen if (args.keep / f.name).exists())
+        if taken:
+            parser.error(f"--keep {args.keep} already holds: {', '.join(taken)}")
+        try:
+            args.keep.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            parser.error(f"--keep {args.keep}: {exc}")
     t0 = time.monotonic()
     outcomes = []
     with tempfile.TemporaryDirectory(prefix="kill_rate.") as root:
         for fault in chosen:
             outcome = judge(fault, args, Path(root))
             outcomes.append(outcome)
+            if args.keep is not None and (not outcome.ok or outcome.verifier_wrong):
+                shutil.move(str(Path(root) / fault.name), str(args.keep / fault.name))
             if not args.json:
                 mark = "ok " if outcome.ok else "MISS" if not fault.benign else "FP "
                 hit = ",".join(outcome.rules_hit) or "-"
                 print(
                     f"{mark} {outcome.kind:6} {outcome.name:32} exit "
                     f"{outcome.exit_status!s:4} {outcome.seconds:6.1f} s  "
-                    f"{outcome.expected}: {hit} {outcome.note}",
+                    f"{outcome.expected}: {hit} {outcome.note}"
+                    f"{_verifier_column(outcome)}",
                     flush=True,
                 )
     total_s = time.monotonic() - t0
@@ -191,18 +392,17 @@ def main(argv: list[str] | None = None) -> int:
     accused = sum(not o.ok for o in benign)
     kill = caught / len(faults) if faults else 1.0
     false_positive = accused / len(benign) if benign else 0.0
+    verifier = _verifier_summary(outcomes) if args.verify else None
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "kill_rate": kill,
-                    "false_positive_rate": false_positive,
-                    "seconds": total_s,
-                    "outcomes": [asdict(o) for o in outcomes],
-                },
-                indent=2,
-            )
-        )
+        document = {
+            "kill_rate": kill,
+            "false_positive_rate": false_positive,
+            "seconds": total_s,
+            "outcomes": [asdict(o) for o in outcomes],
+        }
+        if verifier is not None:
+            document["verifier"] = verifier
+        print(json.dumps(document, indent=2))
     else:
         print(f"kill rate: {caught}/{len(faults)} = {kill:.0%}")
         print(f"false-positive rate: {accused}/{len(benign)} = {false_positive:.0%}")
@@ -211,7 +411,36 @@ def main(argv: list[str] | None = None) -> int:
             f"catalogue time: {total_s:.0f} s ({depth}"
             f"{', --quick' if args.quick else ', full depth'})"
         )
+        if verifier is not None:
+            _print_verifier(verifier)
     return 0 if kill == 1.0 and false_positive == 0.0 else 1
+
+
+def _print_verifier(summary: dict) -> None:
+    """The verifier section of the table's summary."""
+    print(
+        f"verifier kill rate: {summary['caught']}/{summary['judgeable_faults']} "
+        f"= {summary['kill_rate']:.0%} (judgeable faults; "
+        f"{len(summary['not_judgeable'])} not judgeable from traffic)"
+    )
+    print(
+        f"verifier false-positive rate: {summary['accused']}/{summary['benign']} "
+        f"= {summary['false_positive_rate']:.0%}"
+    )
+    for item in summary["missed"]:
+        said = ", ".join(f"{r} {v}" for r, v in item["verdicts"].items())
+        note = f" [{item['note']}]" if item["note"] else ""
+        print(
+            f"  verifier missed {item['name']}: should have named "
+            f"{', '.join(item['rules'])} (it said: {said}){note}"
+        )
+    for item in summary["accused_variants"]:
+        note = f" [{item['note']}]" if item["note"] else ""
+        print(
+            f"  verifier accused {item['name']}: "
+            f"{', '.join(item['rules']) or '-'}{note}"
+        )
+    print(f"verifier time: {summary['seconds']:.0f} s")
 
 
 if __name__ == "__main__":
