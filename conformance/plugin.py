@@ -792,11 +792,7 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
             for r in outcomes
         }
     ops = sorted(
-        {
-            rec.op
-            for rec in run.recorder.records
-            if getattr(rec, "case_id", None) == case_id and hasattr(rec, "op")
-        }
+        {rec.op for rec in run.recorder.of_case(case_id) if hasattr(rec, "op")}
     )
     judge = item.stash.get(JUDGE_KEY, None)
     result = CaseResult(
@@ -823,9 +819,8 @@ def _judge_every_reply(run: Session, item: pytest.Item) -> None:
     case_id = case_id_of(item)
     bad = [
         rec
-        for rec in run.recorder.records
-        if getattr(rec, "case_id", None) == case_id
-        and getattr(rec, "reply_class", None) in RET1_BREAKERS
+        for rec in run.recorder.of_case(case_id)
+        if getattr(rec, "reply_class", None) in RET1_BREAKERS
     ]
     if not bad:
         return

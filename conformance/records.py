@@ -161,6 +161,7 @@ class Recorder:
         self._seq = 0
         self._subscribers: list[Callable[[Record], None]] = []
         self.records: list[Record] = []
+        self._of_case: dict[str, list[Record]] = {}
         self.case_id: str | None = None
 
     def subscribe(self, fn: Callable[[Record], None]) -> None:
@@ -177,6 +178,9 @@ class Recorder:
         # order as ``records``; re-entrant, so a subscriber may emit.
         with self._lock:
             self.records.append(record)
+            case_id = getattr(record, "case_id", None)
+            if case_id is not None:
+                self._of_case.setdefault(case_id, []).append(record)
             for fn in list(self._subscribers):
                 try:
                     fn(record)
@@ -189,15 +193,18 @@ class Recorder:
                         file=sys.stderr,
                     )
 
+    def of_case(self, case_id: str) -> list[Record]:
+        """The records of one case, in order (kept by case: no scan of the run)."""
+        with self._lock:
+            return list(self._of_case.get(case_id, ()))
+
     def calls(self, case_id: str | None = None) -> list[CallRecord]:
         """The call records, all or those of one case."""
         with self._lock:
-            return [
-                r
-                for r in self.records
-                if isinstance(r, CallRecord)
-                and (case_id is None or r.case_id == case_id)
-            ]
+            records = (
+                self.records if case_id is None else self._of_case.get(case_id, [])
+            )
+            return [r for r in records if isinstance(r, CallRecord)]
 
 
 def safe_text(value: str | bytes) -> str:
