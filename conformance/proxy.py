@@ -64,6 +64,9 @@ FEED_QUIET_S = 0.0003
 # Calls wait for the judge once this much waits for it (bytes, some 20 000
 # calls): the judge's backlog, and the proxy's memory, stay bounded.
 FEED_MAX_PENDING_BYTES = 4 << 20
+# While a call is in flight the feeder looks again after FEED_QUIET_S, then
+# twice as long each time, up to 2**this times as long (and FEED_MAX_DELAY_S).
+FEED_MAX_BUSY_DOUBLINGS = 9
 # The pipe to the judge holds this much (bytes), where the system lets it.
 FEED_PIPE_BYTES = 1 << 20
 JUDGE_START_TIMEOUT_S = 60.0
@@ -140,6 +143,8 @@ class JudgeFeed:
         self._first_end = 0.0  # when the oldest waiting call ended
         self._last_end = 0.0
         self._closing = False
+        self._last = b""  # the end frame, written after everything else
+        self._busy_looks = 0
         self.lost: str | None = None
         self._thread = threading.Thread(target=self._run, name="proxy-feed")
         self._thread.daemon = True
@@ -158,13 +163,26 @@ class JudgeFeed:
             self._pending_bytes += len(blob)
             self._last_end = t_end
 
-    def close(self, last: bytes) -> None:
-        """Write what waits, then ``last``; close the pipe (the judge's end)."""
+    def close(self, last: bytes, timeout_s: float) -> bool:
+        """Have the feeder write what waits, then ``last``, and end; close the pipe.
+
+        False when it could not within ``timeout_s`` (a judge that no longer
+        reads): the pipe is left open, for the caller to end the judge (the
+        feeder's write then fails) and call :meth:`abandon`.
+        """
         with self._cond:
             self._closing = True
+            self._last = last
             self._cond.notify_all()
+        self._thread.join(timeout_s)
+        if self._thread.is_alive():
+            return False
+        os.close(self._fd)
+        return True
+
+    def abandon(self) -> None:
+        """Once the judge is ended: wait for the feeder to see it, close the pipe."""
         self._thread.join()
-        self._write(last)
         os.close(self._fd)
 
     def _wait_s(self, now: float) -> float:
@@ -178,7 +196,12 @@ class JudgeFeed:
             return 0.0
         quiet = self._last_end + FEED_QUIET_S - now
         if self._busy():
-            quiet = max(quiet, FEED_QUIET_S)
+            # A call is on its way: look again ever less often, since every
+            # look takes the interpreter lock the call may need.
+            quiet = max(quiet, FEED_QUIET_S * 2.0**self._busy_looks)
+            self._busy_looks = min(self._busy_looks + 1, FEED_MAX_BUSY_DOUBLINGS)
+        else:
+            self._busy_looks = 0
         return max(0.0, min(quiet, latest))
 
     def _run(self) -> None:
@@ -194,6 +217,7 @@ class JudgeFeed:
             if batch:
                 self._write(b"".join(batch))
             if closing:
+                self._write(self._last)
                 return
 
     def _write(self, data: bytes) -> None:
@@ -407,14 +431,21 @@ class ProxyHandle:
             reasons.append("calls were still in flight at the end")
         if self.forwarder.unrecorded:
             reasons.append(f"{self.forwarder.unrecorded} calls could not be recorded")
-        self.feed.close(
-            frame(
-                {
-                    "completed": drained and not self.forwarder.unrecorded,
-                    "abort_reason": "; ".join(reasons) or None,
-                }
-            )
+        end = frame(
+            {
+                "completed": drained and not self.forwarder.unrecorded,
+                "abort_reason": "; ".join(reasons) or None,
+            }
         )
+        if not self.feed.close(end, JUDGE_END_TIMEOUT_S):
+            self.say(
+                f"jara-conform proxy: the judge took no calls for "
+                f"{JUDGE_END_TIMEOUT_S:g} s; ending it",
+                err=True,
+            )
+            self.judge.kill()
+            self.judge.wait()
+            self.feed.abandon()
         status = _end(self.judge, JUDGE_END_TIMEOUT_S)
         # Withdraw the servants and drop the arm's references before the ORB
         # goes: an object released after the ORB is destroyed aborts omniORB.

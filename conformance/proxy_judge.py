@@ -187,13 +187,16 @@ class Judge:
         self.op_counts: dict[str, int] = {}
         self.printed: dict[str, int] = {}
 
-    def one(self, call: Captured) -> None:
-        """Judge one call; a call that cannot be judged is said, not fatal."""
+    def one(self, fields: tuple) -> None:
+        """Judge one call (the fields of a :class:`Captured`); a call that
+        cannot be judged is said, not fatal."""
         try:
-            self._one(call)
+            self._one(Captured(*fields))
         except Exception as exc:  # noqa: BLE001 - one bad call, not the judge
+            seq = fields[0] if fields else None
+            op = fields[2] if len(fields) > 2 else None
             self.say(
-                f"jara-conform proxy: call #{call.seq} {call.op} could not be "
+                f"jara-conform proxy: call #{seq} {op} could not be "
                 f"judged: {type(exc).__name__}: {exc}",
                 err=True,
             )
@@ -275,7 +278,7 @@ def serve_feed(stream: BinaryIO, ready: BinaryIO | None, say: Any = _say) -> int
                 err=True,
             )
         elif isinstance(value, tuple):
-            judge.one(Captured(*value))
+            judge.one(value)
         elif isinstance(value, dict):
             end = value
             break

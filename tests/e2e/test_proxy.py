@@ -5,16 +5,23 @@ here by its pid."""
 
 from __future__ import annotations
 
+import contextlib
+import ctypes
 import json
 import os
 import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
+import psutil
 import pytest
-from conftest import REPO_ROOT, TIMEOUT_SCALE
+from conftest import REPO_ROOT, TIMEOUT_SCALE, connect
+
+from conformance.report.mcap_trace import read_trace
 
 RUN_TIMEOUT_S = 240 * TIMEOUT_SCALE
 START_TIMEOUT_S = 60 * TIMEOUT_SCALE
@@ -22,6 +29,12 @@ STOP_TIMEOUT_S = 60 * TIMEOUT_SCALE
 # A handful of rules of several kinds (servo, settings read back, arguments),
 # so that one suite run through the proxy takes seconds.
 RULES = "COMMON.SERVO.*,STATE.SERVO,MID.MOVE.1,COMMON.LIMIT.2,COMMON.LIMIT.3"
+# How long the judge may take to judge what it was fed, or to end (s).
+JUDGE_WAIT_S = 30 * TIMEOUT_SCALE
+POLL_S = 0.02
+PR_SET_CHILD_SUBREAPER = 36  # prctl(2), Linux
+INVALID_SPEED_RATIO = 150  # percent: the judge prints CLIENT.INVALID_ARGUMENT
+JUDGE_GONE = "the judge process is gone"
 
 
 def _cli(*args: str, timeout_s: float = RUN_TIMEOUT_S) -> subprocess.CompletedProcess:
@@ -42,7 +55,8 @@ class Proxy:
         self.out = folder / "proxy.refs"
         self.report_dir = folder / "proxy"
         self.log = folder / "proxy.stdout"
-        with self.log.open("wb") as stream, (folder / "proxy.stderr").open("wb") as e:
+        self.err_log = folder / "proxy.stderr"
+        with self.log.open("wb") as stream, self.err_log.open("wb") as e:
             self.proc = subprocess.Popen(
                 [
                     sys.executable,
@@ -194,3 +208,155 @@ def test_proxy_to_nothing_exits_2_with_one_line(tmp_path):
     assert done.returncode == 2
     assert "Traceback" not in done.stderr
     assert done.stderr.strip().startswith("jara-conform proxy:")
+
+
+# -- the proxy or its judge killed ---------------------------------------------------
+
+
+def _wait_for(predicate: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            pytest.fail(f"{what} (waited {timeout_s} s)")
+        time.sleep(POLL_S)
+
+
+def _judge_of(proxy: Proxy) -> psutil.Process:
+    """The proxy's judge: its only child (started before the refs are written)."""
+    children = psutil.Process(proxy.proc.pid).children()
+    assert len(children) == 1, children
+    assert "conformance.proxy_judge" in children[0].cmdline()
+    return children[0]
+
+
+def _ended(process: psutil.Process) -> bool:
+    try:
+        return process.status() == psutil.STATUS_ZOMBIE
+    except psutil.NoSuchProcess:
+        return True
+
+
+def _through(client_orb: Any, proxy: Proxy) -> tuple[Any, Any]:
+    refs = dict(line.split(": ", 1) for line in proxy.out.read_text().splitlines())
+    return connect(client_orb, refs["common"], refs["middle"])
+
+
+@contextlib.contextmanager
+def _adopting_orphans() -> Iterator[bool]:
+    """This process as the subreaper of its descendants (Linux), so that the
+    judge of a killed proxy becomes its child and can be waited for by pid;
+    yields False where that is not possible."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        adopting = libc.prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        adopting = False
+    try:
+        yield adopting
+    finally:
+        if adopting:
+            libc.prctl(PR_SET_CHILD_SUBREAPER, 0, 0, 0, 0)
+
+
+def _reap(pid: int, timeout_s: float) -> int | None:
+    """The exit status of our child ``pid`` once it ends; None at the deadline."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return os.waitstatus_to_exitcode(status)
+        time.sleep(POLL_S)
+    return None
+
+
+def test_a_killed_proxy_leaves_the_judge_to_write_the_report(
+    serve, proxy_factory, client_orb
+):
+    arm = serve()
+    proxy = proxy_factory(arm)
+    judge = _judge_of(proxy)
+    common, middle = _through(client_orb, proxy)
+    assert common.getManipInfo()[0].id == 0
+    assert common.getState()[0].id == 0
+    assert middle.setSpeedJoint(INVALID_SPEED_RATIO).id != 0
+    # the judge has judged all three once it printed the third one's finding
+    _wait_for(
+        lambda: "client CLIENT.INVALID_ARGUMENT: call #3" in proxy.log.read_text(),
+        JUDGE_WAIT_S,
+        "the judge did not judge the calls",
+    )
+    status: int | None = None
+    with _adopting_orphans() as adopting:
+        try:
+            os.kill(proxy.proc.pid, signal.SIGKILL)
+            proxy.proc.wait(STOP_TIMEOUT_S)
+            if adopting:  # the judge is our child now: its own exit status
+                status = _reap(judge.pid, JUDGE_WAIT_S)
+                assert status is not None, "the judge outlived its proxy"
+            else:
+                _wait_for(lambda: _ended(judge), JUDGE_WAIT_S, "the judge lives on")
+        finally:
+            if not _ended(judge):
+                judge.kill()
+                if adopting:
+                    _reap(judge.pid, STOP_TIMEOUT_S)
+    assert status in (None, 0)  # no rule was violated
+    report = proxy.report()
+    assert report["summary"]["completed"] is False
+    assert "killed" in report["abort_reason"]
+    assert report["verifier"]["calls"] == 3
+    trace = read_trace(proxy.report_dir / "trace.mcap")
+    assert trace.complete, trace.problem
+    assert [c["op"] for c in trace.calls] == [
+        "getManipInfo",
+        "getState",
+        "setSpeedJoint",
+    ]
+    assert (proxy.report_dir / "report.html").is_file()
+    assert "verifier: 3 calls judged" in proxy.log.read_text()
+
+
+def _traced_calls(path: Path) -> int:
+    try:
+        return len(read_trace(path).calls)
+    except Exception:  # noqa: BLE001 - not written yet
+        return 0
+
+
+def test_a_killed_judge_is_said_once_and_calls_still_go_through(
+    serve, proxy_factory, client_orb
+):
+    arm = serve()
+    proxy = proxy_factory(arm)
+    judge = _judge_of(proxy)
+    common, middle = _through(client_orb, proxy)
+    assert middle.setSpeedJoint(INVALID_SPEED_RATIO).id != 0
+    trace = proxy.report_dir / "trace.mcap"
+    _wait_for(
+        lambda: _traced_calls(trace) == 1, JUDGE_WAIT_S, "the call was not traced"
+    )
+    judge.kill()  # the proxy's child: the proxy reaps it when it stops
+    _wait_for(lambda: _ended(judge), JUDGE_WAIT_S, "the judge lived on")
+
+    def call_then_look() -> bool:
+        ret, _ = common.getState()
+        assert ret.id == 0
+        return JUDGE_GONE in proxy.err_log.read_text()
+
+    _wait_for(call_then_look, JUDGE_WAIT_S, "the proxy did not say the judge died")
+    for _ in range(20):
+        assert common.getState()[0].id == 0
+        assert middle.setSpeedJoint(50).id == 0
+    assert proxy.proc.poll() is None
+    assert proxy.stop() == 2
+    errors = proxy.err_log.read_text()
+    assert errors.count(JUDGE_GONE) == 1, errors
+    assert "Traceback" not in errors
+    # the proxy judged what the judge had traced, and says the rest was not
+    assert "the judge process was killed before the end" in errors
+    report = proxy.report()
+    assert report["summary"]["completed"] is False
+    assert "was killed" in report["abort_reason"]
+    assert report["verifier"]["calls"] == 1
+    assert report["client_findings"]["kinds"]["CLIENT.INVALID_ARGUMENT"]["count"] == 1
+    assert "verifier: 1 calls judged" in proxy.log.read_text()
