@@ -61,9 +61,9 @@ FEED_MAX_DELAY_S = 0.1
 # long (s): past the reply's way back and the next call of a burst, well
 # inside an application's polling period of 1 ms.
 FEED_QUIET_S = 0.0003
-# Calls wait for the judge once this much waits for it (bytes, some 20 000
-# calls): the judge's backlog, and the proxy's memory, stay bounded.
-FEED_MAX_PENDING_BYTES = 4 << 20
+# Calls wait for the judge once this many wait for it (about a second of
+# calls flat out): the judge's backlog, and the proxy's memory, stay bounded.
+FEED_MAX_PENDING_CALLS = 20_000
 # While a call is in flight the feeder looks again after FEED_QUIET_S, then
 # twice as long each time, up to 2**this times as long (and FEED_MAX_DELAY_S).
 FEED_MAX_BUSY_DOUBLINGS = 9
@@ -127,7 +127,7 @@ class JudgeFeed:
     what waits once ``busy()`` is false and no call ended for
     ``FEED_QUIET_S`` (under traffic that never pauses, when the oldest call
     waited ``FEED_MAX_DELAY_S``). When the judge falls
-    ``FEED_MAX_PENDING_BYTES`` behind, :meth:`add` waits for it: calls are
+    ``FEED_MAX_PENDING_CALLS`` behind, :meth:`add` waits for it: calls are
     slowed to the judge's pace rather than any being lost or memory growing
     without bound. A judge that is gone (its pipe broken) is said once;
     calls are still forwarded, no longer judged.
@@ -139,32 +139,38 @@ class JudgeFeed:
         self._say = say
         self._cond = threading.Condition()
         self._pending: list[bytes] = []
-        self._pending_bytes = 0
         self._first_end = 0.0  # when the oldest waiting call ended
         self._last_end = 0.0
         self._closing = False
-        self._last = b""  # the end frame, written after everything else
+        self._end: dict = {}  # what the end frame says, given by close()
         self._busy_looks = 0
+        self.unrecorded = 0  # calls whose values would not pickle
         self.lost: str | None = None
         self._thread = threading.Thread(target=self._run, name="proxy-feed")
         self._thread.daemon = True
         self._thread.start()
 
-    def add(self, blob: bytes, t_end: float) -> None:
+    def add(self, call: tuple, t_end: float) -> None:
+        """Keep a call (the fields of a ``proxy_judge.Captured``) for the judge.
+
+        Only a reference is kept: the feeder pickles it when it writes, off
+        the call's way (the values are the call's own, which nobody changes).
+        """
         with self._cond:
-            while self._pending_bytes >= FEED_MAX_PENDING_BYTES and not self.lost:
+            while len(self._pending) >= FEED_MAX_PENDING_CALLS and not self.lost:
                 self._cond.notify()
                 self._cond.wait()
             if self.lost is not None:
                 return
             if not self._pending:
                 self._first_end = t_end
-            self._pending.append(blob)
-            self._pending_bytes += len(blob)
+            self._pending.append(call)
             self._last_end = t_end
 
-    def close(self, last: bytes, timeout_s: float) -> bool:
-        """Have the feeder write what waits, then ``last``, and end; close the pipe.
+    def close(self, end: dict, timeout_s: float) -> bool:
+        """Have the feeder write what waits, then the end frame, and end; close
+        the pipe. ``end`` holds ``completed`` and a list of ``reasons``; the
+        feeder adds the calls it could not record.
 
         False when it could not within ``timeout_s`` (a judge that no longer
         reads): the pipe is left open, for the caller to end the judge (the
@@ -172,7 +178,7 @@ class JudgeFeed:
         """
         with self._cond:
             self._closing = True
-            self._last = last
+            self._end = end
             self._cond.notify_all()
         self._thread.join(timeout_s)
         if self._thread.is_alive():
@@ -187,7 +193,7 @@ class JudgeFeed:
 
     def _wait_s(self, now: float) -> float:
         """0 when what waits is to be written now, else how long to wait (s)."""
-        if self._closing or self._pending_bytes >= FEED_MAX_PENDING_BYTES:
+        if self._closing or len(self._pending) >= FEED_MAX_PENDING_CALLS:
             return 0.0
         if not self._pending:
             return FEED_MAX_DELAY_S
@@ -211,14 +217,33 @@ class JudgeFeed:
                 if wait_s > 0:
                     self._cond.wait(wait_s)
                     continue
-                batch, self._pending, self._pending_bytes = self._pending, [], 0
+                batch, self._pending = self._pending, []
                 closing = self._closing
                 self._cond.notify_all()  # a call waiting in add() may go on
             if batch:
-                self._write(b"".join(batch))
+                self._write(b"".join(map(self._frame, batch)))
             if closing:
-                self._write(self._last)
+                self._write(self._end_frame())
                 return
+
+    def _end_frame(self) -> bytes:
+        reasons = list(self._end.get("reasons", ()))
+        if self.unrecorded:
+            reasons.append(f"{self.unrecorded} calls could not be recorded")
+        return frame(
+            {
+                "completed": bool(self._end.get("completed")) and not reasons,
+                "abort_reason": "; ".join(reasons) or None,
+            }
+        )
+
+    def _frame(self, call: tuple) -> bytes:
+        try:
+            return frame(call)
+        except Exception as exc:  # noqa: BLE001 - omniORB values pickle
+            self.unrecorded += 1
+            reason = f"{type(exc).__name__}: {exc}"
+            return frame((UNRECORDED, call[0], call[2], reason))
 
     def _write(self, data: bytes) -> None:
         view = memoryview(data)
@@ -230,7 +255,7 @@ class JudgeFeed:
             except OSError as exc:
                 with self._cond:
                     self.lost = f"{type(exc).__name__}: {exc}"
-                    self._pending, self._pending_bytes = [], 0
+                    self._pending = []
                     self._cond.notify_all()
                 self._say(
                     "jara-conform proxy: the judge process is gone; calls are "
@@ -250,14 +275,13 @@ class Forwarder:
     """The forwarding core: both servants call :meth:`forward`."""
 
     targets: dict[str, Any]  # interface -> narrowed object of the arm
-    on_done: Any  # callable(frame bytes, t_end), called under the lock
+    on_done: Any  # callable(call tuple, t_end), called under the lock
     _lock: threading.Lock = field(default_factory=threading.Lock)
     _tokens: Any = field(default_factory=itertools.count)
     _seq: Any = field(default_factory=lambda: itertools.count(1))
     _in_flight: dict[int, str] = field(default_factory=dict)
     _idle: threading.Condition = field(init=False)
     stopping: bool = False
-    unrecorded: int = 0
 
     def __post_init__(self) -> None:
         self._idle = threading.Condition(self._lock)
@@ -284,25 +308,21 @@ class Forwarder:
         with self._lock:
             t_end = time.monotonic()
             del self._in_flight[token]
-            seq = next(self._seq)
-            captured = (
-                seq,
-                interface,
-                op,
-                args,
-                result if error is None else None,
-                None if error is None else _describe_error(error),
-                t_start,
+            self.on_done(
+                (
+                    next(self._seq),
+                    interface,
+                    op,
+                    args,
+                    result if error is None else None,
+                    None if error is None else _describe_error(error),
+                    t_start,
+                    t_end,
+                    wall_start,
+                    tuple(self._in_flight.values()),
+                ),
                 t_end,
-                wall_start,
-                tuple(self._in_flight.values()),
             )
-            try:
-                blob = frame(captured)
-            except Exception as exc:  # noqa: BLE001 - omniORB values pickle
-                self.unrecorded += 1
-                blob = frame((UNRECORDED, seq, op, f"{type(exc).__name__}: {exc}"))
-            self.on_done(blob, t_end)
             if not self._in_flight:
                 self._idle.notify_all()
         if error is not None:
@@ -426,17 +446,10 @@ class ProxyHandle:
     def stop(self) -> int:
         """Stop forwarding; the judge writes the reports; its exit status."""
         drained = self.forwarder.drain(FORWARD_DEADLINE_S)
-        reasons = []
-        if not drained:
-            reasons.append("calls were still in flight at the end")
-        if self.forwarder.unrecorded:
-            reasons.append(f"{self.forwarder.unrecorded} calls could not be recorded")
-        end = frame(
-            {
-                "completed": drained and not self.forwarder.unrecorded,
-                "abort_reason": "; ".join(reasons) or None,
-            }
-        )
+        end = {
+            "completed": drained,
+            "reasons": [] if drained else ["calls were still in flight at the end"],
+        }
         if not self.feed.close(end, JUDGE_END_TIMEOUT_S):
             self.say(
                 f"jara-conform proxy: the judge took no calls for "

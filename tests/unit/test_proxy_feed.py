@@ -35,7 +35,7 @@ BLOCKED_FOR_S = 0.2
 # The pace of calls that never pause (s between two call ends).
 CALL_PERIOD_S = 0.0005
 FAR_S = 60.0  # a call end stamped this far ahead: the max-delay bound is far off
-SMALL_PENDING_BYTES = 4096
+SMALL_PENDING_CALLS = 2
 BIG_PAYLOAD = 2048
 
 
@@ -82,9 +82,12 @@ class Harness:
     feed_closed: bool = False
     reader_closed: bool = False
 
-    def close_feed(self, last: bytes = b"", timeout_s: float | None = None) -> bool:
+    def close_feed(
+        self, end: dict | None = None, timeout_s: float | None = None
+    ) -> bool:
         self.feed_closed = True
-        return self.feed.close(last, DEADLINE_S if timeout_s is None else timeout_s)
+        end = {"completed": True, "reasons": []} if end is None else end
+        return self.feed.close(end, DEADLINE_S if timeout_s is None else timeout_s)
 
     def close_reader(self) -> None:
         self.reader_closed = True
@@ -113,8 +116,8 @@ def make_feed() -> Iterator[Callable[..., Harness]]:
             harness.close_feed()
 
 
-def call(i: int, payload: int = 0) -> bytes:
-    return frame(("call", i, b"x" * payload))
+def call(i: int, payload: int = 0) -> tuple:
+    return ("call", i, b"x" * payload)
 
 
 def readable(fd: int, timeout_s: float) -> bool:
@@ -250,11 +253,11 @@ def test_calls_that_never_pause_are_written_within_the_max_delay(make_feed):
 
 @pytest.mark.timing
 def test_a_judge_behind_makes_add_wait_until_it_reads(make_feed, monkeypatch):
-    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_BYTES", SMALL_PENDING_BYTES)
+    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_CALLS", SMALL_PENDING_CALLS)
     h = make_feed(busy=False, pipe_bytes=4096)
     capacity = fcntl.fcntl(h.read_fd, fcntl.F_GETPIPE_SZ)
     # more than the pipe, the batch the feeder holds and what may wait
-    total = 4 * (capacity + SMALL_PENDING_BYTES) // BIG_PAYLOAD + 4
+    total = 4 * capacity // BIG_PAYLOAD + 4 * SMALL_PENDING_CALLS + 4
     done = [0]
 
     def calls() -> None:
@@ -281,10 +284,10 @@ def test_a_judge_behind_makes_add_wait_until_it_reads(make_feed, monkeypatch):
 
 
 def test_a_judge_gone_while_add_waits_lets_add_go_on(make_feed, monkeypatch):
-    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_BYTES", SMALL_PENDING_BYTES)
+    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_CALLS", SMALL_PENDING_CALLS)
     h = make_feed(busy=False, pipe_bytes=4096)
     capacity = fcntl.fcntl(h.read_fd, fcntl.F_GETPIPE_SZ)
-    total = 4 * (capacity + SMALL_PENDING_BYTES) // BIG_PAYLOAD + 4
+    total = 4 * capacity // BIG_PAYLOAD + 4 * SMALL_PENDING_CALLS + 4
 
     def calls() -> None:
         for i in range(total):
@@ -302,7 +305,7 @@ def test_a_judge_gone_while_add_waits_lets_add_go_on(make_feed, monkeypatch):
 
 
 def test_a_judge_gone_is_said_once_and_add_no_longer_waits(make_feed, monkeypatch):
-    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_BYTES", SMALL_PENDING_BYTES)
+    monkeypatch.setattr(proxy, "FEED_MAX_PENDING_CALLS", SMALL_PENDING_CALLS)
     h = make_feed(busy=False)
     h.close_reader()
     h.feed.add(call(0), time.monotonic())
@@ -320,7 +323,7 @@ def test_a_judge_gone_is_said_once_and_add_no_longer_waits(make_feed, monkeypatc
     thread.start()
     thread.join(DEADLINE_S)
     assert not thread.is_alive(), "add() waits for a judge that is gone"
-    h.close_feed(frame({"completed": True, "abort_reason": None}))
+    h.close_feed()
     assert len(h.said.lines) == 1
 
 
@@ -330,7 +333,7 @@ def test_close_writes_what_waits_then_the_last_frame_then_ends(make_feed):
     for i in range(3):
         h.feed.add(call(i), now + FAR_S)
     last = frame({"completed": True, "abort_reason": None})
-    h.close_feed(last)
+    h.close_feed({"completed": True, "reasons": []})
     data = read_to_eof(h.read_fd)
     assert decode(data) == [
         ("call", 0, b""),
@@ -343,7 +346,7 @@ def test_close_writes_what_waits_then_the_last_frame_then_ends(make_feed):
 
 def test_close_with_nothing_waiting_writes_only_the_last_frame(make_feed):
     h = make_feed(busy=False)
-    h.close_feed(frame({"completed": False, "abort_reason": "why"}))
+    h.close_feed({"completed": False, "reasons": ["why"]})
     assert decode(read_to_eof(h.read_fd)) == [
         {"completed": False, "abort_reason": "why"}
     ]
@@ -377,17 +380,18 @@ class FakeCommon:
 
 @dataclass
 class Done:
-    """``on_done``: the frames and the end times it was given."""
+    """``on_done``: the calls and the end times it was given, as the judge
+    will see them (through a frame and back)."""
 
-    blobs: list[bytes] = field(default_factory=list)
+    given: list[tuple] = field(default_factory=list)
     ends: list[float] = field(default_factory=list)
 
-    def __call__(self, blob: bytes, t_end: float) -> None:
-        self.blobs.append(blob)
+    def __call__(self, call: tuple, t_end: float) -> None:
+        self.given.append(call)
         self.ends.append(t_end)
 
     def calls(self) -> list[tuple]:
-        return decode(b"".join(self.blobs))
+        return decode(b"".join(map(frame, self.given)))
 
 
 def test_forward_captures_calls_in_the_order_they_ended():
@@ -447,15 +451,18 @@ def test_forward_gives_back_a_corba_exception_and_describes_it():
     assert error[1].startswith("CORBA.BAD_PARAM(") and "COMPLETED_NO" in error[1]
 
 
-def test_a_reply_that_does_not_pickle_is_forwarded_and_said_unrecorded():
-    done = Done()
-    forwarder = Forwarder({"common": FakeCommon()}, done)
+def test_a_reply_that_does_not_pickle_is_forwarded_and_said_unrecorded(make_feed):
+    h = make_feed(busy=False)
+    forwarder = Forwarder({"common": FakeCommon()}, h.feed.add)
     ret, lock = forwarder.forward("common", "getFeedbackPosJoint", ())
     assert ret.id == 0 and hasattr(lock, "acquire")
-    assert forwarder.unrecorded == 1
-    ((tag, seq, op, why),) = done.calls()
+    h.close_feed()
+    frames = decode(read_to_eof(h.read_fd))
+    assert h.feed.unrecorded == 1
+    (tag, seq, op, why), end = frames
     assert (tag, seq, op) == (UNRECORDED, 1, "getFeedbackPosJoint")
     assert "pickle" in why
+    assert end == {"completed": False, "abort_reason": "1 calls could not be recorded"}
 
 
 def test_drain_waits_for_calls_in_flight_then_refuses_new_ones():
@@ -483,7 +490,7 @@ def test_close_gives_up_on_a_judge_that_no_longer_reads(make_feed):
     h = make_feed(busy=False, pipe_bytes=4096)
     for i in range(64):
         h.feed.add(call(i, BIG_PAYLOAD), time.monotonic())
-    closed = h.close_feed(frame({"completed": True}), timeout_s=0.3)
+    closed = h.close_feed(timeout_s=0.3)
     assert closed is False
     h.close_reader()
     ender = threading.Thread(target=h.feed.abandon, daemon=True)
