@@ -21,7 +21,8 @@ see. Each state bit changes only in known ways:
   (or, conservatively, a servo or alarm operation).
 
 So "servo off" read at one instant still holds until a ``servoON`` may have
-acted; "no alarm" read later held since the last ``clearAlarms``; and so on.
+acted (one that an OK ``servoOFF`` followed before the reading no longer
+may); "no alarm" read later held since the last ``clearAlarms``; and so on.
 A refused command (code != 0) changes nothing (RET.2); a command whose reply
 never came may have done anything. A bit may lag its cause by
 ``Timing.state_lag_s`` (from the arm's cmdCycle and the scale factor), so
@@ -451,6 +452,9 @@ class _Expectation:
     cancel: tuple[str, ...]  # cause classes that end the expectation
     needs_servo_and_no_alarm: bool
     expected: str
+    # servoON's expectation: the first reading, from ``lag`` before the
+    # deciding time on, that showed the servo off and no alarm.
+    miss: _Obs | None = None
 
 
 @dataclass
@@ -461,6 +465,22 @@ class _Pending:
     kind: str  # "limit_while_moving" or "refused_while_paused"
     code: int
     args_invalid: bool
+
+
+@dataclass
+class _PauseWatch:
+    """What later readings decide after a pause answered OK while a motion
+    ran: MID.FLOW.1 (a moving arm reads paused), and the Ruling of
+    STATE.MOVING (a paused arm that has come to rest reads 0)."""
+
+    pause: _Obs
+    flow_judged: bool = False
+    # The joint reading after the pause that later ones are compared with;
+    # two that agree within the feedback noise, at least ``lag`` apart, show
+    # that the arm has come to rest.
+    anchor: tuple[_Obs, list[float]] | None = None
+    rest: tuple[_Obs, _Obs] | None = None
+    rest_judged: bool = False
 
 
 class Verifier:
@@ -502,6 +522,8 @@ class Verifier:
         self._expectations: list[_Expectation] = []
         self._pending: list[_Pending] = []
         self._servo_off: _Obs | None = None
+        self._servo_off_ok: _Obs | None = None  # the latest servoOFF answered OK
+        self._pause_watch: _PauseWatch | None = None
         self._alarm: _Obs | None = None
         # The latest reading that showed no alarm (getState bit 0x04 = 0, or
         # getActiveAlarm empty), None once one showed an alarm.
@@ -643,11 +665,15 @@ class Verifier:
         actual: str,
         evidence: str = "",
         lenient_ok: bool = False,
+        warning_only: bool = False,
     ) -> None:
+        """Record a violation: FAIL, or WARNING when ``lenient_ok`` and the
+        level is lenient, or WARNING at any level when ``warning_only`` (a
+        finding the spec reports as a warning, never as a failure)."""
         verdict = (
             Verdict.WARNING
-            if lenient_ok and self.level == "lenient"
-            else (Verdict.FAIL)
+            if warning_only or (lenient_ok and self.level == "lenient")
+            else Verdict.FAIL
         )
         violation = Violation(
             rule_id,
@@ -679,6 +705,25 @@ class Verifier:
             fact is not None
             and fact.t_end <= obs.t_start
             and not self._caused_since(classes, fact.t_start - self.timing.state_lag_s)
+        )
+
+    def _servo_off_held(self, obs: _Obs) -> bool:
+        """Whether the latest servo-off reading still held during ``obs``.
+
+        A servoON shortly before the reading may not show in it yet, so it
+        does not prove the servo off (``_held``) -- unless a servoOFF answered
+        OK after that servoON, before the reading began: then servo off was
+        the last servo command and the reading agrees with it."""
+        fact = self._servo_off
+        if self._held(fact, ("servo_on",), obs):
+            return True
+        off = self._servo_off_ok
+        return (
+            fact is not None
+            and off is not None
+            and fact.t_end <= obs.t_start
+            and off.t_end <= fact.t_start
+            and not self._caused_since(("servo_on",), off.t_start)
         )
 
     def _register_cause(self, obs: _Obs, code: int | None) -> None:
@@ -790,7 +835,7 @@ class Verifier:
                     "getState",
                     "bits 0x01-0x10 only (others are the maker's extensions)",
                     f"vendor bit 0x{mask:x} set ({_state_text(state)})",
-                    lenient_ok=True,
+                    warning_only=True,  # spec 1.2: a warning, never a failure
                 )
         if not vendor:
             self._pass("STATE.RESERVED")
@@ -861,6 +906,7 @@ class Verifier:
                     _state_text(state),
                     f"call #{paused.seq} read paused; no resume or stop since",  # type: ignore[union-attr]
                 )
+        self._judge_pause(g, state)
         # What this reading establishes.
         self._last_state = g
         self._servo_off = None if state & STATE_SERVO else g
@@ -883,6 +929,11 @@ class Verifier:
                 kept.append(e)
                 continue
             if self._caused_since(e.cancel, e.source.t_start):
+                continue
+            servo_checked = e.needs_servo_and_no_alarm and bool(e.mask & STATE_SERVO)
+            if servo_checked and not state & STATE_SERVO:
+                if self._servo_on_missed(e, g, state):
+                    kept.append(e)
                 continue
             conditions_hold = not e.needs_servo_and_no_alarm or (
                 state & STATE_SERVO
@@ -909,6 +960,40 @@ class Verifier:
                         f"call #{e.source.seq} {e.source.op} answered OK",
                     )
         self._expectations = kept
+
+    def _servo_on_missed(self, e: _Expectation, g: _Obs, state: int) -> bool:
+        """servoON's expectation on a reading with the servo off; True to keep
+        it. The expectation checks the servo bit itself, so it needs only that
+        no alarm came (an alarm alone may turn the servo off). The servo bit
+        may show an alarm's effect before the alarm bit does, but an alarm
+        lasts until clearAlarms: a servo-off reading with no alarm decides
+        once a reading at least ``lag`` after it still shows no alarm."""
+        lag = self.timing.state_lag_s
+        decided_from = e.source.t_end + e.after_s
+        if state & STATE_ALARM or self._caused_since(
+            ("servo_on", "clear"), e.source.t_end
+        ):
+            return g.t_start < decided_from  # an alarm may explain it
+        if g.t_start < decided_from - lag:
+            return True  # the bit may still be on its way
+        first = e.miss
+        if first is None:
+            e.miss = g
+            return True
+        if g.t_start < max(decided_from, first.t_end + lag):
+            return True
+        for rule in e.rules:
+            self._violate(
+                rule,
+                g,
+                f"getState {g.t_start - e.source.t_end:.3f} s after {e.source.op}",
+                e.expected,
+                _state_text(state),
+                f"call #{e.source.seq} {e.source.op} answered OK; call #{first.seq}, "
+                f"{g.t_start - first.t_end:.3f} s before, read the servo off too, "
+                "and no alarm came in between (none read, no clearAlarms)",
+            )
+        return False
 
     def _expect(self, source: _Obs, rules, mask, want, after_s, cancel, needs, text):
         self._expectations.append(
@@ -1161,6 +1246,7 @@ class Verifier:
         nums = _numbers(value)
         if nums is None:
             return
+        self._note_paused_joints(obs, nums)
         finite = all(math.isfinite(v) for v in nums)
         if info is not None:
             length = info["axisNum"] + (1 if info["isGripper"] else 0)
@@ -1358,7 +1444,7 @@ class Verifier:
             extra.add(NG)
         if code == NOT_IMPLEMENTED or code <= VENDOR_CODE_MAX:
             self.not_judged += 1
-        elif self._held(self._servo_off, ("servo_on",), obs):
+        elif self._servo_off_held(obs):
             # STATUS_ERR is the code of an alarm (which may also have turned
             # the servo off): it passes unless a reading showed no alarm and
             # nothing that could raise one (a motion) came since.
@@ -1368,6 +1454,11 @@ class Verifier:
                 allowed.add(STATUS_ERR)
             rules = ("MID.MOVE.1", "COMMON.SERVO.3")
             evidence = f"call #{self._servo_off.seq} read the servo off"  # type: ignore[union-attr]
+            if not self._held(self._servo_off, ("servo_on",), obs):
+                evidence += (
+                    f" after call #{self._servo_off_ok.seq} servoOFF answered OK"  # type: ignore[union-attr]
+                    " (no servoON since)"
+                )
             if code == STATUS_ERR and alarm_excluded:
                 evidence += f"; call #{self._no_alarm.seq} read no alarm"  # type: ignore[union-attr]
             if code in allowed:
@@ -1462,7 +1553,10 @@ class Verifier:
             return
         if code != OK:
             return
-        if op == "servoOFF":
+        if op == "pause":
+            self._watch_pause(obs)
+        elif op == "servoOFF":
+            self._servo_off_ok = obs
             self._expect(
                 obs,
                 ("COMMON.SERVO.1", "STATE.SERVO"),
@@ -1516,6 +1610,112 @@ class Verifier:
                 True,
                 "bit 0x02 = 0 once the stopped arm is at rest",
             )
+
+    def _watch_pause(self, pause: _Obs) -> None:
+        """An OK pause: watched when a motion may have run at the time (a
+        motion command or resume came after the last stop, servo or alarm
+        operation), so that the arm was not already stopping."""
+        last_move = self._latest.get("move", -math.inf)
+        stopping = (
+            last_move == -math.inf
+            or self._latest.get("unpause", -math.inf) > last_move  # a stop
+            or any(
+                self._latest.get(c, -math.inf) >= last_move
+                for c in ("servo_on", "servo_off", "clear")
+            )
+        )
+        self._pause_watch = None if stopping else _PauseWatch(pause)
+
+    def _judge_pause(self, g: _Obs, state: int) -> None:
+        """What a reading decides after a watched pause (servo on, no alarm,
+        at least ``lag`` after it, and nothing since the pause began that
+        could end the pause or start a motion):
+
+        - MID.FLOW.1: if the first such reading shows motion, it must show the
+          pause too: only a command could have started that motion, so it was
+          running when the pause came, and the pause was effective;
+        - STATE.MOVING (Ruling): once two joint readings show the paused arm
+          at rest, a paused reading ``lag`` later must read bit 0x02 = 0
+          (lenient: 1 while the halted motion is pending)."""
+        watch = self._pause_watch
+        if watch is None:
+            return
+        pause = watch.pause
+        lag = self.timing.state_lag_s
+        if self._caused_since((*PAUSE_ENDERS, "move"), pause.t_start):
+            self._pause_watch = None
+            return
+        if (
+            g.t_start < pause.t_end + lag
+            or not state & STATE_SERVO
+            or state & STATE_ALARM
+        ):
+            return
+        since = (
+            f"call #{pause.seq} pause answered OK; no resume, stop, servo "
+            "operation, clearAlarms or motion command since"
+        )
+        if not watch.flow_judged:
+            # The first reading decides; one at rest and not paused does not
+            # (the motion may have ended before the pause came).
+            watch.flow_judged = True
+            if state & STATE_PAUSED:
+                self._pass("MID.FLOW.1")
+            elif state & STATE_MOVING:
+                self._violate(
+                    "MID.FLOW.1",
+                    g,
+                    f"getState {g.t_start - pause.t_end:.3f} s after pause",
+                    "bit 0x10 = 1 (a moving arm decelerates to rest, paused)",
+                    _state_text(state),
+                    f"{since}: the motion was already running",
+                )
+        rest = watch.rest
+        if (
+            rest is not None
+            and not watch.rest_judged
+            and state & STATE_PAUSED
+            and g.t_start >= rest[1].t_end + lag
+        ):
+            watch.rest_judged = True
+            if state & STATE_MOVING:
+                self._violate(
+                    "STATE.MOVING",
+                    g,
+                    "getState of a paused arm that has come to rest",
+                    "bit 0x02 = 0 (Ruling)",
+                    _state_text(state),
+                    f"{since}; calls #{rest[0].seq} and #{rest[1].seq} read the "
+                    f"same joints (within {self.feedback_noise:g}) "
+                    f"{rest[1].t_start - rest[0].t_end:.3f} s apart",
+                    lenient_ok=True,
+                )
+            else:
+                self._pass("STATE.MOVING")
+
+    def _note_paused_joints(self, obs: _Obs, joints: list[float]) -> None:
+        """A joint reading after a watched pause: two that agree within the
+        feedback noise, at least ``lag`` apart, show the arm at rest."""
+        watch = self._pause_watch
+        if (
+            watch is None
+            or watch.rest is not None
+            or obs.t_start < watch.pause.t_end
+            or self._caused_since((*PAUSE_ENDERS, "move"), watch.pause.t_start)
+        ):
+            return
+        anchor = watch.anchor
+        if anchor is None or len(anchor[1]) != len(joints):
+            watch.anchor = (obs, joints)
+            return
+        first, before = anchor
+        if not all(
+            abs(a - b) <= self.feedback_noise
+            for a, b in zip(before, joints, strict=True)
+        ):
+            watch.anchor = (obs, joints)  # still moving: compare with this one
+        elif obs.t_start - first.t_end >= self.timing.state_lag_s:
+            watch.rest = (first, obs)
 
     # -- setters ----------------------------------------------------------------------
     def _on_setter(self, obs: _Obs, code: int, args: list, invalid: str) -> None:

@@ -33,7 +33,16 @@ INFO = {
     "isGripper": False,
 }
 SERVO_ON = 0x01
+MOVING = 0x02
+ALARM = 0x04
+PAUSED = 0x10
+VENDOR_BIT = 0x20
 STEP_S = 1.0  # far apart: no state lag or overlap unless a test asks for it
+# Calls this close follow each other within the state lag (60 ms at cmdCycle 2).
+CLOSE_S = 0.002
+# Past servoON's deciding time (settle_s, 10 s at scale 1).
+SERVO_SETTLE_PASSED_S = 10.5
+JOINTS = [0.1, 0.2]
 LIMITS = [{"upper": 1.0, "lower": -1.0}, {"upper": 2.0, "lower": -2.0}]
 
 
@@ -400,6 +409,170 @@ def test_report_follows_the_schema_and_claims_nothing():
     assert by_id["MID.HOME.1"]["message"] == NOT_EXERCISED
     assert len(by_id) == len(load_catalogue().ids())
     assert report["client_findings"]["count"] >= 1
+
+
+def test_vendor_state_bit_is_only_a_warning():
+    """Spec 1.2: a vendor bit is reported as a warning, never as a failure,
+    at strict as at lenient."""
+    for level in ("strict", "lenient"):
+        t = Traffic(level=level)
+        t.state(SERVO_ON | VENDOR_BIT)
+        assert t.verdict("STATE.RESERVED") is Verdict.WARNING
+        (found,) = [f for f in t.found if isinstance(f, Violation)]
+        assert found.verdict is Verdict.WARNING and "0x20" in found.actual
+
+
+def test_servo_bit_that_never_comes_on_fails():
+    """servoON's expectation checks the servo bit itself: it must not wait
+    for that bit as one of its conditions."""
+    t = Traffic()
+    t.call("servoON")
+    t.state(0)  # the servo may still be coming on
+    assert not t.violated()
+    t.state(0, gap_s=SERVO_SETTLE_PASSED_S)
+    assert not t.violated()  # an alarm bit lagging behind may explain it
+    t.state(0)  # still no alarm a second later: none came in between
+    assert {"COMMON.SERVO.2", "STATE.SERVO"} <= t.violated()
+
+
+def test_servo_bit_off_with_an_alarm_is_not_blamed():
+    t = Traffic()
+    t.call("servoON")
+    t.state(0, gap_s=SERVO_SETTLE_PASSED_S)
+    t.state(ALARM)  # an alarm turned the servo off
+    t.state(ALARM)
+    assert not t.violated()
+    assert t.verdict("COMMON.SERVO.2") is Verdict.SKIPPED
+    cleared = Traffic()
+    cleared.call("servoON")
+    cleared.state(0, gap_s=SERVO_SETTLE_PASSED_S)
+    cleared.call("clearAlarms")  # it may have cleared an alarm not yet read
+    cleared.state(0)
+    assert not cleared.violated()
+
+
+def test_servo_on_superseded_by_servo_off_keeps_the_servo_off():
+    """servoON, servoOFF, getState and a motion within a few ms: the servoON
+    may not show in the reading yet, but servoOFF came after it."""
+    t = Traffic()
+    t.call("servoON")
+    t.call("servoOFF", gap_s=CLOSE_S)
+    t.state(0, gap_s=CLOSE_S)
+    t.call("movePTPJointAbs", code=-4, args=[JOINTS], gap_s=CLOSE_S)
+    assert t.verdict("MID.MOVE.1") is Verdict.PASS
+    t.call("movePTPJointAbs", code=0, args=[JOINTS], gap_s=CLOSE_S)
+    assert {"MID.MOVE.1", "COMMON.SERVO.3"} <= t.violated()
+    violation = next(f for f in t.found if isinstance(f, Violation))
+    assert "servoOFF answered OK" in violation.line()
+
+
+def test_servo_on_last_or_unanswered_servo_off_is_not_blamed():
+    t = Traffic()
+    t.call("servoOFF")
+    t.call("servoON", gap_s=CLOSE_S)  # the last servo command
+    t.state(0, gap_s=CLOSE_S)
+    t.call("movePTPJointAbs", code=0, args=[JOINTS], gap_s=CLOSE_S)
+    assert not t.violated()
+    t = Traffic()
+    t.call("servoON")
+    t.call("servoOFF", code=None, reply_class="timeout", gap_s=CLOSE_S)
+    t.state(0, gap_s=CLOSE_S)
+    t.call("movePTPJointAbs", code=0, args=[JOINTS], gap_s=CLOSE_S)
+    assert not t.violated()
+    t = Traffic()  # STATUS_ERR: the servoON may still raise an alarm unseen
+    t.call("servoON")
+    t.call("servoOFF", gap_s=CLOSE_S)
+    t.state(0, gap_s=CLOSE_S)
+    t.call("movePTPJointAbs", code=-2, args=[JOINTS], gap_s=CLOSE_S)
+    assert not t.violated()
+
+
+def _moving_then_paused(t: Traffic) -> None:
+    t.state(SERVO_ON)
+    t.call("movePTPJointAbs", args=[JOINTS])
+    t.state(SERVO_ON | MOVING)
+    t.call("pause")
+
+
+def test_moving_arm_must_read_paused_after_pause():
+    t = Traffic()
+    _moving_then_paused(t)
+    t.state(SERVO_ON | MOVING, gap_s=CLOSE_S)  # the bit may still follow
+    assert not t.violated()
+    t.state(SERVO_ON | MOVING)
+    assert t.violated() == {"MID.FLOW.1"}
+    good = Traffic()
+    _moving_then_paused(good)
+    good.state(SERVO_ON | MOVING | PAUSED)
+    assert not good.violated()
+    assert good.verdict("MID.FLOW.1") is Verdict.PASS
+
+
+def test_pause_not_judged_when_something_else_may_explain_the_motion():
+    resumed = Traffic()
+    _moving_then_paused(resumed)
+    resumed.call("resume")
+    resumed.state(SERVO_ON | MOVING)
+    overlapping = Traffic()  # a motion command overlapping the pause
+    overlapping.state(SERVO_ON)
+    overlapping.call("movePTPJointAbs", args=[JOINTS])
+    overlapping.call("pause", flying=("movePTPJointAbs",))
+    overlapping.call("movePTPJointAbs", args=[JOINTS], gap_s=CLOSE_S)
+    overlapping.state(SERVO_ON | MOVING)
+    stopping = Traffic()  # paused while a stop brought the arm to rest
+    stopping.state(SERVO_ON)
+    stopping.call("movePTPJointAbs", args=[JOINTS])
+    stopping.call("stop")
+    stopping.call("pause", gap_s=CLOSE_S)
+    stopping.state(SERVO_ON | MOVING)
+    for t in (resumed, overlapping, stopping):
+        assert "MID.FLOW.1" not in t.violated()
+        assert t.verdict("MID.FLOW.1") is Verdict.SKIPPED
+
+
+def _paused_at_rest(t: Traffic) -> None:
+    _moving_then_paused(t)
+    t.state(SERVO_ON | MOVING | PAUSED)
+    t.call("getFeedbackPosJoint", outs=[[0.1, 0.25]])  # still decelerating
+    t.call("getFeedbackPosJoint", outs=[JOINTS])
+    t.call("getFeedbackPosJoint", outs=[JOINTS])  # the same: at rest
+
+
+def test_paused_arm_at_rest_reads_not_moving():
+    """The Ruling: a paused arm that has come to rest reads 0 (lenient: 1
+    while the halted motion is pending)."""
+    t = Traffic()
+    _paused_at_rest(t)
+    t.state(SERVO_ON | MOVING | PAUSED)
+    assert t.violated() == {"STATE.MOVING"}
+    assert t.verdict("STATE.MOVING") is Verdict.FAIL
+    lenient = Traffic(level="lenient")
+    _paused_at_rest(lenient)
+    lenient.state(SERVO_ON | MOVING | PAUSED)
+    assert lenient.verdict("STATE.MOVING") is Verdict.WARNING
+    good = Traffic()
+    _paused_at_rest(good)
+    good.state(SERVO_ON | PAUSED)
+    assert not good.violated()
+    assert good.verdict("STATE.MOVING") is Verdict.PASS
+
+
+def test_paused_arm_not_shown_at_rest_is_not_judged():
+    close = Traffic()  # two equal readings, but within the state lag
+    _moving_then_paused(close)
+    close.call("getFeedbackPosJoint", outs=[JOINTS])
+    close.call("getFeedbackPosJoint", outs=[JOINTS], gap_s=CLOSE_S)
+    close.state(SERVO_ON | MOVING | PAUSED)
+    moving = Traffic()  # the joints still change
+    _moving_then_paused(moving)
+    moving.call("getFeedbackPosJoint", outs=[[0.1, 0.25]])
+    moving.call("getFeedbackPosJoint", outs=[JOINTS])
+    moving.state(SERVO_ON | MOVING | PAUSED)
+    early = Traffic()  # the reading follows the rest within the state lag
+    _paused_at_rest(early)
+    early.state(SERVO_ON | MOVING | PAUSED, gap_s=CLOSE_S)
+    for t in (close, moving, early):
+        assert not t.violated()
 
 
 @pytest.mark.parametrize("rule_id", JUDGED_RULES)
