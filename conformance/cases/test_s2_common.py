@@ -646,6 +646,22 @@ def test_clear_alarms_clears(arm, common, judge, session_):
     )
 
 
+def _clear_once_released(arm, common):
+    """clearAlarms after the person said the stop is released.
+
+    The controller sees the release when it next reads the stop, within the
+    settle time: until then the cause persists and clearAlarms may answer
+    STATUS_ERR, which changes nothing (RET.2), so it is asked again each poll
+    interval. The first other answer, or the last STATUS_ERR, is judged.
+    """
+    limit = time.monotonic() + arm.timing.settle_s
+    while True:
+        reply = common.call("clearAlarms")
+        if reply.code != STATUS_ERR or time.monotonic() > limit:
+            return reply
+        time.sleep(arm.timing.poll_interval_s)
+
+
 @pytest.mark.rules("COMMON.ALARM.1", "STATE.ALARM")
 def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
     """A cause that persists (an e-stop held pressed) keeps its alarm."""
@@ -677,7 +693,10 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
     )
     arm.operator_release(terminal.ask)
     judge.expect_code(
-        rule, common.call("clearAlarms"), OK, "clearAlarms once the stop is released"
+        rule,
+        _clear_once_released(arm, common),
+        OK,
+        "clearAlarms once the stop is released",
     )
     alarms = read(judge, rule, common, "getActiveAlarm")
     judge.check(
