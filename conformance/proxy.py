@@ -11,10 +11,10 @@ and report.html, and the proxy exits with its status: 0 when no rule was
 violated, 1 when one was, 2 when it could not start or the judge was lost.
 
 Only forwarding happens in this process. At a call's end the servant stamps
-it and pickles its CORBA values under one lock (so the judge sees calls in
-the order they ended, which a trace reproduces exactly, see
-``verifier.ordered_calls``); a feeder thread writes the pickles to the judge
-only when no call is in flight and none ended for ``FEED_QUIET_S``, so that
+it and keeps a reference to its CORBA values, under one lock (so the judge
+sees calls in the order they ended, which a trace reproduces exactly, see
+``verifier.ordered_calls``); a feeder thread pickles them and writes them to
+the judge only when no call is in flight and none ended for ``FEED_QUIET_S``, so that
 neither the write nor the judging (on another core, in another interpreter)
 competes with a call on its way (``benchmarks/proxy_latency.py`` measures
 what is left). Under traffic that never pauses, it writes at least every
@@ -43,6 +43,7 @@ from typing import Any
 import jara_idl
 
 from conformance.proxy_judge import READY_LINE, UNRECORDED, frame
+from conformance.proxy_judge import print_line as _say
 from conformance.records import to_jsonable
 
 COMMON_KEY = "JARA_ARM_Common"
@@ -138,7 +139,7 @@ class JudgeFeed:
         self._busy = busy
         self._say = say
         self._cond = threading.Condition()
-        self._pending: list[bytes] = []
+        self._pending: list[tuple] = []
         self._first_end = 0.0  # when the oldest waiting call ended
         self._last_end = 0.0
         self._closing = False
@@ -355,14 +356,6 @@ def servant_class(interface: str, forwarder: Forwarder) -> type:
     return type(f"Forwarding{interface.capitalize()}", (base,), namespace)
 
 
-def _say(text: str, err: bool = False) -> None:
-    stream = sys.stderr if err else sys.stdout
-    try:
-        print(text, file=stream, flush=True)
-    except BrokenPipeError:
-        pass  # nobody reads: the proxy still forwards
-
-
 def start_judge(start: dict) -> tuple[subprocess.Popen, int]:
     """The judge process, given its start; it and the write end of its feed.
 
@@ -380,7 +373,6 @@ def start_judge(start: dict) -> tuple[subprocess.Popen, int]:
             [sys.executable, "-m", "conformance.proxy_judge", str(ready_write)],
             stdin=read_fd,
             pass_fds=(ready_write,),
-            cwd=os.getcwd(),
         )
     finally:
         os.close(read_fd)
@@ -482,9 +474,8 @@ class ProxyHandle:
         The trace is flushed as it grows, so it holds the calls the judge
         recorded before it ended; the calls after were forwarded unjudged.
         """
-        from conformance.report import write_verifier_reports
         from conformance.report.mcap_trace import TraceError
-        from conformance.verifier import summary_lines, verify_trace
+        from conformance.verifier import publish_verdicts, verify_trace
 
         how = "was killed" if status is None or status < 0 else f"exited {status}"
         reason = (
@@ -500,15 +491,11 @@ class ProxyHandle:
         report["summary"]["completed"] = False
         report["abort_reason"] = reason
         report["verifier"]["source"] = "proxy"
+        self.say(f"jara-conform proxy: {reason}", err=True)
         try:
-            write_verifier_reports(report, records, self.report_dir)
+            publish_verdicts(report, records, self.report_dir, self.say)
         except OSError as exc:
             self.say(f"jara-conform proxy: cannot write the report: {exc}", err=True)
-            return
-        self.say(f"jara-conform proxy: {reason}", err=True)
-        for line in summary_lines(report):
-            self.say(line)
-        self.say(f"reports: {self.report_dir}")
 
 
 def start_proxy(
@@ -575,7 +562,15 @@ def start_proxy(
         raise
 
 
-def _serve(orb, poa, target, host: str, report_dir: Path, say, judging: dict):
+def _serve(
+    orb: Any,
+    poa: Any,
+    target: Any,
+    host: str,
+    report_dir: Path,
+    say: Any,
+    judging: dict,
+) -> ProxyHandle:
     """Ask the arm who it is, start the judge, then serve (the ORB is ours)."""
     from omniORB import CORBA
 

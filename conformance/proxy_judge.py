@@ -27,6 +27,7 @@ by closing its input, must still get the report written.
 
 from __future__ import annotations
 
+import functools
 import os
 import pickle
 import signal
@@ -94,7 +95,9 @@ def read_frames(stream: BinaryIO):
         yield pickle.loads(blob)
 
 
+@functools.cache
 def _n_outs(interface: str, op: str) -> int:
+    """How many out-parameters ``op`` has (from the stubs' descriptor)."""
     jara_arm, _ = jara_idl.load()
     cls = getattr(jara_arm, f"ManipulatorCommonInterface_{interface.capitalize()}")
     return len(getattr(cls, f"_d_{op}")[1]) - 1
@@ -143,18 +146,19 @@ def record_of(call: Captured) -> CallRecord:
     )
 
 
-def _say(text: str, err: bool = False) -> None:
+def print_line(text: str, err: bool = False) -> None:
+    """Print a line of the proxy (or its judge) to stdout, or stderr."""
     stream = sys.stderr if err else sys.stdout
     try:
         print(text, file=stream, flush=True)
     except BrokenPipeError:
-        pass  # nobody reads: the judgement still goes to the report
+        pass  # nobody reads: calls are still forwarded, verdicts still reported
 
 
 class Judge:
     """Record, write and judge each call, in order; then the reports."""
 
-    def __init__(self, start: dict, say: Any = _say) -> None:
+    def __init__(self, start: dict, say: Any = print_line) -> None:
         from conformance.report.mcap_trace import TraceWriter
         from conformance.verifier import Verifier
 
@@ -230,8 +234,7 @@ class Judge:
 
     def finish(self, completed: bool, abort_reason: str | None) -> int:
         """Write the trace's end and the reports, print the summary; the status."""
-        from conformance.report import write_verifier_reports
-        from conformance.verifier import exit_status, summary_lines, verifier_report
+        from conformance.verifier import exit_status, publish_verdicts, verifier_report
 
         report = verifier_report(
             self.verifier,
@@ -243,14 +246,11 @@ class Judge:
             abort_reason=abort_reason,
         )
         self.trace.close(report)
-        write_verifier_reports(report, self.records(), self.report_dir)
-        for line in summary_lines(report):
-            self.say(line)
-        self.say(f"reports: {self.report_dir}")
+        publish_verdicts(report, self.records(), self.report_dir, self.say)
         return exit_status(report)
 
 
-def serve_feed(stream: BinaryIO, ready: BinaryIO | None, say: Any = _say) -> int:
+def serve_feed(stream: BinaryIO, ready: BinaryIO | None, say: Any = print_line) -> int:
     """Judge the feed on ``stream`` to its end; the exit status."""
     frames = read_frames(stream)
     start = next(frames, None)
@@ -300,7 +300,9 @@ def main() -> int:
     try:
         status = serve_feed(sys.stdin.buffer, ready)
     except Exception as exc:  # noqa: BLE001 - one line; the proxy reports from the trace
-        _say(f"jara-conform proxy: the judge failed: {type(exc).__name__}: {exc}", True)
+        print_line(
+            f"jara-conform proxy: the judge failed: {type(exc).__name__}: {exc}", True
+        )
         status = EXIT_BROKEN
     sys.stdout.flush()
     sys.stderr.flush()

@@ -2000,6 +2000,17 @@ def exit_status(report: dict) -> int:
     return EXIT_VIOLATIONS if report["summary"]["counts"]["fail"] else EXIT_CLEAN
 
 
+def publish_verdicts(report: dict, records: list[dict], folder: Path, say) -> None:
+    """Write report.json and report.html into ``folder``, then print the
+    summary and where the reports are (``say(text)``). Raises ``OSError``."""
+    from conformance.report import write_verifier_reports
+
+    write_verifier_reports(report, records, folder)
+    for line in summary_lines(report):
+        say(line)
+    say(f"reports: {folder}")
+
+
 def verify_trace(
     path: Path,
     *,
@@ -2060,7 +2071,6 @@ def _positive(value: Any, allow_zero: bool = False) -> float | None:
 
 def verify_command(args: Any) -> int:
     """``jara-conform verify TRACE.mcap``: the proxy's judgement, offline."""
-    from conformance.report import write_verifier_reports
     from conformance.report.mcap_trace import TraceError
 
     def say(text: str, err: bool = False) -> None:
@@ -2094,11 +2104,8 @@ def verify_command(args: Any) -> int:
         stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
         folder = Path("reports") / f"{stamp}-verify"
     try:
-        write_verifier_reports(report, records, folder)
+        publish_verdicts(report, records, folder, say)
     except OSError as exc:
         say(f"jara-conform verify: cannot write {folder}: {exc}", True)
         return EXIT_USAGE
-    for line in summary_lines(report):
-        say(line)
-    say(f"reports: {folder}")
     return exit_status(report)
