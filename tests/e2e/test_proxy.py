@@ -174,17 +174,26 @@ def test_suite_through_the_proxy_passes_and_the_proxy_finds_nothing(
     assert own.returncode == 0, own.stdout + own.stderr
 
 
-def test_proxy_names_the_rule_the_suite_fails(serve, proxy_factory, tmp_path):
-    arm = serve("--fault", "soft_limit_read_back_stale")
+@pytest.mark.parametrize(
+    ("fault", "rule"),
+    [
+        ("soft_limit_read_back_stale", "COMMON.LIMIT.2"),  # a setting read back
+        ("pause_ignored", "MID.FLOW.1"),  # a state bit after a command
+    ],
+)
+def test_proxy_names_the_rule_the_suite_fails(
+    serve, proxy_factory, tmp_path, fault, rule
+):
+    arm = serve("--fault", fault)
     proxy = proxy_factory(arm)
-    suite = _suite(proxy.out, tmp_path / "suite", rules="COMMON.LIMIT.2")
+    suite = _suite(proxy.out, tmp_path / "suite", rules=rule)
     assert suite.returncode == 1, suite.stdout + suite.stderr
     suite_report = json.loads((tmp_path / "suite" / "report.json").read_text())
-    assert _verdicts(suite_report)["COMMON.LIMIT.2"] == "fail"
+    assert _verdicts(suite_report)[rule] == "fail"
     assert proxy.stop() == 1
-    assert _verdicts(proxy.report())["COMMON.LIMIT.2"] == "fail"
+    assert _verdicts(proxy.report())[rule] == "fail"
     printed = proxy.log.read_text()
-    assert "violation COMMON.LIMIT.2:" in printed
+    assert f"violation {rule}:" in printed
 
 
 def test_verify_refuses_what_is_not_a_trace(tmp_path):
