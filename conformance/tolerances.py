@@ -27,6 +27,11 @@ ALARM_BOX_MARGIN_M = 0.002
 # Half the joint move the suite uses to look for a path that leaves its box.
 ALARM_JOINT_STEP_RAD = 0.2
 
+# Cartesian feedback agrees with what a frame change predicts within this (m,
+# and rad for rotation entries), plus what the joint noise moves the tool by
+# over a lever this long (m): the suite's MID.FRAME.* cases and the verifier.
+FRAME_TOLERANCE_M = 1e-6
+FRAME_NOISE_LEVER_M = 2.0
 # -- watching motions (conformance/observe.py) --------------------------------
 # Getter calls the run makes to measure its round trip, and samples to measure
 # the sampler's period jitter, at the start of the run.

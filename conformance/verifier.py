@@ -30,6 +30,11 @@ every window reaches that far back. Only what these facts decide is judged;
 the rest is not judged, never guessed. Settings change only by their own
 setter.
 
+Readings at rest (a getState read bit 0x02 = 0, and nothing that could move the
+arm may have acted since, lag included) also judge what a command did to the
+feedback: the direction a gripper command took the gripper axis (MID.GRIP.1),
+and the change a setBaseOffset made to Cartesian feedback (MID.FRAME.1).
+
 Besides the arm's violations, the verifier reports *client findings*: calls
 that show the application misusing the interface (a motion before any
 setSpeed, a motion right after an unhandled refusal, servoOFF while moving,
@@ -64,7 +69,12 @@ from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
 from conformance.records import VENDOR_CODE_MAX, classify_code
 from conformance.rules import MOTION_OPERATIONS
 from conformance.strategies import SPEC_ORTHONORMAL_TOLERANCE
-from conformance.tolerances import READBACK_RELATIVE, Timing
+from conformance.tolerances import (
+    FRAME_NOISE_LEVER_M,
+    FRAME_TOLERANCE_M,
+    READBACK_RELATIVE,
+    Timing,
+)
 from conformance.verdicts import Verdict
 
 STATE_SERVO = 0x01
@@ -79,6 +89,7 @@ FIRST_VENDOR_ALARM_CODE = 0x400
 ALARM_TYPES = ("FAULT", "WARNING", "UNKNOWN")
 SPEED_RATIO_MAX_PERCENT = 100
 GRIPPER_RATIO_MAX_PERCENT = 100
+GRIPPER_CLOSED_PERCENT = 0
 # The command cycle assumed when the traffic never showed ManipInfo (ms): slow,
 # so that state bits are given more time to follow, never less.
 UNKNOWN_CMD_CYCLE_MS = 100
@@ -112,6 +123,11 @@ GETTERS = frozenset(
 )
 MOTIONS = frozenset(MOTION_OPERATIONS)
 GRIPPER_OPERATIONS = frozenset({"openGripper", "closeGripper", "moveGripper"})
+# The operations that change the frame Cartesian feedback is given in.
+FRAME_OPERATIONS = frozenset({"setBaseOffset", "setControlPointOffset"})
+# The cause classes after which an arm read at rest may no longer be where it
+# was (as COMMON.FB.2 judges it).
+_REST_BREAKERS = ("move", "servo_off")
 # Spec 3.2: 1-3 axis arms answer NG to these, a 1-axis arm also to circular ones.
 NG_BELOW_FOUR_AXES = frozenset(
     {
@@ -403,6 +419,22 @@ def _is_zero_matrix(matrix: Any) -> bool:
     )
 
 
+def _hg4(matrix: Any) -> np.ndarray:
+    """A recorded 3x4 HgMatrix (checked by ``_rotation_problem`` or
+    ``_is_zero_matrix``) as a 4x4 homogeneous transform."""
+    out = np.eye(4)
+    out[:3, :] = np.array([[float(x) for x in row] for row in matrix], dtype=float)
+    return out
+
+
+def _hg_text(t: np.ndarray) -> str:
+    return (
+        "["
+        + ", ".join("[" + ", ".join(f"{x:.6g}" for x in row) + "]" for row in t[:3, :])
+        + "]"
+    )
+
+
 def _limit_problem(value: Any) -> str | None:
     """Why a recorded LimitValue is invalid (NaN, lower > upper), or None."""
     if not isinstance(value, dict):
@@ -437,6 +469,8 @@ class _Setting:
     known: Any = None  # the value the arm holds, when the traffic tells
     known_seq: int = 0
     from_set: bool = False  # known from an OK set (else from a read)
+    # known from a read that a set overlapped: either value may be the one held
+    overlapped: bool = False
     refused: list[tuple[int, Any]] = field(default_factory=list)
 
 
@@ -481,6 +515,51 @@ class _PauseWatch:
     anchor: tuple[_Obs, list[float]] | None = None
     rest: tuple[_Obs, _Obs] | None = None
     rest_judged: bool = False
+
+
+@dataclass(frozen=True)
+class _GripSample:
+    """The gripper axis of a joint reading taken at rest (MID.GRIP.1)."""
+
+    read: _Obs  # the getFeedbackPosJoint
+    rest: _Obs  # the getState that read the arm at rest before it
+    opening: float
+    causes: int  # motion causes registered so far, when it was read
+    # What the gripper command that led here proves of its target, when it
+    # visibly moved the gripper: ("open", ratio, seq) -- it opened, so that
+    # ratio's target lies at this opening or beyond; ("closed", ...) alike.
+    bound: tuple[str, int, int] | None = None
+
+
+@dataclass(frozen=True)
+class _GripCommand:
+    """An OK gripper command whose outcome the next sample at rest shows."""
+
+    command: _Obs
+    ratio: int
+    before: _GripSample | None  # the gripper at rest just before it
+    causes: int  # the motion causes once it is registered
+
+
+@dataclass(frozen=True)
+class _FrameAnchor:
+    """A Cartesian feedback reading taken at rest (MID.FRAME.1)."""
+
+    read: _Obs
+    rest: _Obs
+    pose: np.ndarray  # 4x4
+    frame_calls: int  # frame operations seen so far
+
+
+@dataclass(frozen=True)
+class _FrameChange:
+    """An OK setBaseOffset after an anchor, with nothing else in between."""
+
+    anchor: _FrameAnchor
+    set_call: _Obs
+    old: np.ndarray  # 4x4, the offset in effect at the anchor
+    new: np.ndarray  # 4x4, the offset set
+    frame_calls: int  # frame operations once it is counted
 
 
 class Verifier:
@@ -536,6 +615,13 @@ class Verifier:
         self._vendor_bits_seen: set[int] = set()
         self._last_stop_end = -math.inf
         self._last_ok_move_end = -math.inf
+        # MID.GRIP.1 and MID.FRAME.1 from readings at rest.
+        self._motion_causes = 0  # accepted or unanswered calls of _REST_BREAKERS
+        self._frame_calls = 0  # calls of FRAME_OPERATIONS, whatever they answered
+        self._grip_at: _GripSample | None = None
+        self._grip_command: _GripCommand | None = None
+        self._frame_anchor: _FrameAnchor | None = None
+        self._frame_change: _FrameChange | None = None
         # the client's own view, for the client findings
         self._client: dict[str, Any] = {
             "speed": set(),
@@ -572,6 +658,8 @@ class Verifier:
         code = call.get("code")
         if isinstance(code, int) and not isinstance(code, bool):
             self._judge(obs, code, call.get("args") or [], call.get("outs") or [])
+        if obs.op in FRAME_OPERATIONS:
+            self._frame_calls += 1
         self._register_cause(obs, code if isinstance(code, int) else None)
         self._client_after(obs, code if isinstance(code, int) else None, call)
         return self._found
@@ -707,6 +795,21 @@ class Verifier:
             and not self._caused_since(classes, fact.t_start - self.timing.state_lag_s)
         )
 
+    def _rest_held(self, obs: _Obs) -> _Obs | None:
+        """The getState that read the arm at rest before ``obs`` began, when
+        nothing that could move it (a motion command, resume, a servo
+        operation) may have acted since, bit lag included; else None."""
+        rest = self._rest
+        if (
+            rest is None
+            or rest.t_end > obs.t_start
+            or self._caused_since(
+                _REST_BREAKERS, rest.t_start - self.timing.state_lag_s
+            )
+        ):
+            return None
+        return rest
+
     def _servo_off_held(self, obs: _Obs) -> bool:
         """Whether the latest servo-off reading still held during ``obs``.
 
@@ -733,6 +836,8 @@ class Verifier:
             return  # RET.2: a refusal changes nothing
         for cls in _CLASSES_OF.get(obs.op, ()):
             self._latest[cls] = obs.t_end
+        if any(c in _REST_BREAKERS for c in _CLASSES_OF.get(obs.op, ())):
+            self._motion_causes += 1
         if obs.op in _SETTINGS:
             self._latest[obs.op] = obs.t_end
             if code is None:  # no reply: the setting may hold either value
@@ -1196,6 +1301,8 @@ class Verifier:
                 f"an orthonormal rotation (within {SPEC_ORTHONORMAL_TOLERANCE:g})",
                 problem or "",
             )
+            if problem is None:
+                self._note_cartesian(obs, _hg4(value["carPos"]))
         if op in _SETTER_OF:
             self._judge_readback(obs, _SETTER_OF[op], outs)
 
@@ -1258,15 +1365,11 @@ class Verifier:
                 f"{length} finite values (axisNum + gripper)",
                 f"{len(nums)} values" + ("" if finite else ", not all finite"),
             )
+        rest = self._rest_held(obs)
+        if rest is not None and finite:
+            self._note_gripper(obs, rest, nums)
         # COMMON.FB.2: at rest since a getState read it, nothing could move it.
-        rest = self._rest
-        if (
-            rest is None
-            or rest.t_end > obs.t_start
-            or self._caused_since(
-                ("move", "servo_off"), rest.t_start - self.timing.state_lag_s
-            )
-        ):
+        if rest is None:
             return
         if self._rest_reading is None or self._rest_reading[0] is not rest:
             self._rest_reading = (rest, nums)
@@ -1294,6 +1397,7 @@ class Verifier:
         if self._caused_since((setter,), obs.t_start):
             setting.known, setting.known_seq, setting.from_set = value, obs.seq, False
             setting.refused = []
+            setting.overlapped = True
             return  # a set overlapped this read: either value may be right
         if setting.known is not None:
             refused_other = [
@@ -1334,6 +1438,7 @@ class Verifier:
                 )
         setting.known, setting.known_seq, setting.from_set = value, obs.seq, False
         setting.refused = []
+        setting.overlapped = False
 
     # -- arguments --------------------------------------------------------------------
     def _argument_problem(self, op: str, args: list) -> str:
@@ -1507,6 +1612,8 @@ class Verifier:
                 self._pass("MID.GRIP.1")
         elif op == "moveGripper" and invalid:
             self._judge_invalid("MID.GRIP.1", obs, code, invalid)
+        elif op in GRIPPER_OPERATIONS and code == OK and info is not None:
+            self._note_gripper_command(obs, args)
         if op in ("movePTPJointAbs", "movePTPJointRel") and invalid:
             rule = "MID.PTP.J.1" if op == "movePTPJointAbs" else "MID.PTP.J.3"
             self._judge_invalid(rule, obs, code, invalid)
@@ -1717,6 +1824,226 @@ class Verifier:
         elif obs.t_start - first.t_end >= self.timing.state_lag_s:
             watch.rest = (first, obs)
 
+    # -- MID.GRIP.1: the gripper axis at rest -----------------------------------------
+    # The spec judges the gripper "from the gripper axis of the feedback: open >
+    # closed, and monotonic in the ratio"; where a ratio's target lies is the
+    # maker's. Nor does a ratio say where the gripper stops: closing on an object
+    # stops it short, and a halted motion (an alarm, pause, stop) stops it on the
+    # way. So no two ratios' readings are compared as such; only the direction a
+    # command must take the gripper from where it stood at rest is judged, where
+    # the spec decides it. ``openGripper`` (100 = fully open, the widest there
+    # is) never leaves it closer than it was, ``closeGripper`` (0) never wider;
+    # and once a command visibly opened it, its target lies at least that wide,
+    # so the next command with a ratio as large never leaves it closer (closing
+    # likewise). Each holds whether the motion ran to its end, was halted or was
+    # blocked. "Where it stood" and "where it ended" are joint readings at rest
+    # (a getState at least the state lag after the command read bit 0x02 = 0:
+    # MID.MOVE.4, the queue is empty), servo on and no alarm, with no call that
+    # could move the arm in between but the one command.
+
+    def _note_gripper_command(self, obs: _Obs, args: list) -> None:
+        """An OK gripper command of a gripper arm (called before it counts as
+        a motion cause): remember it with the gripper where it stood."""
+        op = obs.op
+        if op == "openGripper":
+            ratio = GRIPPER_RATIO_MAX_PERCENT
+        elif op == "closeGripper":
+            ratio = GRIPPER_CLOSED_PERCENT
+        else:
+            first = args[0] if args else None
+            if isinstance(first, bool) or not isinstance(first, int):
+                self._grip_command = None
+                return
+            ratio = first
+        if not GRIPPER_CLOSED_PERCENT <= ratio <= GRIPPER_RATIO_MAX_PERCENT:
+            self._grip_command = None
+            return
+        before = self._grip_at
+        if (
+            before is None
+            or before.causes != self._motion_causes
+            or before.read.t_end > obs.t_start
+            or self._caused_since(
+                _REST_BREAKERS, before.rest.t_start - self.timing.state_lag_s
+            )
+        ):
+            before = None
+        self._grip_command = _GripCommand(obs, ratio, before, self._motion_causes + 1)
+
+    def _note_gripper(self, obs: _Obs, rest: _Obs, joints: list[float]) -> None:
+        """A joint reading at rest (``rest`` still holds): a gripper sample,
+        which decides the pending gripper command."""
+        info = self.manip_info
+        if info is None or not info["isGripper"] or len(joints) != info["axisNum"] + 1:
+            return
+        state = rest.value
+        if (
+            not isinstance(state, int)
+            or not state & STATE_SERVO
+            or state & (STATE_ALARM | STATE_PAUSED)
+            or self._alarm is not None
+        ):
+            return
+        opening = joints[info["axisNum"]]
+        command = self._grip_command
+        if command is not None:
+            self._grip_command = None
+            if command.causes == self._motion_causes:
+                self._grip_at = _GripSample(
+                    obs,
+                    rest,
+                    opening,
+                    self._motion_causes,
+                    self._judge_gripper(command, obs, rest, opening),
+                )
+                return
+        at = self._grip_at
+        if at is not None and at.rest is rest and at.causes == self._motion_causes:
+            return  # the same rest: the first sample (and what it proves) stands
+        self._grip_at = _GripSample(obs, rest, opening, self._motion_causes)
+
+    def _judge_gripper(
+        self, command: _GripCommand, obs: _Obs, rest: _Obs, opening: float
+    ) -> tuple[str, int, int] | None:
+        """Judge where ``command`` left the gripper; returns what the sample
+        proves of its target (``_GripSample.bound``)."""
+        before = command.before
+        if before is None:
+            return None
+        noise = self.feedback_noise
+        ratio = command.ratio
+        was = before.opening
+        op = command.command.op
+        bound = before.bound
+        opens = closes = ""
+        if ratio == GRIPPER_RATIO_MAX_PERCENT:
+            opens = "100 % is fully open"
+        elif bound is not None and bound[0] == "open" and ratio >= bound[1]:
+            opens = (
+                f"call #{bound[2]} ({bound[1]} %) opened it to {was:.6g}, so its "
+                f"target lies there or wider, and {ratio} % no closer (monotonic)"
+            )
+        if ratio == GRIPPER_CLOSED_PERCENT:
+            closes = "0 % is fully closed"
+        elif bound is not None and bound[0] == "closed" and ratio <= bound[1]:
+            closes = (
+                f"call #{bound[2]} ({bound[1]} %) closed it to {was:.6g}, so its "
+                f"target lies there or closer, and {ratio} % no wider (monotonic)"
+            )
+        at = (
+            f"call #{before.read.seq} read {was:.6g} at rest before call "
+            f"#{command.command.seq}, call #{obs.seq} {opening:.6g} at rest after "
+            f"it (call #{rest.seq} read bit 0x02 = 0); no other motion, servo or "
+            "resume call in between"
+        )
+        what = f"gripper axis of getFeedbackPosJoint after {op}({ratio} %)"
+        if opens:
+            self._check(
+                "MID.GRIP.1",
+                opening >= was - noise,
+                obs,
+                what,
+                f"at least {was:.6g} (no closer than before, within {noise:g}): "
+                f"{opens}",
+                f"{opening:.6g}",
+                at,
+            )
+        if closes:
+            self._check(
+                "MID.GRIP.1",
+                opening <= was + noise,
+                obs,
+                what,
+                f"at most {was:.6g} (no wider than before, within {noise:g}): {closes}",
+                f"{opening:.6g}",
+                at,
+            )
+        if opening > was + noise:
+            return ("open", ratio, command.command.seq)
+        if opening < was - noise:
+            return ("closed", ratio, command.command.seq)
+        return None
+
+    # -- MID.FRAME.1: Cartesian feedback across a base-offset change -------------------
+    # "After an OK set, Cartesian feedback of an arm at rest changes by exactly
+    # that transform": with T_robot = offset⁻¹ · T_arm, a reading C1 under the
+    # offset O and a reading C2 under N of an arm that did not move satisfy
+    # C2 = N⁻¹ · O · C1 (as the suite's test_base_offset_changes_feedback_
+    # exactly). Judged when C1 and C2 are read at rest under one getState's rest
+    # (no call that could move the arm since, bit lag included), the OK
+    # setBaseOffset between them is the only frame operation (setBaseOffset,
+    # setControlPointOffset) called since C1, none in flight, and O is known
+    # (what the arm last read back or accepted; an all-zero read is "no
+    # offset", as the suite reads it).
+
+    def _note_cartesian(self, obs: _Obs, pose: np.ndarray) -> None:
+        """A Cartesian feedback reading with an orthonormal rotation."""
+        rest = self._rest_held(obs)
+        if rest is None or any(op in FRAME_OPERATIONS for op in self._in_flight):
+            self._frame_anchor = self._frame_change = None
+            return
+        change = self._frame_change
+        self._frame_change = None
+        if (
+            change is not None
+            and change.frame_calls == self._frame_calls
+            and change.anchor.rest is rest
+            and change.set_call.t_end <= obs.t_start
+        ):
+            self._judge_frame(change, obs, pose)
+        self._frame_anchor = _FrameAnchor(obs, rest, pose, self._frame_calls)
+
+    def _note_base_offset_set(
+        self, obs: _Obs, code: int, new: Any, invalid: str
+    ) -> None:
+        """A setBaseOffset (before it counts, and before its value is taken
+        as the one held): with an anchor just before it, what it predicts."""
+        self._frame_change = None
+        anchor = self._frame_anchor
+        setting = self._settings["setBaseOffset"]
+        old = setting.known
+        if (
+            code != OK
+            or invalid
+            or setting.overlapped
+            or anchor is None
+            or anchor.frame_calls != self._frame_calls
+            or anchor.read.t_end > obs.t_start
+            or any(op in FRAME_OPERATIONS for op in self._in_flight)
+            or self._caused_since(("setBaseOffset",), obs.t_start)
+            or old is None
+            or _rotation_problem(new) is not None
+        ):
+            return
+        if _is_zero_matrix(old) and not setting.from_set:
+            old4 = np.eye(4)  # read as the lenient "no offset"
+        elif _rotation_problem(old) is None:
+            old4 = _hg4(old)
+        else:
+            return
+        self._frame_change = _FrameChange(
+            anchor, obs, old4, _hg4(new), self._frame_calls + 1
+        )
+
+    def _judge_frame(self, change: _FrameChange, obs: _Obs, pose: np.ndarray) -> None:
+        anchor = change.anchor
+        predicted = np.linalg.inv(change.new) @ change.old @ anchor.pose
+        gap = float(np.max(np.abs(pose[:3, :] - predicted[:3, :])))
+        tolerance = FRAME_TOLERANCE_M + self.feedback_noise * FRAME_NOISE_LEVER_M
+        self._check(
+            "MID.FRAME.1",
+            gap <= tolerance,
+            obs,
+            "getFeedbackPosCartesian at rest after setBaseOffset",
+            f"offset⁻¹ · T_arm = new⁻¹ · old · before = {_hg_text(predicted)} "
+            f"within {tolerance:g}",
+            f"{_hg_text(pose)} (off by {gap:.3g})",
+            f"call #{anchor.read.seq} read {_hg_text(anchor.pose)} under the offset "
+            f"{_hg_text(change.old)}; call #{change.set_call.seq} setBaseOffset"
+            f"({_hg_text(change.new)}) answered OK; at rest since call "
+            f"#{anchor.rest.seq}, no motion, servo or other frame call in between",
+        )
+
     # -- setters ----------------------------------------------------------------------
     def _on_setter(self, obs: _Obs, code: int, args: list, invalid: str) -> None:
         op = obs.op
@@ -1766,6 +2093,8 @@ class Verifier:
             }.get(op)
             if rule:
                 self._judge_invalid(rule, obs, code, invalid)
+        if op == "setBaseOffset":
+            self._note_base_offset_set(obs, code, first, invalid)
         if op in _SETTINGS:
             setting = self._settings[op]
             value = args if op == "setSoftLimitCartesian" else first
@@ -1779,6 +2108,7 @@ class Verifier:
                     True,
                 )
                 setting.refused = []
+                setting.overlapped = False
             elif setting.known is not None:
                 setting.refused.append((obs.seq, value))
 

@@ -51,16 +51,13 @@ from conformance.observe import (
     speed_within,
     watch_motion,
 )
-from conformance.tolerances import CARTESIAN_REACHED_M
+from conformance.tolerances import (
+    CARTESIAN_REACHED_M,
+    FRAME_NOISE_LEVER_M,
+    FRAME_TOLERANCE_M,
+    READBACK_RELATIVE,
+)
 
-# A value read back after an OK set is the one set, up to the last bits of a
-# double (an arm may store it in another unit and convert back).
-ROUNDTRIP_RELATIVE = 1e-9
-# Cartesian feedback agrees with what a frame change predicts within this (m,
-# and rad for rotation entries), plus what the joint noise moves the tool by
-# over a lever this long (m).
-FRAME_TOLERANCE_M = 1e-6
-FRAME_NOISE_LEVER_M = 2.0
 # Base and control-point offsets drawn: small, so that the control point seen
 # in the new frame stays well inside the Cartesian box (m, rad).
 OFFSET_MAX_TRANSLATION_M = 0.05
@@ -78,7 +75,7 @@ IDENTITY_HG = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
 
 
 def _same(a: float, b: float) -> bool:
-    return abs(float(a) - float(b)) <= ROUNDTRIP_RELATIVE * max(1.0, abs(float(b)))
+    return abs(float(a) - float(b)) <= READBACK_RELATIVE * max(1.0, abs(float(b)))
 
 
 def _same_seq(a, b) -> bool:
@@ -1002,8 +999,8 @@ def _offsets() -> st.SearchStrategy[list[list[float]]]:
 def test_base_offset_default_is_identity(arm, middle, judge):
     got = _hg4(read(judge, "MID.FRAME.1", middle, "getBaseOffset"))
     # A run starts from the arm as found; the baseline is what it read then.
-    identity = _pose_gap(got, np.eye(4)) <= ROUNDTRIP_RELATIVE
-    zero = float(np.max(np.abs(got[:3, :]))) <= ROUNDTRIP_RELATIVE
+    identity = _pose_gap(got, np.eye(4)) <= READBACK_RELATIVE
+    zero = float(np.max(np.abs(got[:3, :]))) <= READBACK_RELATIVE
     judge.lenient(
         "MID.FRAME.1",
         identity,
@@ -1034,7 +1031,7 @@ def test_base_offset_changes_feedback_exactly(arm, middle, judge, data, session_
     got = _hg4(read(judge, rule, middle, "getBaseOffset"))
     judge.check(
         rule,
-        _pose_gap(got, offset) <= ROUNDTRIP_RELATIVE,
+        _pose_gap(got, offset) <= READBACK_RELATIVE,
         "getBaseOffset after an OK set",
         f"the set value {_hg_list(offset)}",
         f"{_hg_list(got)}",

@@ -44,13 +44,32 @@ CLOSE_S = 0.002
 SERVO_SETTLE_PASSED_S = 10.5
 JOINTS = [0.1, 0.2]
 LIMITS = [{"upper": 1.0, "lower": -1.0}, {"upper": 2.0, "lower": -2.0}]
+GRIPPER_INFO = {**INFO, "isGripper": True}
+# Gripper openings (m): the axis after the arm axes, larger = wider (MID.GRIP.1).
+GRIP_CLOSED_M = 0.0
+GRIP_NARROW_M = 0.012
+GRIP_WIDE_M = 0.026
+GRIP_OPEN_M = 0.04
+IDENTITY_HG = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+ZERO_HG = [[0.0] * 4 for _ in range(3)]
+# A base offset that moves the robot frame this far along the arm's x (m).
+OFFSET_SHIFT_M = 0.025
+SHIFT_HG = [[1.0, 0.0, 0.0, OFFSET_SHIFT_M], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
+# A tool pose in the robot frame (rotation half a turn about y, as the
+# reference's home pose), and the same pose read under SHIFT_HG (offset⁻¹ · it).
+POSE_HG = [[-1.0, 0.0, 0.0, 0.52], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.76]]
+SHIFTED_POSE_HG = [
+    [-1.0, 0.0, 0.0, 0.52 - OFFSET_SHIFT_M],
+    [0.0, 1.0, 0.0, 0.0],
+    [0.0, 0.0, -1.0, 0.76],
+]
 
 
 class Traffic:
     """Builds calls one after another, ``STEP_S`` apart, and feeds them."""
 
-    def __init__(self, **kwargs) -> None:
-        self.verifier = Verifier(INFO, **kwargs)
+    def __init__(self, info=INFO, **kwargs) -> None:
+        self.verifier = Verifier(info, **kwargs)
         self.t = 0.0
         self.seq = 0
         self.found: list = []
@@ -573,6 +592,204 @@ def test_paused_arm_not_shown_at_rest_is_not_judged():
     early.state(SERVO_ON | MOVING | PAUSED, gap_s=CLOSE_S)
     for t in (close, moving, early):
         assert not t.violated()
+
+
+# -- MID.GRIP.1 from the gripper axis at rest ----------------------------------------
+
+
+def _grip(t: Traffic, opening: float, **kw) -> None:
+    """The arm read at rest, then the joints with the gripper at ``opening``."""
+    t.state(SERVO_ON, **kw)
+    t.call("getFeedbackPosJoint", outs=[[*JOINTS, opening]])
+
+
+def _gripper_after(op: str, args=(), before=GRIP_NARROW_M, after=GRIP_CLOSED_M):
+    t = Traffic(info=GRIPPER_INFO)
+    _grip(t, before)
+    t.call(op, args=args)
+    _grip(t, after)
+    return t
+
+
+def test_open_gripper_that_closes_fails():
+    """gripper_inverted: openGripper (100 % = fully open) leaves the gripper
+    closer than it stood; closeGripper leaves it wider."""
+    assert _gripper_after("openGripper").verdict("MID.GRIP.1") is Verdict.FAIL
+    moved = _gripper_after("moveGripper", args=[100])
+    assert moved.verdict("MID.GRIP.1") is Verdict.FAIL
+    closed = _gripper_after("closeGripper", before=GRIP_WIDE_M, after=GRIP_OPEN_M)
+    assert closed.verdict("MID.GRIP.1") is Verdict.FAIL
+    opened = _gripper_after("openGripper", after=GRIP_OPEN_M)
+    assert opened.verdict("MID.GRIP.1") is Verdict.PASS
+    blocked = _gripper_after("closeGripper", before=GRIP_OPEN_M, after=GRIP_WIDE_M)
+    assert blocked.verdict("MID.GRIP.1") is Verdict.PASS  # an object stopped it
+    assert not (opened.violated() | blocked.violated())
+
+
+def test_ratio_at_least_that_of_a_visible_opening_must_not_close():
+    t = Traffic(info=GRIPPER_INFO)
+    _grip(t, GRIP_NARROW_M)
+    t.call("moveGripper", args=[35])
+    _grip(t, GRIP_WIDE_M)  # it opened: 35 % lies at GRIP_WIDE_M or wider
+    assert not t.violated()
+    t.call("moveGripper", args=[70])
+    _grip(t, GRIP_NARROW_M)
+    assert t.violated() == {"MID.GRIP.1"}
+    lower = Traffic(info=GRIPPER_INFO)  # a smaller ratio may close it
+    _grip(lower, GRIP_NARROW_M)
+    lower.call("moveGripper", args=[35])
+    _grip(lower, GRIP_WIDE_M)
+    lower.call("moveGripper", args=[20])
+    _grip(lower, GRIP_NARROW_M)
+    assert not lower.violated()
+
+
+def test_gripper_ratios_alone_are_not_compared():
+    """Where a ratio's target lies is the maker's, and where the gripper stops
+    is not the target (an object stops a closing gripper): a larger ratio that
+    ends narrower is judged only when the spec decides the direction."""
+    still = Traffic(info=GRIPPER_INFO)  # 35 % moved nothing: its target unknown
+    _grip(still, GRIP_WIDE_M)
+    still.call("moveGripper", args=[35])
+    _grip(still, GRIP_WIDE_M)
+    still.call("moveGripper", args=[70])
+    _grip(still, GRIP_NARROW_M)
+    held = Traffic(info=GRIPPER_INFO)  # closed on an object, then it slipped
+    _grip(held, GRIP_OPEN_M)
+    held.call("moveGripper", args=[10])
+    _grip(held, GRIP_WIDE_M)
+    held.call("moveGripper", args=[30])
+    _grip(held, GRIP_NARROW_M)
+    unseen = Traffic(info=GRIPPER_INFO)  # no reading at rest before the command
+    unseen.call("moveGripper", args=[35])
+    _grip(unseen, GRIP_WIDE_M)
+    unseen.call("moveGripper", args=[70])
+    _grip(unseen, GRIP_NARROW_M)
+    for t in (still, held, unseen):
+        assert not t.violated()
+
+
+def test_gripper_not_judged_without_rest_or_with_motion_in_between():
+    between = Traffic(info=GRIPPER_INFO)  # a motion between reading and command
+    _grip(between, GRIP_NARROW_M)
+    between.call("movePTPJointAbs", args=[JOINTS])
+    between.call("openGripper")
+    _grip(between, GRIP_CLOSED_M)
+    after = Traffic(info=GRIPPER_INFO)  # a motion between command and reading
+    _grip(after, GRIP_NARROW_M)
+    after.call("openGripper")
+    after.call("movePTPJointAbs", args=[JOINTS])
+    _grip(after, GRIP_CLOSED_M)
+    moving = Traffic(info=GRIPPER_INFO)  # not read at rest after the command
+    _grip(moving, GRIP_NARROW_M)
+    moving.call("openGripper")
+    moving.state(SERVO_ON | MOVING)
+    moving.call("getFeedbackPosJoint", outs=[[*JOINTS, GRIP_CLOSED_M]])
+    close = Traffic(info=GRIPPER_INFO)  # at rest read within the state lag
+    _grip(close, GRIP_NARROW_M)
+    close.call("openGripper")
+    _grip(close, GRIP_CLOSED_M, gap_s=CLOSE_S)
+    resumed = Traffic(info=GRIPPER_INFO)  # resume may run a halted motion
+    _grip(resumed, GRIP_NARROW_M)
+    resumed.call("openGripper")
+    resumed.call("resume")
+    _grip(resumed, GRIP_CLOSED_M)
+    cases = [between, after, moving, close, resumed]
+    for bits in (ALARM, PAUSED):  # the reading at rest shows an alarm or pause
+        flagged = Traffic(info=GRIPPER_INFO)
+        _grip(flagged, GRIP_NARROW_M)
+        flagged.call("openGripper")
+        flagged.state(SERVO_ON | bits)
+        flagged.call("getFeedbackPosJoint", outs=[[*JOINTS, GRIP_CLOSED_M]])
+        cases.append(flagged)
+    for t in cases:
+        assert "MID.GRIP.1" not in t.violated()
+        assert t.verdict("MID.GRIP.1") is Verdict.SKIPPED
+
+
+# -- MID.FRAME.1: Cartesian feedback across setBaseOffset ----------------------------
+
+
+def _cartesian(t: Traffic, pose, **kw) -> None:
+    t.call(
+        "getFeedbackPosCartesian",
+        outs=[{"carPos": pose, "elbow": 0.0, "structFlag": 0}],
+        **kw,
+    )
+
+
+def _offset_changed(
+    after_pose, known=IDENTITY_HG, before=(), between=(), **kw
+) -> Traffic:
+    """At rest: the offset read, a Cartesian reading, ``before`` (op names),
+    setBaseOffset(SHIFT_HG), ``between`` and another Cartesian reading."""
+    t = Traffic()
+    if known is not None:
+        t.call("getBaseOffset", outs=[known])
+    t.state(SERVO_ON)
+    _cartesian(t, POSE_HG)
+    for ops in (before, ("setBaseOffset",), between):
+        for op in ops:
+            args = [JOINTS] if op.startswith("move") else [IDENTITY_HG]
+            t.call(op, args=[SHIFT_HG] if op == "setBaseOffset" else args)
+    _cartesian(t, after_pose, **kw)
+    return t
+
+
+def test_base_offset_ignored_by_the_feedback_fails():
+    ignored = _offset_changed(POSE_HG)
+    assert ignored.violated() == {"MID.FRAME.1"}
+    applied = _offset_changed(SHIFTED_POSE_HG)
+    assert not applied.violated()
+    assert applied.verdict("MID.FRAME.1") is Verdict.PASS
+    zero = _offset_changed(POSE_HG, known=ZERO_HG)  # read as "no offset"
+    assert "MID.FRAME.1" in zero.violated()
+    inverted = _offset_changed(  # composed the other way: offset · T_robot
+        [[-1.0, 0.0, 0.0, 0.52 + OFFSET_SHIFT_M], POSE_HG[1], POSE_HG[2]]
+    )
+    assert inverted.violated() == {"MID.FRAME.1"}
+
+
+def test_base_offset_feedback_not_judged_when_unsure():
+    cases = [
+        _offset_changed(POSE_HG, known=None),  # the old offset never shown
+        _offset_changed(POSE_HG, between=["movePTPJointAbs"]),
+        _offset_changed(POSE_HG, between=["setControlPointOffset"]),
+        _offset_changed(POSE_HG, before=["setControlPointOffset"]),
+        _offset_changed(POSE_HG, before=["movePTPJointAbs"]),
+        _offset_changed(POSE_HG, between=["servoON"]),
+    ]
+    moving = Traffic()  # not at rest
+    moving.call("getBaseOffset", outs=[IDENTITY_HG])
+    moving.state(SERVO_ON | MOVING)
+    _cartesian(moving, POSE_HG)
+    moving.call("setBaseOffset", args=[SHIFT_HG])
+    _cartesian(moving, POSE_HG)
+    close = Traffic()  # read at rest within the state lag of a motion command
+    close.call("getBaseOffset", outs=[IDENTITY_HG])
+    close.call("movePTPJointAbs", args=[JOINTS])
+    close.state(SERVO_ON, gap_s=CLOSE_S)
+    _cartesian(close, POSE_HG, gap_s=CLOSE_S)
+    close.call("setBaseOffset", args=[SHIFT_HG], gap_s=CLOSE_S)
+    _cartesian(close, POSE_HG, gap_s=CLOSE_S)
+    refused = Traffic()  # a refused set changes nothing (RET.2)
+    refused.call("getBaseOffset", outs=[IDENTITY_HG])
+    refused.state(SERVO_ON)
+    _cartesian(refused, POSE_HG)
+    refused.call("setBaseOffset", code=-2, args=[SHIFT_HG])
+    _cartesian(refused, POSE_HG)
+    # The offset read overlapped a set and shows the old value; the set won, and
+    # the feedback follows it (then the identity again) as it should.
+    overlapped = Traffic()
+    overlapped.call("setBaseOffset", args=[SHIFT_HG])
+    overlapped.call("getBaseOffset", outs=[IDENTITY_HG], gap_s=CLOSE_S / 4)
+    overlapped.state(SERVO_ON)
+    _cartesian(overlapped, SHIFTED_POSE_HG)
+    overlapped.call("setBaseOffset", args=[IDENTITY_HG])
+    _cartesian(overlapped, POSE_HG)
+    cases += [moving, close, refused, overlapped]
+    for t in cases:
+        assert "MID.FRAME.1" not in t.violated()
 
 
 @pytest.mark.parametrize("rule_id", JUDGED_RULES)
