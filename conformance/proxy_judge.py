@@ -160,7 +160,7 @@ class Judge:
 
     def __init__(self, start: dict, say: Any = print_line) -> None:
         from conformance.report.mcap_trace import TraceWriter
-        from conformance.verifier import Verifier
+        from conformance.verifier import FindingPrinter, Verifier
 
         self.start = start
         self.say = say
@@ -189,7 +189,7 @@ class Judge:
         )
         self.trace.add_metadata("jara.target", {"manip_info": start["manip_info"]})
         self.op_counts: dict[str, int] = {}
-        self.printed: dict[str, int] = {}
+        self.show = FindingPrinter(say)
 
     def one(self, fields: tuple) -> None:
         """Judge one call (the fields of a :class:`Captured`); a call that
@@ -206,24 +206,11 @@ class Judge:
             )
 
     def _one(self, call: Captured) -> None:
-        from conformance.verifier import PRINTED_CLIENT_FINDINGS_PER_KIND, ClientFinding
-
         record = record_of(call)
         self.trace(record)
         self.op_counts[record.op] = self.op_counts.get(record.op, 0) + 1
         for finding in self.verifier.feed(record.to_json(), call.in_flight):
-            if isinstance(finding, ClientFinding):
-                shown = self.printed.get(finding.kind, 0)
-                self.printed[finding.kind] = shown + 1
-                if shown < PRINTED_CLIENT_FINDINGS_PER_KIND:
-                    self.say(finding.line())
-                elif shown == PRINTED_CLIENT_FINDINGS_PER_KIND:
-                    self.say(
-                        f"client {finding.kind}: further findings of this kind are "
-                        "counted in the report"
-                    )
-            else:
-                self.say(finding.line())
+            self.show(finding)
 
     def records(self) -> list[dict]:
         """What the HTML report needs of the calls: one entry per call."""

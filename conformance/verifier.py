@@ -2330,6 +2330,30 @@ def exit_status(report: dict) -> int:
     return EXIT_VIOLATIONS if report["summary"]["counts"]["fail"] else EXIT_CLEAN
 
 
+class FindingPrinter:
+    """Prints findings as they come: every violation, the first
+    ``PRINTED_CLIENT_FINDINGS_PER_KIND`` client findings of each kind, then
+    one line saying the rest of that kind are counted in the report."""
+
+    def __init__(self, say) -> None:
+        self.say = say
+        self.shown: Counter[str] = Counter()
+
+    def __call__(self, finding: Finding) -> None:
+        if not isinstance(finding, ClientFinding):
+            self.say(finding.line())
+            return
+        shown = self.shown[finding.kind]
+        self.shown[finding.kind] += 1
+        if shown < PRINTED_CLIENT_FINDINGS_PER_KIND:
+            self.say(finding.line())
+        elif shown == PRINTED_CLIENT_FINDINGS_PER_KIND:
+            self.say(
+                f"client {finding.kind}: further findings of this kind are "
+                "counted in the report"
+            )
+
+
 def publish_verdicts(report: dict, records: list[dict], folder: Path, say) -> None:
     """Write report.json and report.html into ``folder``, then print the
     summary and where the reports are (``say(text)``). Raises ``OSError``."""
@@ -2421,13 +2445,9 @@ def verify_command(args: Any) -> int:
     except TraceError as exc:
         say(f"jara-conform verify: {exc}", True)
         return EXIT_USAGE
-    shown: Counter[str] = Counter()
+    show = FindingPrinter(say)
     for finding in found:
-        if isinstance(finding, ClientFinding):
-            shown[finding.kind] += 1
-            if shown[finding.kind] > PRINTED_CLIENT_FINDINGS_PER_KIND:
-                continue
-        say(finding.line())
+        show(finding)
     if args.report_dir:
         folder = Path(args.report_dir)
     else:
