@@ -48,10 +48,11 @@ PICKLE_PROTOCOL = 5
 READY_LINE = b"ready\n"
 UNRECORDED = "unrecorded"  # the tag of a call the proxy could not capture
 EXIT_BROKEN = 2
-# The judge runs at the lowest priority: when an application calls flat out
-# and the judge falls behind, the processes a call passes through (the
-# application, the proxy, the arm) get the processor first, and the judge
-# catches up in the gaps (the proxy's feed bounds how far behind it may be).
+# The judge runs at the lowest priority (SCHED_IDLE, else this niceness): when
+# an application calls flat out and the judge falls behind, the processes a
+# call passes through (the application, the proxy, the arm) get the processor
+# first, and the judge catches up in the gaps (the proxy's feed bounds how far
+# behind it may be).
 JUDGE_NICENESS = 19
 
 
@@ -274,14 +275,25 @@ def serve_feed(stream: BinaryIO, ready: BinaryIO | None, say: Any = print_line) 
     return judge.finish(bool(end.get("completed")), end.get("abort_reason"))
 
 
-def main() -> int:
-    """``python -m conformance.proxy_judge READY_FD``: started by the proxy."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+def _lowest_priority() -> None:
+    """SCHED_IDLE where the system has it: any process that wakes takes the
+    processor from the judge at once; else the highest niceness."""
+    try:
+        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
+        return
+    except (AttributeError, OSError):
+        pass
     try:
         os.nice(JUDGE_NICENESS)
     except OSError:
         pass  # judged at the proxy's own priority
+
+
+def main() -> int:
+    """``python -m conformance.proxy_judge READY_FD``: started by the proxy."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    _lowest_priority()
     jara_idl.load()  # the stubs' classes, before any call is unpickled
     ready = os.fdopen(int(sys.argv[1]), "wb") if len(sys.argv) > 1 else None
     try:
