@@ -25,9 +25,9 @@ KEY = b"JARA_ARM_Common"
 
 def main() -> int:
     import jara_idl
+    import jara_idl.ior
     from omniORB import CORBA
 
-    from conformance.proxy import _iiop_port
     from conformance.rules import COMMON_OPERATIONS
 
     common_ref, out = sys.argv[1], Path(sys.argv[2])
@@ -49,7 +49,7 @@ def main() -> int:
     )
     poa.activate_object_with_id(KEY, servant_class())
     poa._get_the_POAManager().activate()
-    port = _iiop_port(orb.object_to_string(poa.id_to_reference(KEY)))
+    _, port = jara_idl.ior.iiop_address(orb.object_to_string(poa.id_to_reference(KEY)))
     out.write_text(f"common: corbaloc::127.0.0.1:{port}/{KEY.decode()}\n")
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())

@@ -41,6 +41,7 @@ from pathlib import Path
 from typing import Any
 
 import jara_idl
+import jara_idl.ior
 
 from conformance.proxy_judge import READY_LINE, UNRECORDED, frame
 from conformance.proxy_judge import print_line as _say
@@ -54,7 +55,6 @@ LOOPBACK_HOST = "127.0.0.1"
 FORWARD_DEADLINE_S = 30.0
 EXIT_USAGE = 2
 EXIT_JUDGE_LOST = 2
-_TAG_INTERNET_IOP = 0  # the IIOP profile of an IOR, which holds host and port
 # The feeder looks this often (s), and writes to the judge at the latest this
 # long after a call ended, whatever the traffic: findings print this promptly.
 FEED_MAX_DELAY_S = 0.1
@@ -79,34 +79,11 @@ class ProxyError(Exception):
 
 
 def _iiop_port(ior: str) -> int:
-    """The port of the IIOP profile of a stringified ``IOR:`` (CDR encoded)."""
-    data = bytes.fromhex(ior[len("IOR:") :])
-    order = "little" if data[0] & 1 else "big"
-    pos = 1
-
-    def ulong() -> int:
-        nonlocal pos
-        pos += (-pos) % 4
-        value = int.from_bytes(data[pos : pos + 4], order)
-        pos += 4
-        return value
-
-    id_length = ulong()  # the repository id
-    pos += id_length
-    for _ in range(ulong()):
-        tag, length = ulong(), ulong()
-        start = pos
-        pos += length
-        if tag != _TAG_INTERNET_IOP:
-            continue
-        profile = data[start : start + length]
-        inner_order = "little" if profile[0] & 1 else "big"
-        at = 4  # byte order, IIOP version (2), padding to the host's length
-        host_len = int.from_bytes(profile[at : at + 4], inner_order)
-        at += 4 + host_len
-        at += (-at) % 2
-        return int.from_bytes(profile[at : at + 2], inner_order)
-    raise ProxyError("the ORB published no IIOP address")
+    """The port of the IIOP profile of the ORB's own stringified ``IOR:``."""
+    address = jara_idl.ior.iiop_address(ior)
+    if address is None:
+        raise ProxyError("the ORB published no IIOP address")
+    return address[1]
 
 
 def _endpoint(host: str, port: int) -> str:

@@ -23,6 +23,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, NoReturn
 
+import jara_idl.ior
+
 COMMON_KEY = "JARA_ARM_Common"
 MIDDLE_KEY = "JARA_ARM_Middle"
 LOOPBACK_HOST = "127.0.0.1"
@@ -33,7 +35,6 @@ DEFAULT_QUEUE_DEPTH = 8
 PROG = "jara-conform serve"  # what a user types; it runs python -m reference_impl
 EXIT_USAGE = 2
 # TAG_INTERNET_IOP: the IIOP profile of an IOR, which holds host and port.
-_TAG_INTERNET_IOP = 0
 
 log = logging.getLogger(__name__)
 
@@ -116,51 +117,12 @@ def _check_port_free(host: str, port: int) -> None:
         probe.close()
 
 
-class _Cdr:
-    """Just enough of a CDR reader to find an IOR's IIOP host and port."""
-
-    def __init__(self, data: bytes) -> None:
-        self.data = data
-        self.pos = 1  # offset 0 holds the byte-order flag
-        self.order = "little" if data[0] & 1 else "big"
-
-    def _align(self, size: int) -> None:
-        self.pos += (-self.pos) % size
-
-    def ulong(self) -> int:
-        self._align(4)
-        value = int.from_bytes(self.data[self.pos : self.pos + 4], self.order)
-        self.pos += 4
-        return value
-
-    def ushort(self) -> int:
-        self._align(2)
-        value = int.from_bytes(self.data[self.pos : self.pos + 2], self.order)
-        self.pos += 2
-        return value
-
-    def octets(self, count: int) -> bytes:
-        value = self.data[self.pos : self.pos + count]
-        self.pos += count
-        return value
-
-    def string(self) -> str:
-        return self.octets(self.ulong()).rstrip(b"\0").decode("latin-1")
-
-
 def iiop_address(ior: str) -> tuple[str, int]:
     """The (host, port) of the IIOP profile of a stringified ``IOR:``."""
-    outer = _Cdr(bytes.fromhex(ior[len("IOR:") :]))
-    outer.string()  # repository id
-    for _ in range(outer.ulong()):
-        tag = outer.ulong()
-        profile = outer.octets(outer.ulong())
-        if tag == _TAG_INTERNET_IOP:
-            inner = _Cdr(profile)
-            inner.octets(2)  # IIOP version
-            host = inner.string()
-            return host, inner.ushort()
-    raise ServeError("the ORB published no IIOP address")
+    address = jara_idl.ior.iiop_address(ior)
+    if address is None:
+        raise ServeError("the ORB published no IIOP address")
+    return address
 
 
 def _corbaloc(host: str, port: int, key: str) -> str:

@@ -48,12 +48,13 @@ reference target is its own arm.
 from __future__ import annotations
 
 import re
-import struct
 import subprocess
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
+
+from jara_idl.ior import iiop_address
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -460,7 +461,6 @@ _CORBALOC_ADDR = re.compile(
     re.IGNORECASE,
 )
 _IIOP_DEFAULT_PORT = 2809  # the corbaloc default (CORBA 3, 13.6.10.3)
-_TAG_INTERNET_IOP = 0
 
 
 def arm_of_reference(ref: str) -> str:
@@ -496,58 +496,10 @@ def _endpoint(address: str) -> str | None:
     return f"{match.group('host').lower()}:{port}"
 
 
-class _Cdr:
-    """Just enough CDR decoding to read an IOR's IIOP profile."""
-
-    def __init__(self, data: bytes) -> None:
-        self.data = data
-        self.pos = 1
-        self.order = "<" if data[0] else ">"
-
-    def align(self, n: int) -> None:
-        self.pos += (-self.pos) % n
-
-    def ulong(self) -> int:
-        self.align(4)
-        (value,) = struct.unpack_from(self.order + "I", self.data, self.pos)
-        self.pos += 4
-        return value
-
-    def ushort(self) -> int:
-        self.align(2)
-        (value,) = struct.unpack_from(self.order + "H", self.data, self.pos)
-        self.pos += 2
-        return value
-
-    def octets(self, n: int) -> bytes:
-        if self.pos + n > len(self.data):
-            raise ValueError("truncated")
-        value = self.data[self.pos : self.pos + n]
-        self.pos += n
-        return value
-
-    def string(self) -> str:
-        n = self.ulong()
-        return self.octets(n).rstrip(b"\0").decode("latin-1")
-
-
 def ior_endpoint(ior: str) -> str | None:
     """``host:port`` of the first IIOP profile of a stringified IOR, or None."""
-    try:
-        outer = _Cdr(bytes.fromhex(ior.strip()[4:]))
-        outer.string()  # the repository id
-        for _ in range(outer.ulong()):
-            tag = outer.ulong()
-            body = outer.octets(outer.ulong())
-            if tag != _TAG_INTERNET_IOP:
-                continue
-            inner = _Cdr(body)
-            inner.octets(2)  # the IIOP version
-            host = inner.string()
-            return f"{host.lower()}:{inner.ushort()}"
-    except (ValueError, struct.error, IndexError):
-        return None
-    return None
+    address = iiop_address(ior)
+    return None if address is None else f"{address[0].lower()}:{address[1]}"
 
 
 # -- names only the bundled reference knows -----------------------------------
