@@ -30,6 +30,9 @@ def main() -> int:
 
     from conformance.rules import COMMON_OPERATIONS
 
+    if len(sys.argv) != 3:
+        print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)
+        return 2
     common_ref, out = sys.argv[1], Path(sys.argv[2])
     jara_arm, jara_poa = jara_idl.load()
     orb = CORBA.ORB_init(["bare", "-ORBendPoint", "giop:tcp:127.0.0.1:"], CORBA.ORB_ID)
