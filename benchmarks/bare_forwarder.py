@@ -28,7 +28,7 @@ def main() -> int:
     import jara_idl.ior
     from omniORB import CORBA
 
-    from conformance.rules import COMMON_OPERATIONS
+    from conformance.spec.vocabulary import COMMON_OPERATIONS
 
     if len(sys.argv) != 3:
         print(__doc__.strip().splitlines()[2].strip(), file=sys.stderr)

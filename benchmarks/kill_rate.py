@@ -17,7 +17,7 @@ Exit status 0 exactly when the kill rate is 100 % and the false-positive rate
 
 ``--verify`` also judges the protocol verifier: after each suite run it runs
 ``jara-conform verify`` on the run's trace.mcap. A fault is *judgeable from
-traffic* when one of its rules is in ``conformance.verifier.JUDGED_RULES``
+traffic* when one of its rules is in ``conformance.verifier.judge.JUDGED_RULES``
 (otherwise its verifier outcome is ``n/a``); the verifier *catches* it when one
 of those rules has the verdict the suite must give (``fail``; ``warning`` for a
 lenient-only fault in a lenient trace), and *accuses* a benign variant when any
@@ -170,7 +170,7 @@ def _run(fault: Fault, folder: Path, args: argparse.Namespace) -> tuple[int, dic
 
 def _verify(fault: Fault, folder: Path) -> VerifierOutcome:
     """Run ``jara-conform verify`` on the suite's trace and judge its report."""
-    from conformance.verifier import JUDGED_RULES
+    from conformance.verifier.judge import JUDGED_RULES
 
     judgeable = [r for r in fault.rules if r in JUDGED_RULES]
     t0 = time.monotonic()

@@ -112,7 +112,7 @@ def _figures(rounds: list[dict[str, float]]) -> dict:
 
 
 def measure(rounds: int, ops: tuple[str, ...]) -> dict:
-    from conformance.target import open_target
+    from conformance.link.target import open_target
 
     python = sys.executable
     here = Path(__file__).resolve().parent

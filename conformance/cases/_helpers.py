@@ -1,6 +1,6 @@
 """Small pieces several case files share: reading values, sending motions.
 
-Judgement stays in the cases and in ``conformance.checks``; these only spare
+Judgement stays in the cases and in ``conformance.suite.checks``; these only spare
 each case the same few lines of IDL plumbing.
 """
 
@@ -9,10 +9,10 @@ from __future__ import annotations
 import math
 import time
 
-from conformance.arm_state import STATE_MOVING, ArmState
-from conformance.checks import BROKEN_LINK, OK, CaseError, Judge, describe_reply
-from conformance.client import ArmClient, Reply
-from conformance.rules import MOTION_OPERATIONS  # noqa: F401 - re-exported for cases
+from conformance.link.client import ArmClient, Reply
+from conformance.spec.vocabulary import BROKEN_LINK, OK
+from conformance.suite.arm_state import STATE_MOVING, ArmState
+from conformance.suite.checks import CaseError, Judge, describe_reply
 
 GRIPPER_OPERATIONS = ("openGripper", "closeGripper", "moveGripper")
 # Spec 3.2: 1-3 axis arms answer NG to linear and PTP Cartesian motions, and

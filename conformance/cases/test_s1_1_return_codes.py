@@ -10,9 +10,7 @@ import time
 
 import pytest
 
-from conformance.arm_state import STATE_SERVO
 from conformance.cases._helpers import (
-    MOTION_OPERATIONS,
     joints_of,
     limit_seq,
     limits,
@@ -21,15 +19,16 @@ from conformance.cases._helpers import (
     read,
     watch_state,
 )
-from conformance.checks import (
+from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    MOTION_OPERATIONS,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
-    CaseError,
-    describe_reply,
+    ReplyClass,
 )
-from conformance.records import ReplyClass
+from conformance.suite.arm_state import STATE_SERVO
+from conformance.suite.checks import CaseError, describe_reply
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)
 COMMON_GETTERS = (

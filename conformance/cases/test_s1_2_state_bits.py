@@ -11,13 +11,6 @@ import time
 
 import pytest
 
-from conformance.arm_state import (
-    STATE_ALARM,
-    STATE_BUFFER_FULL,
-    STATE_MOVING,
-    STATE_PAUSED,
-    STATE_SERVO,
-)
 from conformance.cases._helpers import (
     joints_of,
     max_abs_diff,
@@ -25,9 +18,16 @@ from conformance.cases._helpers import (
     wait_rest,
     watch_state,
 )
-from conformance.checks import FULL_MOTION_QUEUE_ERR, OK
-from conformance.records import CallRecord
-from conformance.verdicts import Verdict
+from conformance.link.records import CallRecord
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import FULL_MOTION_QUEUE_ERR, OK
+from conformance.suite.arm_state import (
+    STATE_ALARM,
+    STATE_BUFFER_FULL,
+    STATE_MOVING,
+    STATE_PAUSED,
+    STATE_SERVO,
+)
 
 DEFINED_BITS = (
     STATE_SERVO | STATE_MOVING | STATE_ALARM | STATE_BUFFER_FULL | STATE_PAUSED

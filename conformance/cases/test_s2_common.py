@@ -15,18 +15,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conformance import strategies as gen
-from conformance import terminal
-from conformance.arm_state import (
-    STATE_ALARM,
-    STATE_MOVING,
-    STATE_SERVO,
-)
 from conformance.cases._helpers import (
     CIRCULAR,
-    GRIPPER_OPERATIONS,
-    MOTION_OPERATIONS,
-    NG_BELOW_FOUR_AXES,
     joints_of,
     limit_seq,
     limits,
@@ -38,13 +28,23 @@ from conformance.cases._helpers import (
     wait_rest,
     watch_state,
 )
-from conformance.checks import (
+from conformance.report import terminal
+from conformance.spec import strategies as gen
+from conformance.spec.vocabulary import (
+    GRIPPER_OPERATIONS,
+    MOTION_OPERATIONS,
     NG,
+    NG_BELOW_FOUR_AXES,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
     STATUS_ERR,
     VALUE_ERR,
+)
+from conformance.suite.arm_state import (
+    STATE_ALARM,
+    STATE_MOVING,
+    STATE_SERVO,
 )
 
 # Spec 1.3: the alarm codes an implementation may report.

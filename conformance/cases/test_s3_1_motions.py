@@ -2,7 +2,7 @@
 MID.MOVE.*), and MID.FB.1 of 3.4.
 
 Every motion is judged from samples of the arm while it moves
-(``conformance.observe``), never from its replies alone. Cartesian targets are
+(``conformance.suite.observe``), never from its replies alone. Cartesian targets are
 *taught*: the arm is sent by a small joint step inside the envelope, its
 Cartesian feedback there is read, and it comes back; the pose read is then a
 target the arm can reach by construction, whatever its kinematics (with
@@ -17,12 +17,8 @@ import time
 import numpy as np
 import pytest
 
-from conformance.arm_state import STATE_ALARM, STATE_SERVO, ArmStateError
 from conformance.cases._helpers import (
     CIRCULAR,
-    GRIPPER_OPERATIONS,
-    MOTION_OPERATIONS,
-    NG_BELOW_FOUR_AXES,
     joints_of,
     max_abs_diff,
     motion_args,
@@ -32,16 +28,21 @@ from conformance.cases._helpers import (
     watch_state,
 )
 from conformance.cases.test_s2_common import _need_alarm
-from conformance.checks import (
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
+    GRIPPER_OPERATIONS,
+    MOTION_OPERATIONS,
     NG,
+    NG_BELOW_FOUR_AXES,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
     STATUS_ERR,
     VALUE_ERR,
 )
-from conformance.observe import (
+from conformance.suite.arm_state import STATE_ALARM, STATE_SERVO, ArmStateError
+from conformance.suite.observe import (
     MotionTolerances,
     fastest_ptp_duration_s,
     judge_finding,
@@ -58,7 +59,6 @@ from conformance.observe import (
     visits_in_order,
     watch_motion,
 )
-from conformance.verdicts import Verdict
 
 # Joint step (rad or m) of a case's motion: small, so a motion takes tenths
 # of a second at the speed cap, and far above every tolerance.
@@ -249,7 +249,7 @@ def test_invalid_joint_target_is_refused(arm, common, middle, judge, session_):
 
 
 def moving_bit(trace, arm, tol, what):
-    from conformance.observe import moving_bit_over_motion
+    from conformance.suite.observe import moving_bit_over_motion
 
     return moving_bit_over_motion(trace, arm.axis_num, tol, what)
 
@@ -928,7 +928,7 @@ def test_cartesian_feedback_is_sound(arm, common, middle, judge, session_):
     if urdf is None:
         judge.passed(rule, "no --urdf: forward kinematics not compared")
         return
-    from conformance.urdf_model import UrdfError, UrdfModel
+    from conformance.link.urdf_model import UrdfError, UrdfModel
 
     try:
         model = UrdfModel(urdf, arm.axis_num)

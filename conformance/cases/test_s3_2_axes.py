@@ -13,13 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from conformance.cases._helpers import (
-    CIRCULAR,
-    NG_BELOW_FOUR_AXES,
-    joints_of,
-    read,
-    zero_delta,
-)
+from conformance.cases._helpers import CIRCULAR, joints_of, read, zero_delta
 from conformance.cases.test_s3_1_motions import (
     _circular,
     axis_sets,
@@ -33,8 +27,13 @@ from conformance.cases.test_s3_1_motions import (
     tolerances,
     unreachable_na,
 )
-from conformance.checks import NG
-from conformance.observe import judge_finding, reached_pose, require_trace, watch_motion
+from conformance.spec.vocabulary import NG, NG_BELOW_FOUR_AXES
+from conformance.suite.observe import (
+    judge_finding,
+    reached_pose,
+    require_trace,
+    watch_motion,
+)
 
 # Parts of a target an arm must ignore are changed by these amounts.
 IGNORED_Z_OFFSET_M = 0.05

@@ -1,6 +1,6 @@
 """Spec 3.3: flow control (MID.FLOW.1 pause, MID.FLOW.2 resume, MID.FLOW.3 stop).
 
-Judged from what the arm does: a sampler (``conformance.observe``) polls the
+Judged from what the arm does: a sampler (``conformance.suite.observe``) polls the
 joints and the state bits while the suite pauses, resumes and stops motions,
 and the cases check where the arm came to rest, what ran afterwards, and
 which bits it showed. Every motion is a joint step inside the profile's
@@ -26,7 +26,10 @@ import time
 import numpy as np
 import pytest
 
-from conformance.arm_state import (
+from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import OK, STATUS_ERR
+from conformance.suite.arm_state import (
     STATE_ALARM,
     STATE_MOVING,
     STATE_PAUSED,
@@ -34,9 +37,7 @@ from conformance.arm_state import (
     AlarmAttempt,
     ArmStateError,
 )
-from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
-from conformance.checks import OK, STATUS_ERR
-from conformance.observe import (
+from conformance.suite.observe import (
     MotionTolerances,
     Sampler,
     Trace,
@@ -45,7 +46,6 @@ from conformance.observe import (
     require_trace,
     visits_in_order,
 )
-from conformance.verdicts import Verdict
 
 IGNORED = (OK, STATUS_ERR)
 # A pause or stop is commanded once the arm has covered this fraction of its

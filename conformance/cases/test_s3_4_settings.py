@@ -1,7 +1,7 @@
 """Spec 3.4: settings (MID.SPEED.*, MID.ACCEL.*, MID.LIMIT.1, MID.FRAME.*, MID.HOME.*).
 
 Where a rule is about arguments, the case is property-based: every valid value
-drawn from ``conformance.strategies`` round-trips through set and get, every
+drawn from ``conformance.spec.strategies`` round-trips through set and get, every
 invalid kind answers VALUE_ERR and changes nothing. Valid values stay inside
 what the arm reported at the start and inside the profile's envelope (no speed
 ratio above its cap, no home outside its joint box), so no setting a case
@@ -24,8 +24,6 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 
-from conformance import strategies as gen
-from conformance.arm_state import STATE_MOVING
 from conformance.cases._helpers import (
     joints_of,
     limit_seq,
@@ -34,8 +32,16 @@ from conformance.cases._helpers import (
     state_of,
     wait_rest,
 )
-from conformance.checks import OK, VALUE_ERR, code_name
-from conformance.observe import (
+from conformance.spec import strategies as gen
+from conformance.spec.tolerances import (
+    CARTESIAN_REACHED_M,
+    FRAME_NOISE_LEVER_M,
+    FRAME_TOLERANCE_M,
+    READBACK_RELATIVE,
+)
+from conformance.spec.vocabulary import OK, VALUE_ERR, code_name
+from conformance.suite.arm_state import STATE_MOVING
+from conformance.suite.observe import (
     MotionTolerances,
     Trace,
     accel_within,
@@ -50,12 +56,6 @@ from conformance.observe import (
     require_trace,
     speed_within,
     watch_motion,
-)
-from conformance.tolerances import (
-    CARTESIAN_REACHED_M,
-    FRAME_NOISE_LEVER_M,
-    FRAME_TOLERANCE_M,
-    READBACK_RELATIVE,
 )
 
 # Base and control-point offsets drawn: small, so that the control point seen

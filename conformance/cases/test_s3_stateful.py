@@ -43,8 +43,25 @@ from hypothesis.stateful import (
     run_state_machine_as_test,
 )
 
-from conformance import strategies as gen
-from conformance.arm_state import (
+from conformance.cases._helpers import CIRCULAR, max_abs_diff, zero_delta
+from conformance.link.client import Reply
+from conformance.link.envelope import EnvelopeRefusal
+from conformance.spec import strategies as gen
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import (
+    BROKEN_LINK,
+    FULL_MOTION_QUEUE_ERR,
+    GRIPPER_OPERATIONS,
+    NG,
+    NG_BELOW_FOUR_AXES,
+    NOT_IMPLEMENTED,
+    NOT_SV_ON_ERR,
+    OK,
+    STATUS_ERR,
+    VALUE_ERR,
+    code_name,
+)
+from conformance.suite.arm_state import (
     STATE_ALARM,
     STATE_BUFFER_FULL,
     STATE_MOVING,
@@ -53,29 +70,7 @@ from conformance.arm_state import (
     AlarmAttempt,
     ArmStateError,
 )
-from conformance.cases._helpers import (
-    CIRCULAR,
-    GRIPPER_OPERATIONS,
-    NG_BELOW_FOUR_AXES,
-    max_abs_diff,
-    zero_delta,
-)
-from conformance.checks import (
-    BROKEN_LINK,
-    FULL_MOTION_QUEUE_ERR,
-    NG,
-    NOT_IMPLEMENTED,
-    NOT_SV_ON_ERR,
-    OK,
-    STATUS_ERR,
-    VALUE_ERR,
-    CaseError,
-    code_name,
-    describe_reply,
-)
-from conformance.client import Reply
-from conformance.envelope import EnvelopeRefusal
-from conformance.verdicts import Verdict
+from conformance.suite.checks import CaseError, describe_reply
 
 # -- the model ------------------------------------------------------------------
 

@@ -1,7 +1,7 @@
 """Spec section 4: a servo-level component's data ports (PORT.*).
 
 The cases reach the component's TimedJointPos ports through connectors
-(``conformance.data_ports``): the feedback port is read for the whole case,
+(``conformance.openrtm.data_ports``): the feedback port is read for the whole case,
 commands go out from a sender thread at the component's cmdCycle. A target
 without data ports makes every rule here ``not_applicable``.
 
@@ -23,11 +23,14 @@ import time
 
 import pytest
 
-from conformance.arm_state import STATE_ALARM
 from conformance.cases._helpers import joints_of, limit_seq, limits, read
-from conformance.checks import OK, CaseError, CheckFailed, RuleOutcome
-from conformance.data_ports import PULL_POLL_SHARE, PortSession, SendReport, ramp
-from conformance.tolerances import (
+from conformance.openrtm.data_ports import (
+    PULL_POLL_SHARE,
+    PortSession,
+    SendReport,
+    ramp,
+)
+from conformance.spec.tolerances import (
     PORT_FOLLOW_CYCLES,
     PORT_HOLD_CYCLES,
     PORT_LIMIT_MARGIN_RAD,
@@ -44,7 +47,10 @@ from conformance.tolerances import (
     PORT_STILL_RAD,
     POSE_REACHED_RAD,
 )
-from conformance.verdicts import Verdict
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import OK
+from conformance.suite.arm_state import STATE_ALARM
+from conformance.suite.checks import CaseError, CheckFailed, RuleOutcome
 
 ALARM_OVERSPEED = 0x3
 ALARM_JOINT_SOFT_LIMIT = 0x4

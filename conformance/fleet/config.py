@@ -339,7 +339,7 @@ def _globs(where: str, key: str, value: str | list) -> tuple[str, ...]:
 
 
 def _target(path: Path, where: str, raw: dict[str, Any]) -> Target:
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     base = path.parent
     address_keys = [k for k in ("common", "target_file", "naming") if k in raw]
@@ -395,7 +395,7 @@ def _target(path: Path, where: str, raw: dict[str, Any]) -> Target:
 
 
 def _address(base: Path, where: str, raw: dict[str, Any]) -> dict[str, Any]:
-    from conformance.target import TargetError, read_reference, read_target_file
+    from conformance.link.target import TargetError, read_reference, read_target_file
 
     if "naming" in raw:
         return {
@@ -431,7 +431,7 @@ def _relative_file_ref(base: Path, ref: str) -> str:
 
 
 def _profile(base: Path, where: str, value: str) -> dict[str, Any]:
-    from conformance.profile import BUILTIN_PROFILES, ProfileError, load_profile
+    from conformance.spec.profile import BUILTIN_PROFILES, ProfileError, load_profile
 
     if value in BUILTIN_PROFILES:
         return {"profile": value}

@@ -72,7 +72,7 @@ def _read_report(folder: Path, relative: str | None) -> dict | None:
 
 def build_summary(run: FleetRun) -> dict[str, Any]:
     """The ``fleet.json`` document of a finished fleet run."""
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     folder = run.report_dir
     rule_ids = load_catalogue().ids()
@@ -312,7 +312,7 @@ def compare_fleets(a: dict[str, Any], b: dict[str, Any]) -> list[dict[str, Any]]
 
 def compare_fleet_command(a_source: str, b_source: str) -> int:
     """Print which target regressed on which rule; 1 when any did."""
-    from conformance import terminal
+    from conformance.report import terminal
     from conformance.report.compare import EXIT_USAGE, EXIT_WORSE
 
     try:

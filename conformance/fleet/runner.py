@@ -189,9 +189,9 @@ def _default_report_dir() -> Path:
 
 
 def fleet_command(args: argparse.Namespace) -> int:
-    from conformance import terminal
     from conformance.fleet.config import load_fleet
     from conformance.fleet.report import write_fleet_reports
+    from conformance.report import terminal
 
     try:
         fleet = load_fleet(args.fleet_file)

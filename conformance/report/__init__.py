@@ -17,9 +17,9 @@ from pathlib import Path
 
 from conformance import __version__
 from conformance.report.json_report import RULE_PLACEHOLDER, build, write_json
-from conformance.results import RuleResult
-from conformance.session import CaseResult, Session
-from conformance.verdicts import Summary
+from conformance.spec.verdicts import Summary
+from conformance.suite.results import RuleResult
+from conformance.suite.session import CaseResult, Session
 
 REPORT_JSON = "report.json"
 JUNIT_XML = "junit.xml"
@@ -29,7 +29,7 @@ TRACE_MCAP = "trace.mcap"
 
 def run_metadata(run: Session) -> dict:
     """What the trace says of the run before any case ran."""
-    from conformance.terminal import rerun_command
+    from conformance.report.terminal import rerun_command
 
     options = run.options
     profile = options.profile

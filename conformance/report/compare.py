@@ -15,8 +15,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from conformance import terminal
-from conformance.report import REPORT_JSON, TRACE_MCAP
+from conformance.report import REPORT_JSON, TRACE_MCAP, terminal
 from conformance.report.json_report import ReportError, load_report
 
 EXIT_WORSE = 1

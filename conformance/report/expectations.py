@@ -30,7 +30,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from conformance.verdicts import ORDER, Summary, Verdict
+from conformance.spec.verdicts import ORDER, Summary, Verdict
 
 if sys.version_info >= (3, 11):
     import tomllib

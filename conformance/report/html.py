@@ -18,12 +18,16 @@ from importlib import resources
 
 import jinja2
 
-from conformance.checks import code_name
 from conformance.report.expectations import ExpectationResult
 from conformance.report.json_report import write_text_atomic
 from conformance.report.sections import section_title
-from conformance.rules import ALL_OPERATIONS, COMMON_OPERATIONS, MOTION_OPERATIONS
-from conformance.verdicts import ORDER, Verdict, worst
+from conformance.spec.verdicts import ORDER, Verdict, worst
+from conformance.spec.vocabulary import (
+    ALL_OPERATIONS,
+    COMMON_OPERATIONS,
+    MOTION_OPERATIONS,
+    code_name,
+)
 
 # Figures cost ~0.1-0.3 s each: every case that did not pass gets its own,
 # passing motion cases share what is left of this budget.
@@ -67,7 +71,7 @@ def _environment() -> jinja2.Environment:
 
 
 def parse_message(message: str) -> dict[str, str]:
-    """Split a check's message (conformance.checks) into what/expected/actual."""
+    """Split a check's message (conformance.suite.checks) into what/expected/actual."""
     out = {"what": "", "expected": "", "actual": "", "rest": ""}
     rest = []
     for i, line in enumerate(message.splitlines()):

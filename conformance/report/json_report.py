@@ -8,10 +8,10 @@ import tempfile
 from pathlib import Path
 
 from conformance import __version__
-from conformance.results import RuleResult
-from conformance.session import Session
-from conformance.terminal import rerun_command
-from conformance.verdicts import Summary
+from conformance.report.terminal import rerun_command
+from conformance.spec.verdicts import Summary
+from conformance.suite.results import RuleResult
+from conformance.suite.session import Session
 
 SCHEMA = "jara-conformance/report/1"
 REPORT_FILE_MODE = 0o644
@@ -119,7 +119,7 @@ class ReportError(Exception):
     """A report file that cannot be used (one clear line)."""
 
 
-# -- the protocol verifier's report (conformance/verifier.py) ------------------
+# -- the protocol verifier's report (conformance/verifier/judge.py) ------------------
 VERIFIER_KIND = "verifier"
 VERIFIER_DISCLAIMER = (
     "This is a protocol verifier report: it judges only the traffic it saw "
@@ -147,8 +147,8 @@ def build_verifier(
     ``summary.conformant`` and ``certifiable`` are always false; ``kind`` is
     "verifier" and ``verifier`` says how many rules the traffic exercised.
     """
-    from conformance.rules import load_catalogue
-    from conformance.verdicts import ORDER
+    from conformance.spec.rules import load_catalogue
+    from conformance.spec.verdicts import ORDER
 
     catalogue = load_catalogue()
     counts = {verdict.value: 0 for verdict in ORDER}

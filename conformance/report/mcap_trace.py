@@ -1,6 +1,6 @@
 """``trace.mcap``: every call and every sample of a run, written as the run goes.
 
-The writer is a :class:`~conformance.records.Recorder` subscriber opened when
+The writer is a :class:`~conformance.link.records.Recorder` subscriber opened when
 the run starts. Each record becomes one JSON message on a JSON-schema channel
 (readable in Foxglove):
 
@@ -37,7 +37,7 @@ from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from conformance.records import CallRecord, Record, SampleRecord
+from conformance.link.records import CallRecord, Record, SampleRecord
 
 PROFILE = "jara-conformance"
 FLUSH_INTERVAL_S = 0.5  # the most a killed run can lose of its trace

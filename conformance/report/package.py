@@ -25,8 +25,9 @@ from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
 
-from conformance import __version__, terminal
-from conformance.verdicts import Verdict, worst
+from conformance import __version__
+from conformance.report import terminal
+from conformance.spec.verdicts import Verdict, worst
 
 MANIFEST = "manifest.json"
 MANIFEST_SCHEMA = "jara-conformance/package/1"

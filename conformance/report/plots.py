@@ -29,7 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402 - after choosing the backend
 import numpy as np  # noqa: E402
 
 from conformance.report.mcap_trace import STATE_BITS, carpos_translation  # noqa: E402
-from conformance.rules import MOTION_OPERATIONS  # noqa: E402
+from conformance.spec.vocabulary import MOTION_OPERATIONS
 
 FIGURE_WIDTH_IN = 9.0
 PANEL_HEIGHT_IN = 2.3

@@ -11,8 +11,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from conformance import __version__, terminal
-from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP
+from conformance import __version__
+from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP, terminal
 from conformance.report.json_report import (
     RULE_PLACEHOLDER,
     SCHEMA,
@@ -20,8 +20,8 @@ from conformance.report.json_report import (
     load_report,
 )
 from conformance.report.mcap_trace import Trace, TraceError, read_trace
-from conformance.rules import base_rule_id, load_catalogue
-from conformance.verdicts import Verdict, summarise, worst
+from conformance.spec.rules import base_rule_id, load_catalogue
+from conformance.spec.verdicts import Verdict, summarise, worst
 
 EXIT_USAGE = 2
 NOT_REACHED = "not reached: the run ended before a case judged this rule"

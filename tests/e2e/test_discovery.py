@@ -20,7 +20,7 @@ import psutil
 import pytest
 from conftest import REPO_ROOT, SERVE_START_TIMEOUT_S, TIMEOUT_SCALE
 
-from conformance import discovery
+from conformance.openrtm import discovery
 from reference_impl import naming, rtc
 from reference_impl.server import iiop_address
 

@@ -20,7 +20,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omniORB import tcInternal as tc
 
-from conformance.records import ReplyClass, classify_code
+from conformance.spec.vocabulary import ReplyClass, classify_code
 
 JARA_ARM, _POA = jara_idl.load()
 # CI runs this on every submission: a bounded number of call sequences.

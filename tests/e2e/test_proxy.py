@@ -234,7 +234,7 @@ def _judge_of(proxy: Proxy) -> psutil.Process:
     """The proxy's judge: its only child (started before the refs are written)."""
     children = psutil.Process(proxy.proc.pid).children()
     assert len(children) == 1, children
-    assert "conformance.proxy_judge" in children[0].cmdline()
+    assert "conformance.traffic.judge_process" in children[0].cmdline()
     return children[0]
 
 

@@ -34,7 +34,7 @@ from conformance.report.mcap_trace import (
     SCHEMAS,
     read_trace,
 )
-from conformance.rules import load_catalogue
+from conformance.spec.rules import load_catalogue
 
 RUN_TIMEOUT_S = 240 * TIMEOUT_SCALE
 BROWSER_TIMEOUT_S = 60 * TIMEOUT_SCALE

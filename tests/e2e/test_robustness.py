@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from conftest import REPO_ROOT, TIMEOUT_SCALE
 
-from conformance.client import deadline_s
+from conformance.link.client import deadline_s
 from conformance.report.mcap_trace import read_trace
 
 # A run of a few rules with --quick: seconds; this bounds a hung one.

@@ -19,8 +19,8 @@ from typing import Any
 import pytest
 from conftest import JARA_ARM, REPO_ROOT, SERVE_START_TIMEOUT_S, TIMEOUT_SCALE
 
-from conformance import cdr, discovery
-from conformance.data_ports import PortSession, find_data_ports, ramp
+from conformance.openrtm import cdr, discovery
+from conformance.openrtm.data_ports import PortSession, find_data_ports, ramp
 from reference_impl import naming
 from reference_impl.servo_faults import SERVO_FAULTS
 

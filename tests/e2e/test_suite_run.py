@@ -41,7 +41,7 @@ def verdicts(report: dict) -> dict[str, str]:
 
 
 def spec_ids() -> list[str]:
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     return load_catalogue().ids()
 
@@ -57,7 +57,7 @@ def reference_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess, dict]:
 def test_reference_passes_every_rule_of_sections_1_and_2(reference_run):
     done, report = reference_run
     assert done.returncode == 0, done.stdout + done.stderr
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     catalogue = load_catalogue()
     found = verdicts(report)
@@ -275,7 +275,7 @@ def test_bad_reference_and_bad_options_exit_2():
 def test_list_names_every_case_with_known_rules():
     done = jara_conform("list")
     assert done.returncode == 0, done.stderr
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     catalogue = load_catalogue()
     lines = [line.split() for line in done.stdout.splitlines() if line.strip()]

@@ -7,7 +7,7 @@ import importlib
 import pkgutil
 
 import conformance.cases
-from conformance.rules import base_rule_id, load_catalogue
+from conformance.spec.rules import base_rule_id, load_catalogue
 
 # Sections whose every rule must have a case (4 joins when it lands).
 COVERED_SECTIONS = ("1.1", "1.2", "2", "3.1", "3.2", "3.3", "3.4", "4")

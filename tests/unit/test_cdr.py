@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conformance import cdr
+from conformance.openrtm import cdr
 
 SEC, NSEC = 1_700_000_000, 123_456_789
 POS = [0.5, -1.25, 3.0]

@@ -4,18 +4,16 @@ from __future__ import annotations
 
 import pytest
 
-from conformance.checks import (
+from conformance.link.records import CallRecord
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     OK,
     VALUE_ERR,
-    CaseError,
-    CheckFailed,
-    Judge,
-    NotApplicable,
+    ReplyClass,
     code_name,
 )
-from conformance.records import CallRecord, ReplyClass
-from conformance.verdicts import Verdict
+from conformance.suite.checks import CaseError, CheckFailed, Judge, NotApplicable
 
 
 class FakeReply:

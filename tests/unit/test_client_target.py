@@ -26,29 +26,23 @@ import jara_idl
 import numpy as np
 import pytest
 
-from conformance.client import (
+from conformance.link.client import (
     MIN_CALL_DEADLINE_S,
     ArmClient,
     ClientUsageError,
     NoValueError,
     deadline_s,
 )
-from conformance.orb import client_orb
-from conformance.records import (
-    CallRecord,
-    Recorder,
-    ReplyClass,
-    SampleRecord,
-    classify_code,
-    to_jsonable,
-)
-from conformance.target import (
+from conformance.link.orb import client_orb
+from conformance.link.records import CallRecord, Recorder, SampleRecord, to_jsonable
+from conformance.link.target import (
     TargetError,
     open_target,
     read_reference,
     read_target_file,
 )
-from conformance.verdicts import Verdict
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import ReplyClass, classify_code
 
 TIMEOUT_SCALE = float(os.environ.get("JARA_TEST_TIMEOUT_SCALE", "1"))
 SERVER_START_TIMEOUT_S = 30.0 * TIMEOUT_SCALE

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from conformance.discovery import (
+from conformance.openrtm.discovery import (
     COMMON_TYPE_NAME,
     MIDDLE_TYPE_NAME,
     ComponentInfo,

@@ -11,7 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from conformance.envelope import (
+from conformance.link.envelope import (
     EnvelopeGuard,
     EnvelopeLimits,
     EnvelopeRefusal,

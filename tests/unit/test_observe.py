@@ -1,4 +1,4 @@
-"""conformance.observe: the sampler over a stand-in arm, and every check on
+"""conformance.suite.observe: the sampler over a stand-in arm, and every check on
 synthetic traces whose truth is known (a trapezoid, a line, an arc)."""
 
 from __future__ import annotations
@@ -10,9 +10,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 
-from conformance import observe as ob
-from conformance.records import Recorder, ReplyClass, SampleRecord
-from conformance.tolerances import Timing
+from conformance.link.records import Recorder, SampleRecord
+from conformance.spec.tolerances import Timing
+from conformance.spec.vocabulary import ReplyClass
+from conformance.suite import observe as ob
 
 CYCLE_S = 0.002
 TIMING = Timing(cmd_cycle_s=CYCLE_S)

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from conformance.profile import (
+from conformance.spec.profile import (
     BUILTIN_PROFILES,
     DEFAULT_FEEDBACK_NOISE_RAD,
     DEFAULT_MAX_STEP_RAD,
@@ -14,9 +14,9 @@ from conformance.profile import (
     ProfileError,
     load_profile,
 )
-from conformance.rules import ALL_OPERATIONS, MIDDLE_OPERATIONS
+from conformance.spec.vocabulary import ALL_OPERATIONS, MIDDLE_OPERATIONS
 
-EXAMPLE = Path(__file__).resolve().parents[2] / "conformance/profiles/example.toml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "conformance/spec/profiles/example.toml"
 
 
 def test_default_is_full_and_requires_everything() -> None:

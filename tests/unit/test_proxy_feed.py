@@ -21,9 +21,14 @@ import jara_idl
 import pytest
 from conftest import TIMEOUT_SCALE
 
-from conformance import proxy
-from conformance.proxy import Forwarder, JudgeFeed
-from conformance.proxy_judge import FRAME_HEADER, UNRECORDED, frame, read_frames
+from conformance.traffic import proxy
+from conformance.traffic.judge_process import (
+    FRAME_HEADER,
+    UNRECORDED,
+    frame,
+    read_frames,
+)
+from conformance.traffic.proxy import Forwarder, JudgeFeed
 
 J, _ = jara_idl.load()
 # How long a test waits for what must happen (s): only a failing test waits so.

@@ -1,5 +1,5 @@
 """The proxy's judge without a proxy: ``serve_feed`` on a feed of frames in
-memory, as ``conformance.proxy`` writes it (the start, the calls' tuples, the
+memory, as ``conformance.traffic.proxy`` writes it (the start, the calls' tuples, the
 end), and what it leaves: the ready answer, the printed lines, trace.mcap,
 report.json and the exit status."""
 
@@ -14,9 +14,11 @@ import jara_idl
 import pytest
 
 import conformance.report.plots  # noqa: F401 - the judge's lazy imports, at collection
-import conformance.verifier  # noqa: F401 - so that each test's time is its own
-from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
-from conformance.proxy_judge import (
+import conformance.verifier.judge  # noqa: F401 - so that each test's time is its own
+from conformance.link.records import to_jsonable
+from conformance.report.mcap_trace import read_trace
+from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
+from conformance.traffic.judge_process import (
     EXIT_BROKEN,
     READY_LINE,
     UNRECORDED,
@@ -24,8 +26,6 @@ from conformance.proxy_judge import (
     frame,
     serve_feed,
 )
-from conformance.records import to_jsonable
-from conformance.report.mcap_trace import read_trace
 
 J, _ = jara_idl.load()
 INFO = J.ManipInfo("test", "arm", 2, 2, False)

@@ -18,7 +18,7 @@ from conformance.report.expectations import (
     load_expectations,
     terminal_lines,
 )
-from conformance.verdicts import Summary
+from conformance.spec.verdicts import Summary
 
 
 def _file(tmp_path: Path, text: str, name: str = "expect.toml") -> Path:

@@ -14,7 +14,7 @@ from pathlib import Path
 import pytest
 from junitparser import Error, Failure, JUnitXml, Skipped
 
-from conformance.records import CallRecord, ReplyClass, SampleRecord
+from conformance.link.records import CallRecord, SampleRecord
 from conformance.report.compare import compare, compare_command
 from conformance.report.html import parse_message, render_html
 from conformance.report.junit import write_junit
@@ -27,6 +27,7 @@ from conformance.report.package import (
     write_package,
 )
 from conformance.report.plots import _arc, windowed_speed
+from conformance.spec.vocabulary import ReplyClass
 
 FAIL_MESSAGE = (
     "MID.PTP.J.1: movePTPJointAbs, then getFeedbackPosJoint\n"

@@ -7,14 +7,13 @@ from pathlib import Path
 
 import pytest
 
-from conformance import rules
-from conformance.rules import (
+from conformance.spec import rules
+from conformance.spec.rules import base_rule_id, load_catalogue
+from conformance.spec.vocabulary import (
     ALL_OPERATIONS,
     COMMON_OPERATIONS,
     MIDDLE_OPERATIONS,
     MOTION_OPERATIONS,
-    base_rule_id,
-    load_catalogue,
 )
 
 REPO = Path(__file__).resolve().parents[2]

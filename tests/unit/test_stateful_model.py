@@ -10,13 +10,6 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conformance.arm_state import (
-    STATE_ALARM,
-    STATE_BUFFER_FULL,
-    STATE_MOVING,
-    STATE_PAUSED,
-    STATE_SERVO,
-)
 from conformance.cases.test_s3_stateful import (
     LATCHED_PAUSE,
     NG_IN_ALARM,
@@ -27,7 +20,7 @@ from conformance.cases.test_s3_stateful import (
     advance,
     outcomes,
 )
-from conformance.checks import (
+from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
     NG,
     NOT_IMPLEMENTED,
@@ -35,6 +28,13 @@ from conformance.checks import (
     OK,
     STATUS_ERR,
     VALUE_ERR,
+)
+from conformance.suite.arm_state import (
+    STATE_ALARM,
+    STATE_BUFFER_FULL,
+    STATE_MOVING,
+    STATE_PAUSED,
+    STATE_SERVO,
 )
 
 MOVE = Command("move")

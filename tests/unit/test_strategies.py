@@ -12,8 +12,8 @@ import pytest
 from hypothesis import HealthCheck, find, given, settings
 from hypothesis import strategies as st
 
-from conformance import strategies as S
-from conformance.strategies import Invalid, InvalidKind
+from conformance.spec import strategies as S
+from conformance.spec.strategies import Invalid, InvalidKind
 
 FAST = settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]

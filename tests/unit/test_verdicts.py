@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from conformance.verdicts import ORDER, Verdict, exit_code, summarise, worst
+from conformance.spec.verdicts import ORDER, Verdict, exit_code, summarise, worst
 
 V = Verdict
 verdicts = st.sampled_from(list(Verdict))

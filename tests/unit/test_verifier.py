@@ -11,9 +11,9 @@ import jsonschema
 import pytest
 
 from conformance.report.json_report import VERIFIER_KIND
-from conformance.rules import load_catalogue
-from conformance.verdicts import Verdict
-from conformance.verifier import (
+from conformance.spec.rules import load_catalogue
+from conformance.spec.verdicts import Verdict
+from conformance.verifier.judge import (
     JUDGED_RULES,
     NOT_EXERCISED,
     NOT_JUDGEABLE,

@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from conformance import terminal
-from conformance.checks import CaseStop, Judge, describe_reply
-from conformance.records import ReplyClass
-from conformance.session import LEVELS, CaseResult, RunOptions, Session
-from conformance.verdicts import Verdict
+from conformance.report import terminal
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import ReplyClass
+from conformance.suite.checks import CaseStop, Judge, describe_reply
+from conformance.suite.session import LEVELS, CaseResult, RunOptions, Session
 
 NOT_APPLICABLE_PREFIX = "not_applicable: "
 # Replies that break RET.1 wherever they occur (link failures are errors).
@@ -86,7 +86,7 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         action="store_true",
         help="also write a certification package of the reports",
     )
-    # Safety on a real arm (conformance/envelope.py).
+    # Safety on a real arm (conformance/link/envelope.py).
     group.addoption(
         "--jara-bundled-reference",
         action="store_true",
@@ -134,10 +134,10 @@ def pytest_configure(config: pytest.Config) -> None:
     )
     if not (config.getoption("jara_common") or config.getoption("jara_list")):
         return
-    from conformance.client import deadline_s
-    from conformance.profile import load_profile
-    from conformance.records import Recorder
-    from conformance.rules import load_catalogue
+    from conformance.link.client import deadline_s
+    from conformance.link.records import Recorder
+    from conformance.spec.profile import load_profile
+    from conformance.spec.rules import load_catalogue
 
     catalogue = load_catalogue()
     seed_opt = config.getoption("jara_seed")
@@ -174,7 +174,7 @@ def pytest_configure(config: pytest.Config) -> None:
         no_data_ports_reason=config.getoption("jara_no_data_ports"),
     )
     if options.bundled_reference and config.getoption("jara_profile") is None:
-        from conformance.profile import for_bundled_reference
+        from conformance.spec.profile import for_bundled_reference
 
         options.profile = for_bundled_reference(options.profile)
     session = Session(
@@ -249,8 +249,8 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     run = _session(session.config)
     if run is None or session.config.getoption("jara_list"):
         return
+    from conformance.link.target import TargetError
     from conformance.report import open_trace, trace_target
-    from conformance.target import TargetError
 
     open_trace(run)  # before the first call, so that the trace holds them all
     try:
@@ -274,10 +274,10 @@ class _ArmSetupError(Exception):
 def _open(run: Session) -> None:
     import jara_idl
 
-    from conformance.arm_state import ArmState, ArmStateError
-    from conformance.client import ArmClient
-    from conformance.target import open_target
-    from conformance.tolerances import Timing
+    from conformance.link.client import ArmClient
+    from conformance.link.target import open_target
+    from conformance.spec.tolerances import Timing
+    from conformance.suite.arm_state import ArmState, ArmStateError
 
     jara, _ = jara_idl.load()
     options = run.options
@@ -323,7 +323,7 @@ def _open(run: Session) -> None:
     run.recorder.case_id = None
 
 
-# -- safety on a real arm (conformance/envelope.py) ----------------------------
+# -- safety on a real arm (conformance/link/envelope.py) ----------------------------
 
 INVALID_MOTION_REASON = (
     "needs --allow-invalid-motions against an arm that is not the bundled reference"
@@ -333,7 +333,7 @@ INVALID_MOTION_REASON = (
 def _install_guard(run: Session) -> None:
     """The envelope every motion of the run is checked against, from the
     profile and the baseline just read; both clients share it."""
-    from conformance.envelope import EnvelopeGuard, EnvelopeLimits, narrowed_box
+    from conformance.link.envelope import EnvelopeGuard, EnvelopeLimits, narrowed_box
 
     base = run.arm.baseline
     env = run.profile.envelope
@@ -368,7 +368,7 @@ def _confirm_motion(run: Session) -> None:
             "the target is not the bundled reference and there is no terminal "
             "to confirm motion on: pass --yes to let the suite move the arm"
         )
-    from conformance.envelope import describe_limits
+    from conformance.link.envelope import describe_limits
 
     terminal.line("The suite is about to move the arm under test, inside:")
     for text in describe_limits(run.guard.limits):
@@ -459,13 +459,13 @@ def invalid_motion_allowed(run: Session) -> bool:
 
 
 def _open_data_ports(run: Session) -> None:
-    """Describe the data ports given (conformance/data_ports.py); a target
+    """Describe the data ports given (conformance/openrtm/data_ports.py); a target
     without them keeps the reason, which makes their rules not applicable."""
     import omniORB
     from omniORB import CORBA
 
-    from conformance.data_ports import DataPortError, DataPorts, describe_port
-    from conformance.orb import client_orb
+    from conformance.link.orb import client_orb
+    from conformance.openrtm.data_ports import DataPortError, DataPorts, describe_port
 
     options = run.options
     if not (options.command_port_ref and options.feedback_port_ref):
@@ -490,8 +490,8 @@ def _open_data_ports(run: Session) -> None:
 
 def _measure_link(run: Session) -> None:
     """Round trips and sampling jitter, which widen every timing tolerance."""
-    from conformance.checks import CaseError
-    from conformance.observe import measure_link
+    from conformance.suite.checks import CaseError
+    from conformance.suite.observe import measure_link
 
     run.recorder.case_id = "run:link"
     try:
@@ -522,7 +522,7 @@ def pytest_collection_modifyitems(
     run = _session(config)
     if run is None:
         return
-    from conformance.rules import base_rule_id
+    from conformance.spec.rules import base_rule_id
 
     keep: list[pytest.Item] = []
     dropped: list[pytest.Item] = []
@@ -614,7 +614,7 @@ JUDGE_KEY = pytest.StashKey[Judge]()
 @pytest.fixture
 def arm(request: pytest.FixtureRequest):
     """The arm, brought to the known state; stopped again after the case."""
-    from conformance.arm_state import ArmStateError
+    from conformance.suite.arm_state import ArmStateError
 
     run = _live(request)
     try:
@@ -643,9 +643,9 @@ class _SetupBroken(Exception):
 @pytest.fixture
 def ports(request: pytest.FixtureRequest, arm):
     """A servo-level component's data ports, connected for the case
-    (``conformance.data_ports.PortSession``); the rules are not applicable to
+    (``conformance.openrtm.data_ports.PortSession``); the rules are not applicable to
     a target without them. Depends on ``arm``: the arm is in the known state."""
-    from conformance.data_ports import DataPortError, PortSession
+    from conformance.openrtm.data_ports import DataPortError, PortSession
 
     run = _live(request)
     if run.data_ports_error:
@@ -896,7 +896,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         run.abort_reason = run.abort_reason or "the run was interrupted"
     if interrupted and not run.target_dead:
         # Stop at once; put the settings back but never move the arm back.
-        from conformance.arm_state import ArmStateError
+        from conformance.suite.arm_state import ArmStateError
 
         run.recorder.case_id = "run:interrupted"
         if run.guard is not None:
@@ -912,7 +912,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
             )
         run.recorder.case_id = None
     elif not run.target_dead:
-        from conformance.arm_state import ArmStateError
+        from conformance.suite.arm_state import ArmStateError
 
         run.recorder.case_id = "run:finish"
         try:
@@ -929,7 +929,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 def _write_reports(run: Session) -> None:
     from conformance.report import judge_expectations, write_all
     from conformance.report.expectations import terminal_lines
-    from conformance.results import rule_results, summary_of
+    from conformance.suite.results import rule_results, summary_of
 
     table = rule_results(run)
     summary = summary_of(run, table)

@@ -6,16 +6,16 @@ are generated (Hypothesis, drawn inside the envelope) or fixed, and whether it
 would run against this target (cases marked ``invalid_motion`` need
 ``--allow-invalid-motions`` against an arm that is not the bundled reference).
 Then the envelope every motion is checked against by the client itself
-(``conformance/envelope.py``).
+(``conformance/link/envelope.py``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from conformance.envelope import MAX_CARTESIAN_STEP_M, MAX_CARTESIAN_TURN_RAD
-from conformance.profile import Profile
-from conformance.rules import MOTION_OPERATIONS
+from conformance.link.envelope import MAX_CARTESIAN_STEP_M, MAX_CARTESIAN_TURN_RAD
+from conformance.spec.profile import Profile
+from conformance.spec.vocabulary import MOTION_OPERATIONS
 
 # What a case does besides motion commands that also moves or stops the arm.
 _ARM_STATE_OPERATIONS = ("servoOFF", "stop", "pause", "resume")

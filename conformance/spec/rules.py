@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from importlib import resources
 from typing import Any
 
+from conformance.spec.idl_listing import listing
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
@@ -142,7 +144,13 @@ def _expand(ops: Iterable[str], groups: dict[str, tuple[str, ...]]) -> tuple[str
 
 def _parse(data: dict[str, Any]) -> tuple[Catalogue, dict[str, tuple[str, ...]]]:
     raw_groups = data.get("groups", {})
-    groups = {name: tuple(ops) for name, ops in raw_groups.items()}
+    # Which interface declares each operation is the IDL listing's to say.
+    idl = listing()
+    groups = {name: idl.operations_of(name) for name in ("common", "middle")}
+    for name, ops in raw_groups.items():
+        if name in groups:
+            raise CatalogueError(f"group {name!r} is the IDL's; rules.toml repeats it")
+        groups[name] = tuple(ops)
     groups["all"] = groups["common"] + groups["middle"]
     known = set(groups["all"])
     for name, ops in groups.items():
@@ -184,7 +192,7 @@ def _parse(data: dict[str, Any]) -> tuple[Catalogue, dict[str, tuple[str, ...]]]
 
 @functools.cache
 def _loaded() -> tuple[Catalogue, dict[str, tuple[str, ...]]]:
-    text = resources.files("conformance").joinpath("rules.toml").read_text("utf-8")
+    text = resources.files("conformance.spec").joinpath("rules.toml").read_text("utf-8")
     return _parse(tomllib.loads(text))
 
 

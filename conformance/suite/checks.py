@@ -18,50 +18,14 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
-from conformance.records import ReplyClass
-from conformance.verdicts import Verdict, worst
-
-# JARA_ARM return codes (spec 1.1). The IDL constants are the same numbers; they
-# are repeated here so that messages can name a code without the stubs.
-CODE_NAMES: dict[int, str] = {
-    0: "OK",
-    -1: "NG",
-    -2: "STATUS_ERR",
-    -3: "VALUE_ERR",
-    -4: "NOT_SV_ON_ERR",
-    -5: "FULL_MOTION_QUEUE_ERR",
-    -6: "NOT_IMPLEMENTED",
-}
-OK = 0
-NG = -1
-STATUS_ERR = -2
-VALUE_ERR = -3
-NOT_SV_ON_ERR = -4
-FULL_MOTION_QUEUE_ERR = -5
-NOT_IMPLEMENTED = -6
-
-# Replies that say the target or the link broke, not the implementation.
-BROKEN_LINK = frozenset(
-    {
-        ReplyClass.TIMEOUT,
-        ReplyClass.TRANSIENT,
-        ReplyClass.COMM_FAILURE,
-        ReplyClass.OBJECT_NOT_EXIST,
-    }
+from conformance.spec.verdicts import Verdict, worst
+from conformance.spec.vocabulary import (
+    BROKEN_LINK,
+    NOT_IMPLEMENTED,
+    OK,
+    ReplyClass,
+    code_name,
 )
-
-
-def code_name(code: int | None) -> str:
-    if code is None:
-        return "no code"
-    name = CODE_NAMES.get(code)
-    if name:
-        return f"{name} ({code})"
-    if code <= -10000:
-        return f"vendor code {code}"
-    if -9999 <= code <= -7:
-        return f"reserved code {code}"
-    return f"undefined code {code}"
 
 
 def describe_reply(reply) -> str:

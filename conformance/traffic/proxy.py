@@ -3,8 +3,8 @@
 The proxy serves one Common and one Middle object (corbaloc keys, like
 ``serve``), forwards every call to the arm unchanged (a CORBA exception from
 the arm is raised to the application as it came) and hands each call to its
-judge, a child process (:mod:`conformance.proxy_judge`) that records it to
-``trace.mcap``, judges it with the :class:`~conformance.verifier.Verifier`
+judge, a child process (:mod:`conformance.traffic.judge_process`) that records it to
+``trace.mcap``, judges it with the :class:`~conformance.verifier.judge.Verifier`
 and prints each violation and client finding. On SIGINT or SIGTERM the proxy
 stops forwarding and closes the judge's input; the judge writes report.json
 and report.html, and the proxy exits with its status: 0 when no rule was
@@ -43,9 +43,9 @@ from typing import Any
 import jara_idl
 import jara_idl.ior
 
-from conformance.proxy_judge import READY_LINE, UNRECORDED, frame
-from conformance.proxy_judge import print_line as _say
-from conformance.records import to_jsonable
+from conformance.link.records import to_jsonable
+from conformance.traffic.judge_process import READY_LINE, UNRECORDED, frame
+from conformance.traffic.judge_process import print_line as _say
 
 COMMON_KEY = "JARA_ARM_Common"
 MIDDLE_KEY = "JARA_ARM_Middle"
@@ -243,7 +243,7 @@ class JudgeFeed:
 
 
 def _describe_error(exc: BaseException) -> tuple[str, str]:
-    from conformance.client import classify_exception, describe_exception
+    from conformance.link.client import classify_exception, describe_exception
 
     return classify_exception(exc).value, describe_exception(exc)
 
@@ -316,7 +316,7 @@ class Forwarder:
 
 def servant_class(interface: str, forwarder: Forwarder) -> type:
     """A servant class of ``interface`` whose every operation forwards."""
-    from conformance.rules import COMMON_OPERATIONS, MIDDLE_OPERATIONS
+    from conformance.spec.vocabulary import COMMON_OPERATIONS, MIDDLE_OPERATIONS
 
     _, jara_poa = jara_idl.load()
     base = getattr(jara_poa, f"ManipulatorCommonInterface_{interface.capitalize()}")
@@ -347,7 +347,12 @@ def start_judge(start: dict) -> tuple[subprocess.Popen, int]:
         pass  # the system's default size; a full pipe only makes the feeder wait
     try:
         process = subprocess.Popen(
-            [sys.executable, "-m", "conformance.proxy_judge", str(ready_write)],
+            [
+                sys.executable,
+                "-m",
+                "conformance.traffic.judge_process",
+                str(ready_write),
+            ],
             stdin=read_fd,
             pass_fds=(ready_write,),
         )
@@ -452,7 +457,7 @@ class ProxyHandle:
         recorded before it ended; the calls after were forwarded unjudged.
         """
         from conformance.report.mcap_trace import TraceError
-        from conformance.verifier import publish_verdicts, verify_trace
+        from conformance.verifier.judge import publish_verdicts, verify_trace
 
         how = "was killed" if status is None or status < 0 else f"exited {status}"
         reason = (
@@ -489,15 +494,15 @@ def start_proxy(
 ) -> ProxyHandle:
     """Reach the arm, start the judge, serve the two forwarding objects.
 
-    Raises :class:`ProxyError` (or ``conformance.target.TargetError``) when
+    Raises :class:`ProxyError` (or ``conformance.link.target.TargetError``) when
     it cannot; the process must not have an ORB yet.
     """
     import omniORB
     from omniORB import CORBA
 
-    from conformance.orb import FALLBACK_CALL_TIMEOUT_S
-    from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
-    from conformance.target import open_target
+    from conformance.link.orb import FALLBACK_CALL_TIMEOUT_S
+    from conformance.link.target import open_target
+    from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
 
     if omniORB.orb is not None:
         raise ProxyError("this process already has an ORB: the proxy needs its own")
@@ -601,15 +606,15 @@ def _serve(
 
 def proxy_command(args: argparse.Namespace) -> int:
     """The ``proxy`` program: serve, forward and judge until SIGINT/SIGTERM."""
+    from conformance.link.target import TargetError, read_reference
     from conformance.report.json_report import write_text_atomic
-    from conformance.target import TargetError, read_reference
 
     if not (math.isfinite(args.timeout_scale) and args.timeout_scale > 0):
         _say("jara-conform proxy: --timeout-scale must be a positive number", err=True)
         return EXIT_USAGE
     noise = None
     if args.profile:
-        from conformance.profile import ProfileError, load_profile
+        from conformance.spec.profile import ProfileError, load_profile
 
         try:
             noise = load_profile(args.profile).feedback_noise

@@ -10,7 +10,7 @@ Sampling
 and ``getState`` (each optional) in a background thread, once per command
 cycle or as fast as the round trips allow when they take longer. Every sample
 carries the midpoint of its call on the monotonic clock and is emitted as a
-:class:`~conformance.records.SampleRecord` on the run's recorder (so it lands
+:class:`~conformance.link.records.SampleRecord` on the run's recorder (so it lands
 in the trace)::
 
     sampler = Sampler.for_session(session_)          # or Sampler(common, ...)
@@ -61,10 +61,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from conformance.checks import BROKEN_LINK, OK, CaseError, Judge, describe_reply
-from conformance.client import ArmClient, Reply
-from conformance.records import Recorder, SampleRecord
-from conformance.tolerances import (
+from conformance.link.client import ArmClient, Reply
+from conformance.link.records import Recorder, SampleRecord
+from conformance.spec.tolerances import (
     CARTESIAN_REACHED_M,
     CARTESIAN_REACHED_RAD,
     DEPARTURE_THRESHOLD_RAD,
@@ -84,6 +83,8 @@ from conformance.tolerances import (
     TIMELY_FLOOR_S,
     Timing,
 )
+from conformance.spec.vocabulary import BROKEN_LINK, OK
+from conformance.suite.checks import CaseError, Judge, describe_reply
 
 STATE_MOVING = 0x02
 

@@ -30,7 +30,7 @@ from typing import Any
 import omniORB
 from omniORB import CORBA
 
-from conformance.orb import client_orb
+from conformance.link.orb import client_orb
 
 COMMON_TYPE_NAME = "JARA_ARM::ManipulatorCommonInterface_Common"
 MIDDLE_TYPE_NAME = "JARA_ARM::ManipulatorCommonInterface_Middle"
@@ -889,8 +889,8 @@ def format_component(info: ComponentInfo) -> list[str]:
 def discover_command(naming: str, timeout_scale: float) -> int:
     """``jara-conform discover``: 0 when some component provides JARA_ARM,
     1 when none does, 2 when the naming service cannot be read."""
-    from conformance import terminal
-    from conformance.client import deadline_s
+    from conformance.link.client import deadline_s
+    from conformance.report import terminal
 
     try:
         found, problems, total = discover(naming, deadline_s(timeout_scale))

@@ -22,7 +22,7 @@ to it; every key is optional except that the file must be a table::
 
 Without ``joint_box`` the suite stays inside the arm's own joint soft limits
 as it reads them at the start; without ``workspace_box`` no Cartesian bound
-is known. ``conformance/profiles/example.toml`` is a complete example.
+is known. ``conformance/spec/profiles/example.toml`` is a complete example.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from typing import Any
 
 import jara_idl
 
-from conformance.rules import ALL_OPERATIONS, load_catalogue
+from conformance.spec.rules import ALL_OPERATIONS, load_catalogue
 
 if sys.version_info >= (3, 11):
     import tomllib

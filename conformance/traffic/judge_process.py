@@ -1,7 +1,7 @@
 """The proxy's judge: a process of its own that records and judges calls.
 
 ``jara-conform proxy`` forwards calls; everything else it does happens here,
-in a child process (``python -m conformance.proxy_judge``), so that recording
+in a child process (``python -m conformance.traffic.judge_process``), so that recording
 and judging never hold the forwarding process's interpreter lock while a
 call is on its way. The proxy writes *frames* to this process's standard
 input, a length (4 bytes, little-endian) then a pickle:
@@ -15,7 +15,7 @@ input, a length (4 bytes, little-endian) then a pickle:
 
 For each call it builds the record the suite's client would have made,
 writes it to ``trace.mcap``, feeds it to the
-:class:`~conformance.verifier.Verifier` and prints each violation and client
+:class:`~conformance.verifier.judge.Verifier` and prints each violation and client
 finding. At the end of its input (the end frame, or the proxy gone) it writes
 report.json and report.html, prints the summary and exits with the verifier's
 status: 0 no violation, 1 some, 2 it could not start or the feed broke.
@@ -41,7 +41,8 @@ from typing import Any, BinaryIO
 import jara_idl
 
 from conformance import __version__
-from conformance.records import CallRecord, classify_code, safe_text, to_jsonable
+from conformance.link.records import CallRecord, safe_text, to_jsonable
+from conformance.spec.vocabulary import classify_code
 
 FRAME_HEADER = struct.Struct("<I")
 PICKLE_PROTOCOL = 5
@@ -106,7 +107,7 @@ def _n_outs(interface: str, op: str) -> int:
 
 def record_of(call: Captured) -> CallRecord:
     """The call record of a forwarded call (what the suite's client records)."""
-    from conformance.records import ReplyClass
+    from conformance.spec.vocabulary import ReplyClass
 
     code: int | None = None
     comment: str | None = None
@@ -161,7 +162,7 @@ class Judge:
 
     def __init__(self, start: dict, say: Any = print_line) -> None:
         from conformance.report.mcap_trace import TraceWriter
-        from conformance.verifier import FindingPrinter, Verifier
+        from conformance.verifier.judge import FindingPrinter, Verifier
 
         self.start = start
         self.say = say
@@ -222,7 +223,11 @@ class Judge:
 
     def finish(self, completed: bool, abort_reason: str | None) -> int:
         """Write the trace's end and the reports, print the summary; the status."""
-        from conformance.verifier import exit_status, publish_verdicts, verifier_report
+        from conformance.verifier.judge import (
+            exit_status,
+            publish_verdicts,
+            verifier_report,
+        )
 
         report = verifier_report(
             self.verifier,
@@ -290,7 +295,7 @@ def _lowest_priority() -> None:
 
 
 def main() -> int:
-    """``python -m conformance.proxy_judge READY_FD``: started by the proxy."""
+    """``python -m conformance.traffic.judge_process READY_FD``: the proxy's child."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _lowest_priority()

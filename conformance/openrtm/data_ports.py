@@ -32,9 +32,9 @@ from typing import Any
 import omniORB
 from omniORB import CORBA
 
-from conformance import cdr
-from conformance.orb import client_orb
-from conformance.records import Recorder, SampleRecord
+from conformance.link.orb import client_orb
+from conformance.link.records import Recorder, SampleRecord
+from conformance.openrtm import cdr
 
 TIMED_JOINT_POS_TYPE = "JARA_ARM::TimedJointPos"
 INPORT_IOR_KEY = "dataport.corba_cdr.inport_ior"

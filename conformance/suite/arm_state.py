@@ -20,15 +20,16 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from conformance.checks import BROKEN_LINK, NOT_IMPLEMENTED, OK, describe_reply
-from conformance.client import ArmClient, Reply
-from conformance.tolerances import (
+from conformance.link.client import ArmClient, Reply
+from conformance.spec.tolerances import (
     ALARM_ARC_RADIUS_M,
     ALARM_BOX_MARGIN_M,
     ALARM_JOINT_STEP_RAD,
     POSE_REACHED_RAD,
     Timing,
 )
+from conformance.spec.vocabulary import BROKEN_LINK, NOT_IMPLEMENTED, OK
+from conformance.suite.checks import describe_reply
 
 STATE_SERVO = 0x01
 STATE_MOVING = 0x02

@@ -22,8 +22,8 @@ import omniORB
 import omniORB.URI
 from omniORB import CORBA
 
-from conformance.client import describe_exception
-from conformance.orb import client_orb
+from conformance.link.client import describe_exception
+from conformance.link.orb import client_orb
 
 TARGET_ERROR_KINDS = (
     "bad_reference",

@@ -124,7 +124,7 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="also write a certification package (.tar.gz with a manifest)",
     )
-    # -- safety on a real arm (conformance/envelope.py, conformance/dry_run.py)
+    # -- safety on a real arm (link/envelope.py, suite/dry_run.py)
     safety = run.add_argument_group("safety on a real arm")
     safety.add_argument(
         "--dry-run",
@@ -211,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("file", metavar="FILE", help="the package (.tar.gz)")
 
-    # -- the protocol verifier (conformance/proxy.py, proxy_judge.py, verifier.py)
+    # -- the protocol verifier (traffic/proxy.py, traffic/judge_process.py, verifier/)
     proxy = sub.add_parser(
         "proxy",
         help="stand between an application and an arm: forward, record, judge",
@@ -288,15 +288,15 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     if args.command == "run":
-        from conformance.run import run_suite
+        from conformance.cli.run import run_suite
 
         return run_suite(args)
     if args.command == "discover":
-        from conformance.discovery import discover_command
+        from conformance.openrtm.discovery import discover_command
 
         return discover_command(args.naming, args.timeout_scale)
     if args.command == "list":
-        from conformance.run import list_cases
+        from conformance.cli.run import list_cases
 
         return list_cases(args)
     if args.command == "report":
@@ -312,11 +312,11 @@ def main(argv: list[str] | None = None) -> int:
 
         return fleet_command(args)
     if args.command == "proxy":
-        from conformance.proxy import proxy_command
+        from conformance.traffic.proxy import proxy_command
 
         return proxy_command(args)
     if args.command == "verify":
-        from conformance.verifier import verify_command as verify_trace_command
+        from conformance.verifier.judge import verify_command as verify_trace_command
 
         return verify_trace_command(args)
     if args.command == "verify-package":

@@ -17,8 +17,8 @@ from pathlib import Path
 import pytest
 
 import conformance.cases
-from conformance.plugin import SESSION_KEY
-from conformance.session import Session
+from conformance.suite.plugin import SESSION_KEY
+from conformance.suite.session import Session
 
 EXIT_USAGE = 2
 
@@ -44,8 +44,8 @@ def default_report_dir() -> Path:
 
 
 def _check_options(args: argparse.Namespace) -> None:
-    from conformance.profile import ProfileError, load_profile
-    from conformance.rules import load_catalogue
+    from conformance.spec.profile import ProfileError, load_profile
+    from conformance.spec.rules import load_catalogue
 
     try:
         load_profile(args.profile)
@@ -69,7 +69,7 @@ def _check_options(args: argparse.Namespace) -> None:
         except ExpectationsError as exc:
             raise UsageProblem(str(exc)) from exc
     if getattr(args, "urdf", None):
-        from conformance.urdf_model import UrdfError, check_urdf
+        from conformance.link.urdf_model import UrdfError, check_urdf
 
         try:
             check_urdf(args.urdf)
@@ -83,7 +83,7 @@ def _split(text: str | None) -> tuple[str, ...]:
 
 def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
     """The references the user gave, or (None, None) for the bundled arm."""
-    from conformance.target import TargetError, read_reference, read_target_file
+    from conformance.link.target import TargetError, read_reference, read_target_file
 
     given = [bool(args.common), bool(args.target_file), bool(args.naming or args.rtc)]
     if sum(given) > 1:
@@ -106,11 +106,11 @@ def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
 
 
 def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
-    """Find the RT component by name (conformance/discovery.py); the connector
+    """Find the RT component by name (conformance/openrtm/discovery.py); the connector
     it makes is kept in ``args.component`` and removed after the run."""
-    from conformance import terminal
-    from conformance.client import deadline_s
-    from conformance.discovery import DiscoveryError, attach
+    from conformance.link.client import deadline_s
+    from conformance.openrtm.discovery import DiscoveryError, attach
+    from conformance.report import terminal
 
     if not args.rtc:
         raise UsageProblem(
@@ -136,10 +136,10 @@ def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
 
 def _find_data_ports(args: argparse.Namespace, component) -> None:
     """A servo-level component's TimedJointPos ports, from the same component
-    (conformance/data_ports.py); kept in ``args.data_ports``."""
-    from conformance import terminal
-    from conformance.data_ports import DataPortError, find_data_ports
-    from conformance.orb import client_orb
+    (conformance/openrtm/data_ports.py); kept in ``args.data_ports``."""
+    from conformance.link.orb import client_orb
+    from conformance.openrtm.data_ports import DataPortError, find_data_ports
+    from conformance.report import terminal
 
     try:
         found = find_data_ports([p.ref for p in component.info.ports])
@@ -169,7 +169,7 @@ def _find_data_ports(args: argparse.Namespace, component) -> None:
 
 
 def _release_component(args: argparse.Namespace) -> None:
-    from conformance import terminal
+    from conformance.report import terminal
 
     component = getattr(args, "component", None)
     if component is not None:
@@ -195,7 +195,12 @@ def _base_args() -> list[str]:
         str(cases_dir),
     ]
     if os.environ.get("PYTEST_DISABLE_PLUGIN_AUTOLOAD"):
-        args[:0] = ["-p", "conformance.plugin", "-p", "hypothesis.extra.pytestplugin"]
+        args[:0] = [
+            "-p",
+            "conformance.suite.plugin",
+            "-p",
+            "hypothesis.extra.pytestplugin",
+        ]
     return args
 
 
@@ -256,9 +261,9 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    from conformance import terminal
-    from conformance.reference_process import ReferenceError_, start_reference
+    from conformance.report import terminal
     from conformance.report.expectations import exit_status
+    from conformance.suite.reference_process import ReferenceError_, start_reference
 
     if getattr(args, "dry_run", False):
         return dry_run(args)
@@ -334,9 +339,9 @@ class _Planned:
 
     @pytest.hookimpl(trylast=True)
     def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
-        from conformance.dry_run import PlannedCase, case_source
-        from conformance.plugin import case_id_of, case_rules
-        from conformance.rules import base_rule_id
+        from conformance.spec.rules import base_rule_id
+        from conformance.suite.dry_run import PlannedCase, case_source
+        from conformance.suite.plugin import case_id_of, case_rules
 
         for item in items:
             rules = case_rules(item)
@@ -361,10 +366,10 @@ class _Planned:
 
 def dry_run(args: argparse.Namespace) -> int:
     """--dry-run: the motions of the cases and the envelope; moves nothing."""
-    from conformance import terminal
-    from conformance.dry_run import plan_lines
-    from conformance.profile import load_profile
-    from conformance.rules import load_catalogue
+    from conformance.report import terminal
+    from conformance.spec.profile import load_profile
+    from conformance.spec.rules import load_catalogue
+    from conformance.suite.dry_run import plan_lines
 
     try:
         _check_options(args)
@@ -393,7 +398,7 @@ def dry_run(args: argparse.Namespace) -> int:
 
 
 def list_cases(args: argparse.Namespace) -> int:
-    from conformance import terminal
+    from conformance.report import terminal
 
     try:
         _check_options(args)

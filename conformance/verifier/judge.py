@@ -55,27 +55,28 @@ from typing import Any
 
 import numpy as np
 
-from conformance.checks import (
+from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
+from conformance.spec.strategies import SPEC_ORTHONORMAL_TOLERANCE
+from conformance.spec.tolerances import (
+    FRAME_NOISE_LEVER_M,
+    FRAME_TOLERANCE_M,
+    READBACK_RELATIVE,
+    Timing,
+)
+from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
+    MOTION_OPERATIONS,
     NG,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
     STATUS_ERR,
     VALUE_ERR,
+    VENDOR_CODE_MAX,
+    classify_code,
     code_name,
 )
-from conformance.profile import DEFAULT_FEEDBACK_NOISE_RAD
-from conformance.records import VENDOR_CODE_MAX, classify_code
-from conformance.rules import MOTION_OPERATIONS
-from conformance.strategies import SPEC_ORTHONORMAL_TOLERANCE
-from conformance.tolerances import (
-    FRAME_NOISE_LEVER_M,
-    FRAME_TOLERANCE_M,
-    READBACK_RELATIVE,
-    Timing,
-)
-from conformance.verdicts import Verdict
 
 STATE_SERVO = 0x01
 STATE_MOVING = 0x02
@@ -2273,7 +2274,7 @@ def verifier_report(
 ) -> dict:
     """report.json of a verifier run (live or offline): the same builder."""
     from conformance.report.json_report import build_verifier
-    from conformance.rules import load_catalogue
+    from conformance.spec.rules import load_catalogue
 
     ids = load_catalogue().ids()
     violations = verifier.violations()

@@ -12,15 +12,15 @@ from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
 
-from conformance.arm_state import ArmState
-from conformance.checks import BROKEN_LINK
-from conformance.client import ArmClient
-from conformance.profile import Profile
-from conformance.records import Recorder
-from conformance.rules import Catalogue
-from conformance.target import Target
-from conformance.tolerances import Timing
-from conformance.verdicts import Summary, Verdict
+from conformance.link.client import ArmClient
+from conformance.link.records import Recorder
+from conformance.link.target import Target
+from conformance.spec.profile import Profile
+from conformance.spec.rules import Catalogue
+from conformance.spec.tolerances import Timing
+from conformance.spec.verdicts import Summary, Verdict
+from conformance.spec.vocabulary import BROKEN_LINK
+from conformance.suite.arm_state import ArmState
 
 LEVELS = ("strict", "lenient")
 
@@ -48,7 +48,7 @@ class RunOptions:
     package: bool = False
     # The arm's own model (--urdf): Cartesian feedback checked against its FK.
     urdf: Path | None = None
-    # Safety on a real arm (conformance/envelope.py): the target is the
+    # Safety on a real arm (conformance/link/envelope.py): the target is the
     # bundled reference `run` started itself; motions confirmed (--yes); the
     # cases that send invalid motion arguments opted in.
     bundled_reference: bool = False
@@ -118,7 +118,7 @@ class Session:
     data_ports: object = None
     data_ports_absent: str = "the target has no data ports"
     data_ports_error: str = ""
-    # The motion envelope every call passes (conformance/envelope.py).
+    # The motion envelope every call passes (conformance/link/envelope.py).
     guard: object = None
     # Ctrl-C or SIGTERM arrived (the arm was sent stop at once).
     interrupted: bool = False

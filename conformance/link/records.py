@@ -16,58 +16,7 @@ from dataclasses import dataclass
 from enum import Enum
 from typing import Any
 
-VENDOR_CODE_MAX = -10000  # codes at or below this are maker-specific
-DEFINED_CODE_MIN = -6  # NOT_IMPLEMENTED, the last code the spec defines
-
-
-class ReplyClass(str, Enum):
-    """What came back from a call: a kind of code, or a kind of failure."""
-
-    OK = "ok"
-    DEFINED = "defined"  # a defined non-zero code, -1 to -6
-    RESERVED = "reserved"  # -7 to -9999: reserved for the system
-    VENDOR = "vendor"  # <= -10000: maker-specific
-    INVALID = "invalid"  # > 0, or a reply that is not a RETURN_ID
-    NO_IMPLEMENT = "no_implement"
-    BAD_PARAM = "bad_param"
-    MARSHAL = "marshal"
-    UNKNOWN = "unknown"
-    TRANSIENT = "transient"
-    COMM_FAILURE = "comm_failure"
-    OBJECT_NOT_EXIST = "object_not_exist"
-    TIMEOUT = "timeout"
-    OTHER_EXCEPTION = "other_exception"
-
-    def __str__(self) -> str:
-        return self.value
-
-    @property
-    def is_code(self) -> bool:
-        """True when the arm answered with a RETURN_ID code."""
-        return self in _CODE_CLASSES
-
-
-_CODE_CLASSES = frozenset(
-    {
-        ReplyClass.OK,
-        ReplyClass.DEFINED,
-        ReplyClass.RESERVED,
-        ReplyClass.VENDOR,
-        ReplyClass.INVALID,
-    }
-)
-
-
-def classify_code(code: int) -> ReplyClass:
-    if code == 0:
-        return ReplyClass.OK
-    if code > 0:
-        return ReplyClass.INVALID
-    if code >= DEFINED_CODE_MIN:
-        return ReplyClass.DEFINED
-    if code > VENDOR_CODE_MAX:
-        return ReplyClass.RESERVED
-    return ReplyClass.VENDOR
+from conformance.spec.vocabulary import ReplyClass
 
 
 @dataclass

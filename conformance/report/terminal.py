@@ -12,7 +12,7 @@ import shlex
 import sys
 from pathlib import Path
 
-from conformance.verdicts import Verdict
+from conformance.spec.verdicts import Verdict
 
 COLOURS = {
     Verdict.PASS: "32",
@@ -53,7 +53,7 @@ def ask(prompt: str) -> bool:
 
 def case_line(result) -> None:
     """Progress: the verdict this case gave each of its rules."""
-    from conformance.verdicts import worst
+    from conformance.spec.verdicts import worst
 
     out = sys.stdout
     verdict = worst(v for v, _ in result.outcomes.values())

@@ -58,7 +58,7 @@ def _stubs() -> tuple[Any, Any]:
     import jara_idl
     from rtctree.rtc import RTC
 
-    from conformance.orb import client_orb
+    from conformance.link.orb import client_orb
 
     client_orb()  # omniORB marshals only once an ORB exists
     jara, _ = jara_idl.load()

@@ -32,16 +32,14 @@ import jara_idl
 import omniORB
 from omniORB import CORBA, tcInternal
 
-from conformance.orb import client_orb
-from conformance.records import (
-    CallRecord,
-    Recorder,
+from conformance.link.orb import client_orb
+from conformance.link.records import CallRecord, Recorder, safe_text, to_jsonable
+from conformance.spec.vocabulary import (
+    COMMON_OPERATIONS,
+    MIDDLE_OPERATIONS,
     ReplyClass,
     classify_code,
-    safe_text,
-    to_jsonable,
 )
-from conformance.rules import COMMON_OPERATIONS, MIDDLE_OPERATIONS
 
 # The base deadline of one call (s) before --timeout-scale: generous for a
 # getter or a motion command that only queues, short enough that an arm that
@@ -202,7 +200,7 @@ class ArmClient:
         self.recorder = recorder
         self._deadline_s = 0.0
         self.deadline_s = deadline_s
-        # The motion envelope (conformance/envelope.py), shared by the Common
+        # The motion envelope (conformance/link/envelope.py), shared by the Common
         # and Middle clients of a run; None sends everything.
         self.guard: Any = None
 

@@ -11,9 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from conformance.rules import base_rule_id
-from conformance.session import Session
-from conformance.verdicts import Summary, Verdict, summarise, worst
+from conformance.spec.rules import base_rule_id
+from conformance.spec.verdicts import Summary, Verdict, summarise, worst
+from conformance.suite.session import Session
 
 NO_CASE_YET = "no case yet"
 DESELECTED = "deselected"

@@ -1,0 +1,15 @@
+"""The suite: running the cases against one arm and collecting their verdicts.
+
+Owns the pytest plugin (:mod:`.plugin`: options, fixtures, collecting each
+case's verdicts), the run's :class:`.session.Session`, the known-state reset
+(:mod:`.arm_state`), watching the arm (:mod:`.observe`), the shared checks
+every case judges with (:mod:`.checks`), the per-rule results
+(:mod:`.results`), the dry run (:mod:`.dry_run`), starting the bundled
+reference as a process of its own (:mod:`.reference_process`) and what the
+suite says to and asks of the person at the arm (:mod:`.console`).
+
+May import: :mod:`conformance.spec`, :mod:`conformance.link`,
+:mod:`conformance.openrtm`. Never the verifier, the report writers or the
+cases: writers are told of the run through the hooks of :mod:`.hooks`.
+Start reading at :mod:`.plugin`.
+"""
