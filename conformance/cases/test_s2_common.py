@@ -28,7 +28,6 @@ from conformance.cases._helpers import (
     wait_rest,
     watch_state,
 )
-from conformance.report import terminal
 from conformance.spec import strategies as gen
 from conformance.spec.vocabulary import (
     GRIPPER_OPERATIONS,
@@ -41,6 +40,7 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
     VALUE_ERR,
 )
+from conformance.suite import console
 from conformance.suite.arm_state import (
     STATE_ALARM,
     STATE_MOVING,
@@ -68,11 +68,11 @@ def _need_alarm(arm, judge, rule_id: str, session_) -> None:
             judge.not_applicable(
                 rule_id, "the profile says an operator must act: run with --operator"
             )
-        attempt = arm.operator_alarm(terminal.ask)
+        attempt = arm.operator_alarm(console.ask)
     else:
         attempt = arm.provoke_alarm()
         if attempt.outcome != "alarm" and operator:
-            attempt = arm.operator_alarm(terminal.ask)
+            attempt = arm.operator_alarm(console.ask)
     if attempt.outcome != "alarm":
         judge.not_applicable(
             rule_id,
@@ -670,7 +670,7 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
         judge.not_applicable(
             rule, "needs a person to hold an emergency stop pressed (--operator)"
         )
-    attempt = arm.operator_alarm(terminal.ask)
+    attempt = arm.operator_alarm(console.ask)
     if attempt.outcome != "alarm":
         judge.not_applicable(rule, f"no alarm: {attempt.detail}")
     reply = common.call("clearAlarms")
@@ -691,7 +691,7 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
         "bit 0x04 = 1",
         f"state 0x{state:08x}",
     )
-    arm.operator_release(terminal.ask)
+    arm.operator_release(console.ask)
     judge.expect_code(
         rule,
         _clear_once_released(arm, common),

@@ -325,7 +325,3 @@ def main(argv: list[str] | None = None) -> int:
         return verify_command(args.file)
     parser.error(f"unknown command {args.command!r}")
     return EXIT_USAGE
-
-
-if __name__ == "__main__":
-    sys.exit(main())

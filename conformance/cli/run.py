@@ -110,7 +110,7 @@ def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
     it makes is kept in ``args.component`` and removed after the run."""
     from conformance.link.client import deadline_s
     from conformance.openrtm.discovery import DiscoveryError, attach
-    from conformance.report import terminal
+    from conformance.suite import console
 
     if not args.rtc:
         raise UsageProblem(
@@ -124,12 +124,12 @@ def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
             port_name=getattr(args, "port", None),
             activate_it=getattr(args, "activate", False),
             deadline_s=deadline_s(args.timeout_scale),
-            say=terminal.line,
+            say=console.line,
         )
     except DiscoveryError as exc:
         raise UsageProblem(exc.message) from exc
     args.component = component
-    terminal.line(f"target: {component.describe()}")
+    console.line(f"target: {component.describe()}")
     _find_data_ports(args, component)
     return component.common_ref, component.middle_ref
 
@@ -139,7 +139,7 @@ def _find_data_ports(args: argparse.Namespace, component) -> None:
     (conformance/openrtm/data_ports.py); kept in ``args.data_ports``."""
     from conformance.link.orb import client_orb
     from conformance.openrtm.data_ports import DataPortError, find_data_ports
-    from conformance.report import terminal
+    from conformance.suite import console
 
     try:
         found = find_data_ports([p.ref for p in component.info.ports])
@@ -152,7 +152,7 @@ def _find_data_ports(args: argparse.Namespace, component) -> None:
             orb.object_to_string(found.command.ref),
             orb.object_to_string(found.feedback.ref),
         )
-        terminal.line(
+        console.line(
             f"data ports: {found.command.name} (commands), "
             f"{found.feedback.name} (feedback)"
         )
@@ -169,12 +169,12 @@ def _find_data_ports(args: argparse.Namespace, component) -> None:
 
 
 def _release_component(args: argparse.Namespace) -> None:
-    from conformance.report import terminal
+    from conformance.suite import console
 
     component = getattr(args, "component", None)
     if component is not None:
         for warning in component.release():
-            terminal.line(f"jara-conform: warning: {warning}", err=True)
+            console.line(f"jara-conform: warning: {warning}", err=True)
 
 
 def _base_args() -> list[str]:
@@ -261,8 +261,8 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    from conformance.report import terminal
     from conformance.report.expectations import exit_status
+    from conformance.suite import console
     from conformance.suite.reference_process import ReferenceError_, start_reference
 
     if getattr(args, "dry_run", False):
@@ -273,7 +273,7 @@ def run_suite(args: argparse.Namespace) -> int:
         if common is not None and getattr(args, "reference_fault", None):
             raise UsageProblem("--reference-fault is for the bundled reference arm")
     except UsageProblem as exc:
-        terminal.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform: {exc}", err=True)
         return EXIT_USAGE
     args.report_dir = Path(args.report_dir) if args.report_dir else None
     report_dir = args.report_dir or default_report_dir()
@@ -293,7 +293,7 @@ def run_suite(args: argparse.Namespace) -> int:
         serve_args: tuple[str, ...] = ("--fault", fault) if fault else ()
         if fault:
             target_args += ("--reference-fault", fault)
-        terminal.line(
+        console.line(
             f"starting the bundled reference arm ({args.reference_model}"
             + (f", fault {fault}" if fault else "")
             + ") on a free loopback port"
@@ -301,7 +301,7 @@ def run_suite(args: argparse.Namespace) -> int:
         try:
             reference = start_reference(args.reference_model, report_dir, serve_args)
         except ReferenceError_ as exc:
-            terminal.line(f"jara-conform: {exc}", err=True)
+            console.line(f"jara-conform: {exc}", err=True)
             return EXIT_USAGE
         common, middle = reference.common_ref, reference.middle_ref
         args.bundled_reference = True
@@ -309,7 +309,7 @@ def run_suite(args: argparse.Namespace) -> int:
         target_args = ("--common", common) + (("--middle", middle) if middle else ())
         if getattr(args, "component", None) is not None:
             target_args = args.component.target_args
-    terminal.line(f"target: common {common}" + (f", middle {middle}" if middle else ""))
+    console.line(f"target: common {common}" + (f", middle {middle}" if middle else ""))
     keep = _Keep()
     try:
         code = pytest.main(
@@ -321,7 +321,7 @@ def run_suite(args: argparse.Namespace) -> int:
         _release_component(args)
     session = keep.session
     if session is None or session.summary is None:
-        terminal.line(
+        console.line(
             f"jara-conform: the run could not be made (pytest exit {int(code)})",
             err=True,
         )
@@ -366,15 +366,15 @@ class _Planned:
 
 def dry_run(args: argparse.Namespace) -> int:
     """--dry-run: the motions of the cases and the envelope; moves nothing."""
-    from conformance.report import terminal
     from conformance.spec.profile import load_profile
     from conformance.spec.rules import load_catalogue
+    from conformance.suite import console
     from conformance.suite.dry_run import plan_lines
 
     try:
         _check_options(args)
     except UsageProblem as exc:
-        terminal.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform: {exc}", err=True)
         return EXIT_USAGE
     bundled = not (args.common or args.target_file or args.naming or args.rtc)
     selected = {
@@ -384,7 +384,7 @@ def dry_run(args: argparse.Namespace) -> int:
     planned = _Planned(selected)
     code = pytest.main(_base_args() + ["--collect-only"], plugins=[planned])
     if code not in (0, pytest.ExitCode.NO_TESTS_COLLECTED):
-        terminal.line("jara-conform: the cases could not be collected", err=True)
+        console.line("jara-conform: the cases could not be collected", err=True)
         return EXIT_USAGE
     lines = plan_lines(
         planned.cases,
@@ -393,17 +393,17 @@ def dry_run(args: argparse.Namespace) -> int:
         allow_invalid=args.allow_invalid_motions,
     )
     for text in lines:
-        terminal.line(text)
+        console.line(text)
     return 0
 
 
 def list_cases(args: argparse.Namespace) -> int:
-    from conformance.report import terminal
+    from conformance.suite import console
 
     try:
         _check_options(args)
     except UsageProblem as exc:
-        terminal.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform: {exc}", err=True)
         return EXIT_USAGE
     argv = _base_args() + ["--collect-only", "--jara-list", *_selection_args(args)]
     code = pytest.main(argv)

@@ -312,35 +312,35 @@ def compare_fleets(a: dict[str, Any], b: dict[str, Any]) -> list[dict[str, Any]]
 
 def compare_fleet_command(a_source: str, b_source: str) -> int:
     """Print which target regressed on which rule; 1 when any did."""
-    from conformance.report import terminal
     from conformance.report.compare import EXIT_USAGE, EXIT_WORSE
+    from conformance.suite import console
 
     try:
         a, b = load_fleet_report(a_source), load_fleet_report(b_source)
     except ReportError as exc:
-        terminal.line(f"jara-conform compare: {exc}", err=True)
+        console.line(f"jara-conform compare: {exc}", err=True)
         return EXIT_USAGE
-    terminal.line(f"A: {a_source} (fleet {_fleet(a)}, {a['started']})")
-    terminal.line(f"B: {b_source} (fleet {_fleet(b)}, {b['started']})")
+    console.line(f"A: {a_source} (fleet {_fleet(a)}, {a['started']})")
+    console.line(f"B: {b_source} (fleet {_fleet(b)}, {b['started']})")
     entries = compare_fleets(a, b)
     for entry in entries:
         if not (entry["changes"] or entry["run_worse"] or entry["note"]):
             continue
         mark = "WORSE" if entry["worse"] else "changed"
         note = f" ({entry['note']})" if entry["note"] else ""
-        terminal.line(f"{mark:<8} {entry['target']}{note}")
+        console.line(f"{mark:<8} {entry['target']}{note}")
         for change in entry["changes"]:
             kind = change.kind.upper() if change.kind == "worse" else change.kind
-            terminal.line(
+            console.line(
                 f"  {kind:<13}{change.rule_id:<18} {change.before or '(absent)'} -> "
                 f"{change.after or '(absent)'}"
             )
         for reason in entry["run_worse"]:
-            terminal.line(f"  {reason}")
+            console.line(f"  {reason}")
     regressed = [e["target"] for e in entries if e["worse"]]
     if not any(e["changes"] or e["run_worse"] or e["note"] for e in entries):
-        terminal.line("no target changed")
-    terminal.line(
+        console.line("no target changed")
+    console.line(
         f"B is worse than A for {', '.join(regressed)}"
         if regressed
         else "B is not worse than A"

@@ -191,27 +191,27 @@ def _default_report_dir() -> Path:
 def fleet_command(args: argparse.Namespace) -> int:
     from conformance.fleet.config import load_fleet
     from conformance.fleet.report import write_fleet_reports
-    from conformance.report import terminal
+    from conformance.suite import console
 
     try:
         fleet = load_fleet(args.fleet_file)
         check_reference_names(fleet)
     except FleetError as exc:
-        terminal.line(f"jara-conform fleet: {exc}", err=True)
+        console.line(f"jara-conform fleet: {exc}", err=True)
         return EXIT_USAGE
     if args.numprocesses is not None and args.tx:
-        terminal.line(
+        console.line(
             "jara-conform fleet: give -n N (local workers) or --tx SPEC, not both "
             "(--tx 2*popen adds two local workers to remote ones)",
             err=True,
         )
         return EXIT_USAGE
     if args.numprocesses is not None and args.numprocesses < 0:
-        terminal.line("jara-conform fleet: -n must be 0 or more", err=True)
+        console.line("jara-conform fleet: -n must be 0 or more", err=True)
         return EXIT_USAGE
     for target in fleet.targets:
         if not target.bundled and not target.yes:
-            terminal.line(
+            console.line(
                 f"jara-conform fleet: warning: target {target.name!r} is an arm "
                 "given by address and has no 'yes = true': its run cannot ask "
                 "before the first motion (a fleet job has no terminal)",
@@ -228,7 +228,7 @@ def fleet_command(args: argparse.Namespace) -> int:
         if numprocesses
         else "this process"
     )
-    terminal.line(f"fleet {fleet.name}: {len(fleet.targets)} target(s) on {where}")
+    console.line(f"fleet {fleet.name}: {len(fleet.targets)} target(s) on {where}")
     stdout = sys.stdout
     run = run_fleet(
         fleet,
@@ -240,9 +240,9 @@ def fleet_command(args: argparse.Namespace) -> int:
     paths = write_fleet_reports(run)
     status = worst_status(run)
     for path in paths:
-        terminal.line(f"report: {path}")
+        console.line(f"report: {path}")
     meaning = {0: "every target conformant", 1: "some target not conformant"}
-    terminal.line(
+    console.line(
         f"fleet {fleet.name}: {meaning.get(status, 'some target not completed')} "
         f"(exit {status}, {run.duration_s:.1f} s)"
     )

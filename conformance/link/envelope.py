@@ -50,6 +50,8 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
+
 # A Cartesian target's largest distance (m) and rotation (rad) from the pose
 # last read at rest. The cases teach Cartesian targets by joint steps of a few
 # hundredths of a radian, which move the tool by centimetres; a tenth of a
@@ -59,8 +61,6 @@ MAX_CARTESIAN_TURN_RAD = 0.6
 # An arc is checked at this many points, plus a margin for the chord between
 # two of them (its sagitta).
 ARC_CHECK_POINTS = 64
-# Rotations count as orthonormal within this (spec 3: "counts as orthonormal").
-ORTHONORMAL_TOL = 1e-6
 # Absolute values the spec allows for ratios (percent).
 RATIO_MAX_PERCENT = 100
 
@@ -168,7 +168,7 @@ def _orthonormal(rot: list[list[float]]) -> bool:
     for i in range(3):
         for j in range(3):
             dot = sum(rot[k][i] * rot[k][j] for k in range(3))
-            if abs(dot - (1.0 if i == j else 0.0)) > ORTHONORMAL_TOL:
+            if abs(dot - (1.0 if i == j else 0.0)) > ORTHONORMAL_TOLERANCE:
                 return False
     det = (
         rot[0][0] * (rot[1][1] * rot[2][2] - rot[1][2] * rot[2][1])
@@ -419,7 +419,7 @@ class EnvelopeGuard:
         else:
             own = [1.0, 0, 0, 0, 0, 1.0, 0, 0, 0, 0, 1.0, 0]
         return all(
-            abs(a - b) <= ORTHONORMAL_TOL for a, b in zip(flat, own, strict=True)
+            abs(a - b) <= ORTHONORMAL_TOLERANCE for a, b in zip(flat, own, strict=True)
         )
 
     def _invalid(self, op: str, what: str) -> _Ticket:

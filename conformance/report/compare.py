@@ -15,8 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from conformance.report import REPORT_JSON, TRACE_MCAP, terminal
+from conformance.report import REPORT_JSON, TRACE_MCAP
 from conformance.report.json_report import ReportError, load_report
+from conformance.suite import console
 
 EXIT_WORSE = 1
 EXIT_USAGE = 2
@@ -105,7 +106,7 @@ def compare_command(a_source: str, b_source: str) -> int:
     if all(fleets):
         return compare_fleet_command(a_source, b_source)
     if any(fleets):
-        terminal.line(
+        console.line(
             "jara-conform compare: give two run reports or two fleet reports, "
             "not one of each",
             err=True,
@@ -114,21 +115,21 @@ def compare_command(a_source: str, b_source: str) -> int:
     try:
         a, b = _load(a_source), _load(b_source)
     except ReportError as exc:
-        terminal.line(f"jara-conform compare: {exc}", err=True)
+        console.line(f"jara-conform compare: {exc}", err=True)
         return EXIT_USAGE
     changes, run_worse = compare(a, b)
-    terminal.line(f"A: {a_source} ({a['started']}, seed {a['seed']}, {a['level']})")
-    terminal.line(f"B: {b_source} ({b['started']}, seed {b['seed']}, {b['level']})")
+    console.line(f"A: {a_source} ({a['started']}, seed {a['seed']}, {a['level']})")
+    console.line(f"B: {b_source} ({b['started']}, seed {b['seed']}, {b['level']})")
     if not changes:
-        terminal.line("no rule changed verdict")
+        console.line("no rule changed verdict")
     for change in changes:
-        terminal.line(
+        console.line(
             f"  {change.kind.upper() if change.kind == 'worse' else change.kind:<13}"
             f"{change.rule_id:<18} {change.before or '(absent)'} -> "
             f"{change.after or '(absent)'}"
         )
     for reason in run_worse:
-        terminal.line(f"  {reason}")
+        console.line(f"  {reason}")
     worse = run_worse or any(c.kind == "worse" for c in changes)
-    terminal.line("B is worse than A" if worse else "B is not worse than A")
+    console.line("B is worse than A" if worse else "B is not worse than A")
     return EXIT_WORSE if worse else 0

@@ -26,8 +26,8 @@ from importlib import resources
 from pathlib import Path
 
 from conformance import __version__
-from conformance.report import terminal
 from conformance.spec.verdicts import Verdict, worst
+from conformance.suite import console
 
 MANIFEST = "manifest.json"
 MANIFEST_SCHEMA = "jara-conformance/package/1"
@@ -249,22 +249,22 @@ def verify_command(path: str) -> int:
         findings = verify(path)
         manifest = json.loads(read_package(path)[MANIFEST])
     except PackageError as exc:
-        terminal.line(f"jara-conform verify-package: {exc}", err=True)
+        console.line(f"jara-conform verify-package: {exc}", err=True)
         return EXIT_UNREADABLE
     except ValueError:
         manifest = {}
     suite = manifest.get("suite") or {}
     if findings:
-        terminal.line(f"{path}: ALTERED")
+        console.line(f"{path}: ALTERED")
         for finding in findings:
-            terminal.line(f"  - {finding}")
+            console.line(f"  - {finding}")
         return EXIT_ALTERED
     files = manifest.get("files", {})
-    terminal.line(f"{path}: intact ({len(files)} files match the manifest)")
+    console.line(f"{path}: intact ({len(files)} files match the manifest)")
     info = manifest.get("manip_info") or {}
     summary = manifest.get("summary") or {}
     profile = (manifest.get("profile") or {}).get("name")
-    terminal.line(
+    console.line(
         f"  arm {info.get('manufactur', '?')} {info.get('type', '?')}, level "
         f"{manifest.get('level')}, profile {profile}"
         f", seed {manifest.get('seed')}, conformant {summary.get('conformant')}, "
@@ -272,7 +272,7 @@ def verify_command(path: str) -> int:
     )
     here = suite_hash()
     same = "the same as" if suite.get("sha256") == here else "not the same as"
-    terminal.line(
+    console.line(
         f"  made by jara-conformance {suite.get('version')} (suite hash "
         f"{str(suite.get('sha256'))[:16]}…), {same} this suite ({__version__}, "
         f"{here[:16]}…), on host {(manifest.get('host') or {}).get('name')}"

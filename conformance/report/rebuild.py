@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from conformance import __version__
-from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP, terminal
+from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP
 from conformance.report.json_report import (
     RULE_PLACEHOLDER,
     SCHEMA,
@@ -22,6 +22,7 @@ from conformance.report.json_report import (
 from conformance.report.mcap_trace import Trace, TraceError, read_trace
 from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.spec.verdicts import Verdict, summarise, worst
+from conformance.suite import console
 
 EXIT_USAGE = 2
 NOT_REACHED = "not reached: the run ended before a case judged this rule"
@@ -167,11 +168,11 @@ def rebuild_command(source: str, out: str | None) -> int:
     try:
         paths = rebuild(source, out)
     except (ReportError, TraceError) as exc:
-        terminal.line(f"jara-conform report: {exc}", err=True)
+        console.line(f"jara-conform report: {exc}", err=True)
         return EXIT_USAGE
     except OSError as exc:
-        terminal.line(f"jara-conform report: {exc}", err=True)
+        console.line(f"jara-conform report: {exc}", err=True)
         return EXIT_USAGE
     for path in paths:
-        terminal.line(f"wrote {path}")
+        console.line(f"wrote {path}")
     return 0

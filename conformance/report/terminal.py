@@ -36,21 +36,6 @@ def _label(verdict: Verdict, stream) -> str:
     return text
 
 
-def line(text: str, err: bool = False) -> None:
-    stream = sys.stderr if err else sys.stdout
-    print(text, file=stream, flush=True)
-
-
-def ask(prompt: str) -> bool:
-    """Ask the person at the arm; False when they answer no or cannot answer."""
-    print(prompt, flush=True)
-    try:
-        answer = input()
-    except EOFError:
-        return False
-    return answer.strip().lower() not in ("no", "n")
-
-
 def case_line(result) -> None:
     """Progress: the verdict this case gave each of its rules."""
     from conformance.spec.verdicts import worst

@@ -96,8 +96,6 @@ Box = Sequence[Range]
 PositionBox = tuple[Range, Range, Range]
 Matrix = list[list[float]]
 
-# Spec 3: a rotation is orthonormal when RᵀR = I and det R = 1 within this.
-SPEC_ORTHONORMAL_TOLERANCE = 1e-6
 # Invalid rotations miss that test by at least this much (max |RᵀR - I| or
 # |det R - 1|), a thousand times the tolerance, so no arm's rounding blurs it.
 NON_ORTHONORMAL_MIN_ERROR = 1e-3

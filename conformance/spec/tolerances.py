@@ -19,7 +19,7 @@ MIN_POLL_INTERVAL_S = 0.001
 # Distance within which the arm counts as at a pose it was sent to (rad or m).
 POSE_REACHED_RAD = 1e-3
 # A setting read back after an OK set equals the value set up to this
-# relative error (an arm may store it in another unit; conformance/verifier/judge.py).
+# relative error (an arm may store it in another unit; the verifier's too).
 READBACK_RELATIVE = 1e-9
 # Cartesian distance the suite's alarm-provoking arc reaches past its box (m).
 ALARM_ARC_RADIUS_M = 0.05
@@ -27,12 +27,15 @@ ALARM_BOX_MARGIN_M = 0.002
 # Half the joint move the suite uses to look for a path that leaves its box.
 ALARM_JOINT_STEP_RAD = 0.2
 
+# Spec 3: a rotation counts as orthonormal when RᵀR = I and det R = 1 within
+# this (strategies, the envelope, the cases and the verifier all judge by it).
+ORTHONORMAL_TOLERANCE = 1e-6
 # Cartesian feedback agrees with what a frame change predicts within this (m,
 # and rad for rotation entries), plus what the joint noise moves the tool by
 # over a lever this long (m): the suite's MID.FRAME.* cases and the verifier.
 FRAME_TOLERANCE_M = 1e-6
 FRAME_NOISE_LEVER_M = 2.0
-# -- watching motions (conformance/suite/observe.py) --------------------------------
+# -- watching motions (conformance/suite/observe.py) ---------------------------
 # Getter calls the run makes to measure its round trip, and samples to measure
 # the sampler's period jitter, at the start of the run.
 LINK_PROBE_CALLS = 200

@@ -25,6 +25,7 @@ import pytest
 from conformance.report import terminal
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import ReplyClass
+from conformance.suite import console
 from conformance.suite.checks import CaseStop, Judge, describe_reply
 from conformance.suite.session import LEVELS, CaseResult, RunOptions, Session
 
@@ -264,7 +265,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         run.completed = False
         run.abort_reason = str(exc)
         run.common = None
-        terminal.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform: {exc}", err=True)
 
 
 class _ArmSetupError(Exception):
@@ -370,10 +371,10 @@ def _confirm_motion(run: Session) -> None:
         )
     from conformance.link.envelope import describe_limits
 
-    terminal.line("The suite is about to move the arm under test, inside:")
+    console.line("The suite is about to move the arm under test, inside:")
     for text in describe_limits(run.guard.limits):
-        terminal.line(f"  {text}")
-    terminal.line("Type 'yes' and Enter to go on (anything else stops the run):")
+        console.line(f"  {text}")
+    console.line("Type 'yes' and Enter to go on (anything else stops the run):")
     try:
         answer = input()
     except EOFError:
@@ -550,7 +551,7 @@ def pytest_collection_modifyitems(
     items[:] = keep
     if config.getoption("jara_list"):
         for item in items:
-            terminal.line(f"{case_id_of(item)}  {' '.join(case_rules(item))}")
+            console.line(f"{case_id_of(item)}  {' '.join(case_rules(item))}")
 
 
 # -- fixtures -----------------------------------------------------------------
@@ -624,7 +625,7 @@ def arm(request: pytest.FixtureRequest):
     yield run.arm
     if run.target_dead or run.interrupted:
         return  # gone, or stopped where it is: nothing is moved back
-    run.arm.operator_release(terminal.ask)
+    run.arm.operator_release(console.ask)
     # Put the arm back now, so that the case's time includes its own cleanup
     # and the arm is never left moving; a failure here shows in the next
     # case's setup, which tries again.
@@ -660,7 +661,7 @@ def ports(request: pytest.FixtureRequest, arm):
         raise _SetupBroken(f"the data ports cannot be connected: {exc}") from exc
     yield session
     for warning in session.close():
-        terminal.line(f"jara-conform: warning: {warning}", err=True)
+        console.line(f"jara-conform: warning: {warning}", err=True)
 
 
 # -- running ------------------------------------------------------------------
@@ -865,7 +866,7 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem):
         run.abort_reason = (
             f"the target stopped answering during {case_id}: the run was aborted"
         )
-        terminal.line(f"jara-conform: {run.abort_reason}", err=True)
+        console.line(f"jara-conform: {run.abort_reason}", err=True)
     run.recorder.case_id = None
 
 
@@ -906,7 +907,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         try:
             run.arm.restore_settings()
         except ArmStateError as exc:
-            terminal.line(
+            console.line(
                 f"jara-conform: could not put the arm's settings back: {exc}",
                 err=True,
             )
@@ -918,7 +919,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         try:
             run.arm.finish()
         except ArmStateError as exc:
-            terminal.line(
+            console.line(
                 f"jara-conform: could not put the arm's settings back: {exc}",
                 err=True,
             )
@@ -939,4 +940,4 @@ def _write_reports(run: Session) -> None:
     terminal.summary(run, table, summary, paths)
     if run.expectation_result is not None:
         for text in terminal_lines(run.expectation_result):
-            terminal.line(text)
+            console.line(text)

@@ -56,10 +56,10 @@ from typing import Any
 import numpy as np
 
 from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
-from conformance.spec.strategies import SPEC_ORTHONORMAL_TOLERANCE
 from conformance.spec.tolerances import (
     FRAME_NOISE_LEVER_M,
     FRAME_TOLERANCE_M,
+    ORTHONORMAL_TOLERANCE,
     READBACK_RELATIVE,
     Timing,
 )
@@ -406,10 +406,7 @@ def _rotation_problem(matrix: Any) -> str | None:
     rot = np.array([r[:3] for r in rows], dtype=float)  # type: ignore[index]
     error = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
     det = float(np.linalg.det(rot))
-    if (
-        error > SPEC_ORTHONORMAL_TOLERANCE
-        or abs(det - 1.0) > SPEC_ORTHONORMAL_TOLERANCE
-    ):
+    if error > ORTHONORMAL_TOLERANCE or abs(det - 1.0) > ORTHONORMAL_TOLERANCE:
         return f"RᵀR deviates from I by {error:.3g}, det R = {det:.6g}"
     return None
 
@@ -1299,7 +1296,7 @@ class Verifier:
                 problem is None,
                 obs,
                 "getFeedbackPosCartesian",
-                f"an orthonormal rotation (within {SPEC_ORTHONORMAL_TOLERANCE:g})",
+                f"an orthonormal rotation (within {ORTHONORMAL_TOLERANCE:g})",
                 problem or "",
             )
             if problem is None:

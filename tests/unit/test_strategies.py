@@ -14,6 +14,7 @@ from hypothesis import strategies as st
 
 from conformance.spec import strategies as S
 from conformance.spec.strategies import Invalid, InvalidKind
+from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
 
 FAST = settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow]
@@ -53,7 +54,7 @@ def orthonormality_errors(rotation) -> tuple[float, float]:
 def spec_orthonormal(rotation) -> bool:
     gram, det = orthonormality_errors(rotation)
     # NaN compares false, so a matrix with NaN is never orthonormal.
-    return gram <= S.SPEC_ORTHONORMAL_TOLERANCE and det <= S.SPEC_ORTHONORMAL_TOLERANCE
+    return gram <= ORTHONORMAL_TOLERANCE and det <= ORTHONORMAL_TOLERANCE
 
 
 def rotation_of(hg) -> list[list[float]]:
