@@ -10,11 +10,10 @@ import math
 import time
 
 from conformance.link.client import ArmClient, Reply
-from conformance.spec.vocabulary import BROKEN_LINK, OK
-from conformance.suite.arm_state import STATE_MOVING, ArmState
+from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
+from conformance.suite.arm_state import ArmState
 from conformance.suite.checks import CaseError, Judge, describe_reply
 
-GRIPPER_OPERATIONS = ("openGripper", "closeGripper", "moveGripper")
 # Spec 3.2: 1-3 axis arms answer NG to linear and PTP Cartesian motions, and
 # a 1-axis arm to circular ones.
 NG_BELOW_FOUR_AXES = (

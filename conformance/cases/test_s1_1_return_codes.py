@@ -25,9 +25,9 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
+    STATE_SERVO,
     ReplyClass,
 )
-from conformance.suite.arm_state import STATE_SERVO
 from conformance.suite.checks import CaseError, describe_reply
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)

@@ -20,8 +20,9 @@ from conformance.cases._helpers import (
 )
 from conformance.link.records import CallRecord
 from conformance.spec.verdicts import Verdict
-from conformance.spec.vocabulary import FULL_MOTION_QUEUE_ERR, OK
-from conformance.suite.arm_state import (
+from conformance.spec.vocabulary import (
+    FULL_MOTION_QUEUE_ERR,
+    OK,
     STATE_ALARM,
     STATE_BUFFER_FULL,
     STATE_MOVING,

@@ -37,15 +37,13 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
+    STATE_ALARM,
+    STATE_MOVING,
+    STATE_SERVO,
     STATUS_ERR,
     VALUE_ERR,
 )
 from conformance.suite import console
-from conformance.suite.arm_state import (
-    STATE_ALARM,
-    STATE_MOVING,
-    STATE_SERVO,
-)
 
 # Spec 1.3: the alarm codes an implementation may report.
 DEFINED_ALARM_CODES = range(0x1, 0x6)

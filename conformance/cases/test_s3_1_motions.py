@@ -38,10 +38,12 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
+    STATE_ALARM,
+    STATE_SERVO,
     STATUS_ERR,
     VALUE_ERR,
 )
-from conformance.suite.arm_state import STATE_ALARM, STATE_SERVO, ArmStateError
+from conformance.suite.arm_state import ArmStateError
 from conformance.suite.observe import (
     MotionTolerances,
     fastest_ptp_duration_s,

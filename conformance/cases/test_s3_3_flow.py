@@ -28,15 +28,15 @@ import pytest
 
 from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
 from conformance.spec.verdicts import Verdict
-from conformance.spec.vocabulary import OK, STATUS_ERR
-from conformance.suite.arm_state import (
+from conformance.spec.vocabulary import (
+    OK,
     STATE_ALARM,
     STATE_MOVING,
     STATE_PAUSED,
     STATE_SERVO,
-    AlarmAttempt,
-    ArmStateError,
+    STATUS_ERR,
 )
+from conformance.suite.arm_state import AlarmAttempt, ArmStateError
 from conformance.suite.observe import (
     MotionTolerances,
     Sampler,

@@ -39,8 +39,7 @@ from conformance.spec.tolerances import (
     FRAME_TOLERANCE_M,
     READBACK_RELATIVE,
 )
-from conformance.spec.vocabulary import OK, VALUE_ERR, code_name
-from conformance.suite.arm_state import STATE_MOVING
+from conformance.spec.vocabulary import OK, STATE_MOVING, VALUE_ERR, code_name
 from conformance.suite.observe import (
     MotionTolerances,
     Trace,

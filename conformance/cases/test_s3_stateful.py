@@ -57,19 +57,16 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
-    STATUS_ERR,
-    VALUE_ERR,
-    code_name,
-)
-from conformance.suite.arm_state import (
     STATE_ALARM,
     STATE_BUFFER_FULL,
     STATE_MOVING,
     STATE_PAUSED,
     STATE_SERVO,
-    AlarmAttempt,
-    ArmStateError,
+    STATUS_ERR,
+    VALUE_ERR,
+    code_name,
 )
+from conformance.suite.arm_state import AlarmAttempt, ArmStateError
 from conformance.suite.checks import CaseError, describe_reply
 
 # -- the model ------------------------------------------------------------------

@@ -48,8 +48,7 @@ from conformance.spec.tolerances import (
     POSE_REACHED_RAD,
 )
 from conformance.spec.verdicts import Verdict
-from conformance.spec.vocabulary import OK
-from conformance.suite.arm_state import STATE_ALARM
+from conformance.spec.vocabulary import OK, STATE_ALARM
 from conformance.suite.checks import CaseError, CheckFailed, RuleOutcome
 
 ALARM_OVERSPEED = 0x3

@@ -51,6 +51,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
+from conformance.spec.vocabulary import (
+    CARTESIAN_MOTION_OPERATIONS,
+    FLOW_OPERATIONS,
+    FRAME_OPERATIONS,
+    GRIPPER_OPERATIONS,
+    JOINT_MOTION_OPERATIONS,
+    MOTION_OPERATIONS,
+    RATIO_MAX_PERCENT,
+    STATE_MOVING,
+    STATE_PAUSED,
+)
 
 # A Cartesian target's largest distance (m) and rotation (rad) from the pose
 # last read at rest. The cases teach Cartesian targets by joint steps of a few
@@ -61,24 +72,9 @@ MAX_CARTESIAN_TURN_RAD = 0.6
 # An arc is checked at this many points, plus a margin for the chord between
 # two of them (its sagitta).
 ARC_CHECK_POINTS = 64
-# Absolute values the spec allows for ratios (percent).
-RATIO_MAX_PERCENT = 100
 
-JOINT_MOTIONS = ("movePTPJointAbs", "movePTPJointRel")
-CARTESIAN_MOTIONS = (
-    "movePTPCartesianAbs",
-    "movePTPCartesianRel",
-    "moveLinearCartesianAbs",
-    "moveLinearCartesianRel",
-    "moveCircularCartesianAbs",
-    "moveCircularCartesianRel",
-)
-GRIPPER_MOTIONS = ("openGripper", "closeGripper", "moveGripper")
-MOTIONS = JOINT_MOTIONS + CARTESIAN_MOTIONS + GRIPPER_MOTIONS + ("goHome",)
-FLOW = ("stop", "pause", "resume", "servoOFF")
-FRAME_SETTINGS = ("setBaseOffset", "setControlPointOffset")
-STATE_MOVING = 0x02
-STATE_PAUSED = 0x10
+# The flow commands that change the current motion (and servoOFF, which ends it).
+FLOW_COMMANDS = (*FLOW_OPERATIONS, "servoOFF")
 
 Box = list[tuple[float, float]]
 
@@ -362,7 +358,7 @@ class EnvelopeGuard:
             # resting arm at rest.
             if ticket is not None:
                 ticket.rest_before = self._rest_since
-            if ticket is not None and ticket.op in MOTIONS:
+            if ticket is not None and ticket.op in MOTION_OPERATIONS:
                 self._motions_in_flight += 1
                 self._rest_since = None
             return ticket
@@ -373,15 +369,15 @@ class EnvelopeGuard:
         raise refusal
 
     def _decide(self, op: str, args: list) -> _Ticket | None:
-        if self._halted is not None and op in MOTIONS + ("resume",):
+        if self._halted is not None and op in MOTION_OPERATIONS + ("resume",):
             self._refuse(op, self._halted)
-        if op in JOINT_MOTIONS:
+        if op in JOINT_MOTION_OPERATIONS:
             return self._joint_motion(op, args[0])
-        if op in CARTESIAN_MOTIONS:
+        if op in CARTESIAN_MOTION_OPERATIONS:
             return self._cartesian_motion(op, args)
         if op == "goHome":
             return self._go_home()
-        if op in GRIPPER_MOTIONS:
+        if op in GRIPPER_OPERATIONS:
             if op == "moveGripper" and not 0 <= int(args[0]) <= RATIO_MAX_PERCENT:
                 return self._invalid(op, f"gripper ratio {args[0]} is past 100 %")
             return _Ticket(op)
@@ -394,7 +390,7 @@ class EnvelopeGuard:
                     "(--allow-invalid-motions)",
                 )
             return _Ticket(op)
-        if op in FLOW:
+        if op in FLOW_COMMANDS:
             return _Ticket(op)
         if op in ("setSpeedJoint", "setSpeedCartesian"):
             return self._speed_ratio(op, int(args[0]))
@@ -404,7 +400,7 @@ class EnvelopeGuard:
             return self._max_speed_cartesian(op, args[0])
         if op == "setHome":
             return self._set_home(args[0])
-        if op in FRAME_SETTINGS:
+        if op in FRAME_OPERATIONS:
             return _Ticket(op, own_frame=self._is_own_frame(op, args[0]))
         return None
 
@@ -737,7 +733,7 @@ class EnvelopeGuard:
             unknown = code is None
             if ticket is not None:
                 self._settle(ticket, accepted, unknown)
-                if ticket.op in MOTIONS:
+                if ticket.op in MOTION_OPERATIONS:
                     self._motions_in_flight -= 1
                     self._last_motion_end = time.monotonic()
             elif op == "getState":
@@ -747,7 +743,7 @@ class EnvelopeGuard:
 
     def _settle(self, t: _Ticket, accepted: bool, unknown: bool) -> None:
         maybe = accepted or unknown
-        if t.op in MOTIONS:
+        if t.op in MOTION_OPERATIONS:
             if not maybe:
                 # Refused: the arm says it queued nothing, so a rest it was
                 # in still holds; the reach counts the target all the same.
@@ -797,7 +793,7 @@ class EnvelopeGuard:
         if t.op == "setHome" and maybe:
             self._home = t.home if accepted else None
             return
-        if t.op in FRAME_SETTINGS and maybe:
+        if t.op in FRAME_OPERATIONS and maybe:
             self._frame_epoch += 1
             self._anchor = None
             self._cart_end = None

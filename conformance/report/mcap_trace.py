@@ -38,6 +38,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from conformance.link.records import CallRecord, Record, SampleRecord
+from conformance.spec.vocabulary import STATE_BITS
 
 PROFILE = "jara-conformance"
 FLUSH_INTERVAL_S = 0.5  # the most a killed run can lose of its trace
@@ -60,14 +61,6 @@ SAMPLE_TOPICS = {
 }
 _PORT_KINDS = ("port_command", "port_feedback")
 
-# State bits of spec 1.2, named as flags of a /jara/state message.
-STATE_BITS = {
-    "servo_on": 0x01,
-    "moving": 0x02,
-    "alarm": 0x04,
-    "buffer_full": 0x08,
-    "paused": 0x10,
-}
 
 _ANY = {}  # a JSON-schema "anything" (arguments and replies vary by operation)
 _NUMBER_OR_TEXT = {"type": ["number", "string"]}  # NaN travels as "NaN"

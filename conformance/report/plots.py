@@ -28,8 +28,8 @@ matplotlib.use("Agg")  # no display: render to SVG text only
 import matplotlib.pyplot as plt  # noqa: E402 - after choosing the backend
 import numpy as np  # noqa: E402
 
-from conformance.report.mcap_trace import STATE_BITS, carpos_translation  # noqa: E402
-from conformance.spec.vocabulary import MOTION_OPERATIONS
+from conformance.report.mcap_trace import carpos_translation
+from conformance.spec.vocabulary import MOTION_OPERATIONS, STATE_BITS
 
 FIGURE_WIDTH_IN = 9.0
 PANEL_HEIGHT_IN = 2.3

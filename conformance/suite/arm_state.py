@@ -28,14 +28,14 @@ from conformance.spec.tolerances import (
     POSE_REACHED_RAD,
     Timing,
 )
-from conformance.spec.vocabulary import BROKEN_LINK, NOT_IMPLEMENTED, OK
+from conformance.spec.vocabulary import (
+    BROKEN_LINK,
+    NOT_IMPLEMENTED,
+    OK,
+    STATE_ALARM,
+    STATE_MOVING,
+)
 from conformance.suite.checks import describe_reply
-
-STATE_SERVO = 0x01
-STATE_MOVING = 0x02
-STATE_ALARM = 0x04
-STATE_BUFFER_FULL = 0x08
-STATE_PAUSED = 0x10
 
 
 class ArmStateError(Exception):

@@ -83,11 +83,8 @@ from conformance.spec.tolerances import (
     TIMELY_FLOOR_S,
     Timing,
 )
-from conformance.spec.vocabulary import BROKEN_LINK, OK
+from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
 from conformance.suite.checks import CaseError, Judge, describe_reply
-
-STATE_MOVING = 0x02
-
 
 # -- samples ------------------------------------------------------------------
 

@@ -26,15 +26,13 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
-    STATUS_ERR,
-    VALUE_ERR,
-)
-from conformance.suite.arm_state import (
     STATE_ALARM,
     STATE_BUFFER_FULL,
     STATE_MOVING,
     STATE_PAUSED,
     STATE_SERVO,
+    STATUS_ERR,
+    VALUE_ERR,
 )
 
 MOVE = Command("move")
