@@ -15,8 +15,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
+from conformance.cases._alarm import need_alarm
 from conformance.cases._helpers import (
-    CIRCULAR,
     joints_of,
     limit_seq,
     limits,
@@ -30,6 +30,9 @@ from conformance.cases._helpers import (
 )
 from conformance.spec import strategies as gen
 from conformance.spec.vocabulary import (
+    CIRCULAR_MOTION_OPERATIONS,
+    DEFINED_ALARM_CODES,
+    FIRST_VENDOR_ALARM_CODE,
     GRIPPER_OPERATIONS,
     MOTION_OPERATIONS,
     NG,
@@ -45,38 +48,9 @@ from conformance.spec.vocabulary import (
 )
 from conformance.suite import console
 
-# Spec 1.3: the alarm codes an implementation may report.
-DEFINED_ALARM_CODES = range(0x1, 0x6)
-FIRST_VENDOR_ALARM_CODE = 0x400
 CARTESIAN_LIMIT_ALARM = 0x5
 JOINT_LIMIT_ALARM = 0x4
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
-
-
-def _need_alarm(arm, judge, rule_id: str, session_) -> None:
-    """Bring the arm into an alarm, or stop the case as not applicable, saying why.
-
-    The suite provokes a Cartesian soft-limit alarm itself; where the profile
-    says a person must act, or the arm allows no such alarm, the operator is
-    asked to press the emergency stop (only with --operator).
-    """
-    operator = session_.options.operator
-    if session_.profile.needs_operator(rule_id):
-        if not operator:
-            judge.not_applicable(
-                rule_id, "the profile says an operator must act: run with --operator"
-            )
-        attempt = arm.operator_alarm(console.ask)
-    else:
-        attempt = arm.provoke_alarm()
-        if attempt.outcome != "alarm" and operator:
-            attempt = arm.operator_alarm(console.ask)
-    if attempt.outcome != "alarm":
-        judge.not_applicable(
-            rule_id,
-            f"no alarm could be brought about ({attempt.outcome}: {attempt.detail})"
-            + ("" if operator else "; with --operator a person may press an e-stop"),
-        )
 
 
 # -- COMMON.INFO ---------------------------------------------------------------
@@ -389,7 +363,7 @@ def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, sess
 def test_soft_limits_refused_during_alarm(arm, common, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
     before = limits(read(judge, rule, common, "getSoftLimitJoint"))
-    _need_alarm(arm, judge, rule, session_)
+    need_alarm(arm, judge, rule, session_)
     narrower = [(lo + (hi - lo) * 0.01, hi - (hi - lo) * 0.01) for lo, hi in before]
     reply = common.call("setSoftLimitJoint", limit_seq(jara, narrower))
     judge.lenient(
@@ -524,7 +498,7 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
         if (
             op in NG_BELOW_FOUR_AXES
             and axis_num <= 3
-            or op in CIRCULAR
+            or op in CIRCULAR_MOTION_OPERATIONS
             and axis_num == 1
         ):
             allowed.add(NG)  # spec 3.2: this arm cannot do that kind of motion
@@ -586,7 +560,7 @@ def test_no_alarm_empty_list_bit_clear(arm, common, judge):
 
 @pytest.mark.rules("COMMON.ALARM.2", "STATE.ALARM")
 def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
-    _need_alarm(arm, judge, "COMMON.ALARM.2", session_)
+    need_alarm(arm, judge, "COMMON.ALARM.2", session_)
     alarms = read(judge, "COMMON.ALARM.2", common, "getActiveAlarm")
     state = state_of(judge, "STATE.ALARM", common)
     judge.check(
@@ -619,7 +593,7 @@ def test_clear_alarms_clears(arm, common, judge, session_):
     judge.expect_code(
         "COMMON.ALARM.1", common.call("clearAlarms"), OK, "clearAlarms with no alarm"
     )
-    _need_alarm(arm, judge, "COMMON.ALARM.1", session_)
+    need_alarm(arm, judge, "COMMON.ALARM.1", session_)
     judge.expect_code(
         "COMMON.ALARM.1",
         common.call("clearAlarms"),
@@ -711,7 +685,7 @@ def test_alarm_refuses_motion_and_servo_on(
     arm, common, middle, judge, jara, session_, manip_info
 ):
     rule = "COMMON.ALARM.3"
-    _need_alarm(arm, judge, rule, session_)
+    need_alarm(arm, judge, rule, session_)
     axis_num = manip_info["axisNum"]
     joints = joints_of(judge, rule, common)
     target = arm.step_target(

@@ -17,8 +17,20 @@ import time
 import numpy as np
 import pytest
 
+from conformance.cases._alarm import need_alarm
+from conformance.cases._cartesian import (
+    axis_sets,
+    car_pos,
+    cartesian_or_na,
+    current_pose,
+    judge_arc,
+    refused_as_unreachable,
+    relative_delta,
+    send_arc,
+    teach,
+    unreachable_na,
+)
 from conformance.cases._helpers import (
-    CIRCULAR,
     joints_of,
     max_abs_diff,
     motion_args,
@@ -27,9 +39,12 @@ from conformance.cases._helpers import (
     wait_rest,
     watch_state,
 )
-from conformance.cases.test_s2_common import _need_alarm
+from conformance.cases._motion import start_joints, step, task_of, tolerances
+from conformance.link.urdf_model import UrdfError, UrdfModel
+from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
+    CIRCULAR_MOTION_OPERATIONS,
     FULL_MOTION_QUEUE_ERR,
     GRIPPER_OPERATIONS,
     MOTION_OPERATIONS,
@@ -45,12 +60,10 @@ from conformance.spec.vocabulary import (
 )
 from conformance.suite.arm_state import ArmStateError
 from conformance.suite.observe import (
-    MotionTolerances,
     fastest_ptp_duration_s,
     judge_finding,
     motion_window,
-    on_arc,
-    pose_matrix,
+    moving_bit_over_motion,
     reached_joint,
     reached_pose,
     require_trace,
@@ -62,132 +75,18 @@ from conformance.suite.observe import (
     watch_motion,
 )
 
-# Joint step (rad or m) of a case's motion: small, so a motion takes tenths
-# of a second at the speed cap, and far above every tolerance.
-MOTION_STEP_RAD = 0.05
-# The linear cases' step, in MOTION_STEP_RAD (bounded by the envelope's step).
+# The linear cases' step, in _motion.MOTION_STEP_RAD (bounded by the envelope's step).
 LINE_STEP_FACTOR = 4.0
 # MID.MOVE.8 sends a motion that would last at least this long (s) and stops
 # it once the reply is in; the reply must come back within this fraction of
 # the motion's duration.
 LONG_MOTION_S = 1.0
 ACK_FRACTION_OF_MOTION = 0.25
-# Rotation orthonormal within this (spec 3, "counts as orthonormal").
-ORTHONORMAL_TOL = 1e-6
 # Gripper ratios (percent) whose feedback must rise with the ratio.
 GRIPPER_RATIOS = (0, 35, 70, 100)
 GRIPPER_RATIOS_QUICK = (0, 100)
 # The fraction of the way along a line at which the Cartesian box is cut.
 BOX_CUT_FRACTION = 0.5
-
-# What of a Cartesian pose an arm of N axes controls (spec 3.2).
-TASK_BY_AXES = {4: "scara", 5: "position_approach"}
-
-
-def task_of(axis_num: int) -> str:
-    if axis_num <= 3:
-        return "position" if axis_num == 3 else "xy"
-    return TASK_BY_AXES.get(axis_num, "full")
-
-
-# -- shared pieces (also used by test_s3_2_axes) ------------------------------
-
-
-def tolerances(session_) -> MotionTolerances:
-    return MotionTolerances.for_session(session_)
-
-
-def step(arm, session_, axes=None, factor: float = 1.0, start=None) -> list[float]:
-    size = min(MOTION_STEP_RAD, session_.profile.envelope.max_step_rad) * factor
-    return arm.step_target(
-        size, axes=axes, envelope_box=session_.profile.envelope.joint_box, start=start
-    )
-
-
-def start_joints(arm) -> list[float]:
-    return list(arm.baseline.start_joint[: arm.axis_num])
-
-
-def car_pos(jara, pose: np.ndarray, elbow: float = 0.0, flag: int = 0):
-    return jara.CarPosWithElbow(
-        carPos=[[float(x) for x in row] for row in pose],
-        elbow=float(elbow),
-        structFlag=int(flag),
-    )
-
-
-def current_pose(judge, rule, middle):
-    value = read(judge, rule, middle, "getFeedbackPosCartesian")
-    return pose_matrix(value.carPos), float(value.elbow), int(value.structFlag)
-
-
-# Poses taught in this run: (recorder id, joints) -> (pose at the start when
-# taught, the taught pose). Reused only while the pose at the start reads the
-# same, i.e. while no frame setting has changed.
-_TAUGHT: dict[tuple, tuple] = {}
-
-
-def teach(arm, judge, rule, middle, joints: list[float]):
-    """The Cartesian feedback (pose, elbow, flag) at ``joints``; the arm goes
-    there by PTP joint and comes back to the start."""
-    here = current_pose(judge, rule, middle)
-    key = (id(arm), tuple(round(float(j), 9) for j in joints))
-    known = _TAUGHT.get(key)
-    if known is not None and _same_pose(known[0], here):
-        return known[1]
-    try:
-        arm.go_to(joints)
-        taught = current_pose(judge, rule, middle)
-        arm.go_to(start_joints(arm))
-    except ArmStateError as exc:
-        judge.error(rule, f"teaching a Cartesian target by a joint step: {exc}")
-    _TAUGHT[key] = (here, taught)
-    return taught
-
-
-def _same_pose(a, b) -> bool:
-    return (
-        bool(np.allclose(a[0], b[0], rtol=0.0, atol=1e-9))
-        and abs(a[1] - b[1]) <= 1e-9
-        and a[2] == b[2]
-    )
-
-
-def axis_sets(axis_num: int) -> list[list[int] | None]:
-    """Which axes a taught step moves: all first; then, for arms whose pose
-    ties position and orientation to the base axis (a 5-axis arm's approach
-    lies in its arm plane), all but the base axis."""
-    sets: list[list[int] | None] = [None]
-    if axis_num >= 4:
-        sets.append(list(range(1, axis_num)))
-    return sets
-
-
-def refused_as_unreachable(reply) -> bool:
-    return reply.code == VALUE_ERR
-
-
-def cartesian_or_na(judge, rule, axis_num: int, ops=NG_BELOW_FOUR_AXES[:1]):
-    if axis_num <= 3 and ops[0] in NG_BELOW_FOUR_AXES:
-        judge.not_applicable(
-            rule,
-            f"a {axis_num}-axis arm does no linear or PTP Cartesian motion "
-            "(it answers NG, MID.AXES.1)",
-        )
-    if axis_num == 1 and ops[0] in CIRCULAR:
-        judge.not_applicable(
-            rule, "a 1-axis arm does no circular motion (it answers NG, MID.AXES.1)"
-        )
-
-
-def unreachable_na(judge, rule, op: str, reply) -> None:
-    judge.not_applicable(
-        rule,
-        f"{op} to a pose the arm itself reached by a small joint step was "
-        f"refused with {reply.comment or 'VALUE_ERR'!r}: the suite cannot tell "
-        "an unreachable pose from a refusal without the arm's model; not a "
-        "failure",
-    )
 
 
 # -- MID.PTP.J ------------------------------------------------------------------
@@ -251,8 +150,6 @@ def test_invalid_joint_target_is_refused(arm, common, middle, judge, session_):
 
 
 def moving_bit(trace, arm, tol, what):
-    from conformance.suite.observe import moving_bit_over_motion
-
     return moving_bit_over_motion(trace, arm.axis_num, tol, what)
 
 
@@ -408,12 +305,6 @@ def test_ptp_cartesian_abs(arm, common, middle, judge, jara, session_):
     )
 
 
-def _relative_delta(start: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """The spec's Ruling: translation added, R_target = R_delta · R_current."""
-    r_delta = target[:, :3] @ start[:, :3].T
-    return np.hstack([r_delta, (target[:, 3] - start[:, 3]).reshape(3, 1)])
-
-
 @pytest.mark.rules("MID.PTP.C.2")
 def test_ptp_cartesian_rel(arm, common, middle, judge, jara, session_):
     rule = "MID.PTP.C.2"
@@ -423,7 +314,7 @@ def test_ptp_cartesian_rel(arm, common, middle, judge, jara, session_):
     start_pose, elbow0, flag0 = current_pose(judge, rule, middle)
     for axes in axis_sets(n):
         pose, elbow, flag = _taught_target(arm, judge, rule, middle, session_, axes)
-        delta = _relative_delta(start_pose, pose)
+        delta = relative_delta(start_pose, pose)
         reply, trace = watch_motion(
             session_,
             lambda delta=delta, elbow=elbow, flag=flag: middle.call(
@@ -475,7 +366,7 @@ def _linear(arm, judge, jara, middle, session_, rule, op: str):
         # the tolerance, and a linear move done as PTP would pass unseen.
         target_j = step(arm, session_, axes=axes, factor=LINE_STEP_FACTOR)
         pose, elbow, flag = teach(arm, judge, rule, middle, target_j)
-        arg = pose if op.endswith("Abs") else _relative_delta(start_pose, pose)
+        arg = pose if op.endswith("Abs") else relative_delta(start_pose, pose)
         reply, trace = watch_motion(
             session_,
             lambda arg=arg, elbow=elbow, flag=flag: middle.call(
@@ -568,74 +459,9 @@ def test_linear_rel(arm, common, middle, judge, jara, session_):
 # -- MID.CIRC ---------------------------------------------------------------------
 
 
-def arc_teach(arm, judge, rule, middle, session_, axes):
-    """A via point and a target taught by two different joint steps."""
-    moving = list(range(arm.axis_num)) if axes is None else axes
-    via = teach(arm, judge, rule, middle, step(arm, session_, axes=moving))
-    target = teach(
-        arm, judge, rule, middle, step(arm, session_, axes=moving[:1], factor=2.0)
-    )
-    return via, target
-
-
-def _circular(arm, judge, jara, middle, session_, rule, op: str, shape=None):
-    """Send an arc through taught points; ``shape(pose) -> pose`` may change
-    what is sent (MID.AXES.2/3: parts the arm must ignore)."""
-    cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR)
-    start, _e, _f = current_pose(judge, rule, middle)
-    shape = shape or (lambda p: p)
-    for axes in axis_sets(arm.axis_num):
-        via, target = arc_teach(arm, judge, rule, middle, session_, axes)
-        if op.endswith("Abs"):
-            args = (shape(via[0]), shape(target[0]))
-        else:
-            args = (
-                _relative_delta(start, shape(via[0])),
-                _relative_delta(start, shape(target[0])),
-            )
-        reply, trace = watch_motion(
-            session_,
-            lambda args=args, via=via, target=target: middle.call(
-                op,
-                car_pos(jara, args[0], via[1], via[2]),
-                car_pos(jara, args[1], target[1], target[2]),
-            ),
-        )
-        if not refused_as_unreachable(reply):
-            return start, via[0], target[0], reply, trace
-    unreachable_na(judge, rule, op, reply)
-    raise AssertionError("unreachable")
-
-
-def judge_arc(judge, rule, arm, session_, start, via, target, reply, trace, plane):
-    tol = tolerances(session_)
-    judge.expect_code(rule, reply, OK, reply.record.op)
-    require_trace(judge, rule, trace, "cartesian")
-    judge_finding(
-        judge,
-        rule,
-        on_arc(trace, start, via, target, tol, "positions", plane_only=plane),
-    )
-    task = (
-        "xy" if plane else ("position" if arm.axis_num <= 3 else task_of(arm.axis_num))
-    )
-    judge_finding(
-        judge,
-        rule,
-        reached_pose(
-            trace.poses[-1].pose,
-            target,
-            tol.reached_m,
-            tol.reached_rot_rad,
-            "final pose",
-            task,
-        ),
-    )
-
-
 @pytest.mark.rules("MID.CIRC.1")
 def test_circular_abs(arm, common, middle, judge, jara, session_):
-    got = _circular(
+    got = send_arc(
         arm, judge, jara, middle, session_, "MID.CIRC.1", "moveCircularCartesianAbs"
     )
     judge_arc(judge, "MID.CIRC.1", arm, session_, *got, plane=arm.axis_num == 2)
@@ -643,7 +469,7 @@ def test_circular_abs(arm, common, middle, judge, jara, session_):
 
 @pytest.mark.rules("MID.CIRC.3")
 def test_circular_rel(arm, common, middle, judge, jara, session_):
-    got = _circular(
+    got = send_arc(
         arm, judge, jara, middle, session_, "MID.CIRC.3", "moveCircularCartesianRel"
     )
     judge_arc(judge, "MID.CIRC.3", arm, session_, *got, plane=arm.axis_num == 2)
@@ -652,7 +478,7 @@ def test_circular_rel(arm, common, middle, judge, jara, session_):
 @pytest.mark.rules("MID.CIRC.2")
 def test_collinear_arc_is_refused(arm, common, middle, judge, jara, session_):
     rule = "MID.CIRC.2"
-    cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR)
+    cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR_MOTION_OPERATIONS)
     start, elbow, flag = current_pose(judge, rule, middle)
     target, t_elbow, t_flag = teach(arm, judge, rule, middle, step(arm, session_))
     via = start.copy()
@@ -763,7 +589,12 @@ def test_every_motion_refused_with_servo_off(
     )
     for op in MOTION_OPERATIONS:
         allowed = {NOT_SV_ON_ERR}
-        if op in NG_BELOW_FOUR_AXES and n <= 3 or op in CIRCULAR and n == 1:
+        if (
+            op in NG_BELOW_FOUR_AXES
+            and n <= 3
+            or op in CIRCULAR_MOTION_OPERATIONS
+            and n == 1
+        ):
             allowed.add(NG)  # spec 3.2: the arm cannot do it at all
         if op in GRIPPER_OPERATIONS and not manip_info["isGripper"]:
             allowed.add(NOT_IMPLEMENTED)
@@ -785,7 +616,7 @@ def test_every_motion_refused_with_servo_off(
 def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
     rule = "MID.MOVE.2"
     try:
-        _need_alarm(arm, judge, rule, session_)
+        need_alarm(arm, judge, rule, session_)
     except ArmStateError as exc:
         judge.not_applicable(rule, f"no alarm could be brought about: {exc}")
     before = joints_of(judge, rule, common)
@@ -920,18 +751,16 @@ def test_cartesian_feedback_is_sound(arm, common, middle, judge, session_):
     judge.check(
         rule,
         bool(np.all(np.isfinite(pose)))
-        and ortho <= ORTHONORMAL_TOL
-        and abs(det - 1.0) <= ORTHONORMAL_TOL,
+        and ortho <= ORTHONORMAL_TOLERANCE
+        and abs(det - 1.0) <= ORTHONORMAL_TOLERANCE,
         "rotation part of getFeedbackPosCartesian at rest",
-        f"orthonormal within {ORTHONORMAL_TOL:g} (RᵀR = I, det R = 1)",
+        f"orthonormal within {ORTHONORMAL_TOLERANCE:g} (RᵀR = I, det R = 1)",
         f"|RᵀR - I| = {ortho:.3g}, det R = {det:.9g}",
     )
     urdf = session_.options.urdf
     if urdf is None:
         judge.passed(rule, "no --urdf: forward kinematics not compared")
         return
-    from conformance.link.urdf_model import UrdfError, UrdfModel
-
     try:
         model = UrdfModel(urdf, arm.axis_num)
     except UrdfError as exc:

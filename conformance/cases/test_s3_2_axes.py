@@ -2,7 +2,7 @@
 
 Each case reads ``axisNum`` and judges the rule where it applies; on other
 arms it is ``not_applicable``, naming the axis count. Targets are taught by
-joint steps (see test_s3_1_motions), then changed in the parts the arm must
+joint steps (see ``_cartesian``), then changed in the parts the arm must
 ignore.
 """
 
@@ -13,21 +13,23 @@ import math
 import numpy as np
 import pytest
 
-from conformance.cases._helpers import CIRCULAR, joints_of, read, zero_delta
-from conformance.cases.test_s3_1_motions import (
-    _circular,
+from conformance.cases._cartesian import (
     axis_sets,
     car_pos,
     current_pose,
     judge_arc,
     refused_as_unreachable,
-    step,
-    task_of,
+    send_arc,
     teach,
-    tolerances,
     unreachable_na,
 )
-from conformance.spec.vocabulary import NG, NG_BELOW_FOUR_AXES
+from conformance.cases._helpers import joints_of, read, zero_delta
+from conformance.cases._motion import step, task_of, tolerances
+from conformance.spec.vocabulary import (
+    CIRCULAR_MOTION_OPERATIONS,
+    NG,
+    NG_BELOW_FOUR_AXES,
+)
 from conformance.suite.observe import (
     judge_finding,
     reached_pose,
@@ -64,11 +66,13 @@ def test_few_axes_answer_ng(arm, common, middle, judge, jara, session_):
     pose, elbow, flag = current_pose(judge, rule, middle)
     before = joints_of(judge, rule, common)
     here = car_pos(jara, pose, elbow, flag)
-    ops = list(NG_BELOW_FOUR_AXES) + (list(CIRCULAR) if n == 1 else [])
+    ops = list(NG_BELOW_FOUR_AXES) + (
+        list(CIRCULAR_MOTION_OPERATIONS) if n == 1 else []
+    )
     for op in ops:
         # Where the motion would end if it ran: here (a zero delta when relative).
         arg = zero_delta(jara) if op.endswith("Rel") else here
-        args = (arg, arg) if op in CIRCULAR else (arg,)
+        args = (arg, arg) if op in CIRCULAR_MOTION_OPERATIONS else (arg,)
         judge.expect_code(rule, middle.call(op, *args), NG, f"{op} on {n} axes")
     after = joints_of(judge, rule, common)
     judge.check(
@@ -93,7 +97,7 @@ def test_two_axis_arc_in_the_xy_plane(arm, common, middle, judge, jara, session_
     rule = "MID.AXES.2"
     _only(judge, rule, arm.axis_num, (2,), "orthogonal XY arms (2 axes)")
     start_z = current_pose(judge, rule, middle)[0][2, 3]
-    got = _circular(
+    got = send_arc(
         arm,
         judge,
         jara,
@@ -126,7 +130,7 @@ def test_three_axis_arc_ignores_rotation(arm, common, middle, judge, jara, sessi
         out[:, :3] = _rot_x(IGNORED_TURN_RAD) @ pose[:, :3]
         return out
 
-    got = _circular(
+    got = send_arc(
         arm, judge, jara, middle, session_, rule, "moveCircularCartesianAbs", turned
     )
     judge_arc(judge, rule, arm, session_, *got, plane=False)

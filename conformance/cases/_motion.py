@@ -1,0 +1,39 @@
+"""Small joint motions inside the envelope, for the motion cases of spec 3.1
+and 3.2: how far a case's step goes, where it starts, the run's motion
+tolerances, and what of a pose an arm of N axes controls.
+
+Sampling the motion and judging it are ``conformance.suite``'s; these only
+spare each case the same few lines.
+"""
+
+from __future__ import annotations
+
+from conformance.suite.observe import MotionTolerances
+
+# Joint step (rad or m) of a case's motion: small, so a motion takes tenths
+# of a second at the speed cap, and far above every tolerance.
+MOTION_STEP_RAD = 0.05
+
+# What of a Cartesian pose an arm of N axes controls (spec 3.2).
+TASK_BY_AXES = {4: "scara", 5: "position_approach"}
+
+
+def task_of(axis_num: int) -> str:
+    if axis_num <= 3:
+        return "position" if axis_num == 3 else "xy"
+    return TASK_BY_AXES.get(axis_num, "full")
+
+
+def tolerances(session_) -> MotionTolerances:
+    return MotionTolerances.for_session(session_)
+
+
+def step(arm, session_, axes=None, factor: float = 1.0, start=None) -> list[float]:
+    size = min(MOTION_STEP_RAD, session_.profile.envelope.max_step_rad) * factor
+    return arm.step_target(
+        size, axes=axes, envelope_box=session_.profile.envelope.joint_box, start=start
+    )
+
+
+def start_joints(arm) -> list[float]:
+    return list(arm.baseline.start_joint[: arm.axis_num])
