@@ -14,16 +14,6 @@ from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
 from conformance.suite.arm_state import ArmState
 from conformance.suite.checks import CaseError, Judge, describe_reply
 
-# Spec 3.2: 1-3 axis arms answer NG to linear and PTP Cartesian motions, and
-# a 1-axis arm to circular ones.
-NG_BELOW_FOUR_AXES = (
-    "movePTPCartesianAbs",
-    "movePTPCartesianRel",
-    "moveLinearCartesianAbs",
-    "moveLinearCartesianRel",
-)
-CIRCULAR = ("moveCircularCartesianAbs", "moveCircularCartesianRel")
-
 
 def limits(limit_seq) -> list[tuple[float, float]]:
     return [(float(v.lower), float(v.upper)) for v in limit_seq]

@@ -21,6 +21,9 @@ from conformance.cases._helpers import (
 )
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    COMMON_OPERATIONS,
+    GETTERS,
+    MIDDLE_OPERATIONS,
     MOTION_OPERATIONS,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
@@ -31,23 +34,9 @@ from conformance.spec.vocabulary import (
 from conformance.suite.checks import CaseError, describe_reply
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)
-COMMON_GETTERS = (
-    "getActiveAlarm",
-    "getFeedbackPosJoint",
-    "getManipInfo",
-    "getSoftLimitJoint",
-    "getState",
-)
-MIDDLE_GETTERS = (
-    "getBaseOffset",
-    "getFeedbackPosCartesian",
-    "getMaxSpeedCartesian",
-    "getMaxSpeedJoint",
-    "getMinAccelTimeCartesian",
-    "getMinAccelTimeJoint",
-    "getSoftLimitCartesian",
-    "getHome",
-)
+# Every getter of each interface, in the IDL's order.
+COMMON_GETTERS = tuple(op for op in COMMON_OPERATIONS if op in GETTERS)
+MIDDLE_GETTERS = tuple(op for op in MIDDLE_OPERATIONS if op in GETTERS)
 
 
 def _judge_code(judge, reply, what: str) -> None:

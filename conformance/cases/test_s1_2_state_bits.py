@@ -21,18 +21,14 @@ from conformance.cases._helpers import (
 from conformance.link.records import CallRecord
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
+    DEFINED_STATE_BITS,
     FULL_MOTION_QUEUE_ERR,
     OK,
-    STATE_ALARM,
     STATE_BUFFER_FULL,
     STATE_MOVING,
     STATE_PAUSED,
-    STATE_SERVO,
 )
 
-DEFINED_BITS = (
-    STATE_SERVO | STATE_MOVING | STATE_ALARM | STATE_BUFFER_FULL | STATE_PAUSED
-)
 # How many small motions the suite queues before it calls a queue unbounded.
 QUEUE_PROBE_LIMIT = 64
 
@@ -272,7 +268,7 @@ def test_vendor_bits_are_warnings(arm, common, middle, judge, session_):
             and record.outs
             and isinstance(record.outs[0], int)
         ):
-            seen |= record.outs[0] & ~DEFINED_BITS
+            seen |= record.outs[0] & ~DEFINED_STATE_BITS
     if seen:
         bits = [hex(1 << b) for b in range(32) if seen >> b & 1]
         judge.record(

@@ -43,13 +43,15 @@ from hypothesis.stateful import (
     run_state_machine_as_test,
 )
 
-from conformance.cases._helpers import CIRCULAR, max_abs_diff, zero_delta
+from conformance.cases._helpers import max_abs_diff, zero_delta
 from conformance.link.client import Reply
 from conformance.link.envelope import EnvelopeRefusal
 from conformance.spec import strategies as gen
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    CIRCULAR_MOTION_OPERATIONS,
+    COMMON_OPERATIONS,
     FULL_MOTION_QUEUE_ERR,
     GRIPPER_OPERATIONS,
     NG,
@@ -390,7 +392,12 @@ class _Context:
 def _cannot(op: str, manip_info: dict, optional: frozenset[str]) -> frozenset[int]:
     axis_num = manip_info["axisNum"]
     codes = set()
-    if op in NG_BELOW_FOUR_AXES and axis_num <= 3 or op in CIRCULAR and axis_num == 1:
+    if (
+        op in NG_BELOW_FOUR_AXES
+        and axis_num <= 3
+        or op in CIRCULAR_MOTION_OPERATIONS
+        and axis_num == 1
+    ):
         codes.add(NG)  # spec 3.2
     if op in optional or op in GRIPPER_OPERATIONS and not manip_info["isGripper"]:
         codes.add(NOT_IMPLEMENTED)
@@ -533,7 +540,7 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
                     )
 
         def send(self, cmd: Command, op: str, *args) -> Reply | None:
-            client = common if op in _COMMON_OPS else middle
+            client = common if op in COMMON_OPERATIONS else middle
             try:
                 reply = client.call(op, *args)
             except EnvelopeRefusal:
@@ -766,9 +773,6 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
                 middle.call("setAccelTimeJoint", min_accel)
 
     return FlowMachine
-
-
-_COMMON_OPS = frozenset({"servoON", "servoOFF", "clearAlarms"})
 
 
 @pytest.mark.rules(*MACHINE_RULES)
