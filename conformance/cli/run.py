@@ -17,6 +17,7 @@ from pathlib import Path
 import pytest
 
 import conformance.cases
+from conformance.report.live import LiveReports, live_reports
 from conformance.suite.plugin import SESSION_KEY
 from conformance.suite.session import Session
 
@@ -28,14 +29,17 @@ class UsageProblem(Exception):
 
 
 class _Keep:
-    """A pytest plugin object that keeps the run's session for the caller."""
+    """A pytest plugin object that keeps, for the caller, the run's session and
+    what its reports found (the known deviations decide the exit status)."""
 
     def __init__(self) -> None:
         self.session: Session | None = None
+        self.reports: LiveReports | None = None
 
     @pytest.hookimpl(trylast=True)
     def pytest_unconfigure(self, config: pytest.Config) -> None:
         self.session = config.stash.get(SESSION_KEY, None)
+        self.reports = live_reports(config)
 
 
 def default_report_dir() -> Path:
@@ -197,7 +201,7 @@ def _base_args() -> list[str]:
     if os.environ.get("PYTEST_DISABLE_PLUGIN_AUTOLOAD"):
         args[:0] = [
             "-p",
-            "conformance.suite.plugin",
+            "conformance.cli.pytest_plugin",
             "-p",
             "hypothesis.extra.pytestplugin",
         ]
@@ -327,7 +331,8 @@ def run_suite(args: argparse.Namespace) -> int:
         )
         return EXIT_USAGE
     # Known deviations (--expect) take expected failures out of the status.
-    return exit_status(session.summary, session.expectation_result)
+    known = keep.reports.expectation_result if keep.reports is not None else None
+    return exit_status(session.summary, known)
 
 
 class _Planned:

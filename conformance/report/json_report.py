@@ -8,18 +8,24 @@ import tempfile
 from pathlib import Path
 
 from conformance import __version__
-from conformance.report.terminal import rerun_command
+from conformance.report.expectations import ExpectationResult
+from conformance.report.rerun import RULE_PLACEHOLDER, rerun_command
 from conformance.spec.verdicts import Summary
 from conformance.suite.results import RuleResult
 from conformance.suite.session import Session
 
 SCHEMA = "jara-conformance/report/1"
 REPORT_FILE_MODE = 0o644
-# Stands for the rule id in "rerun_template" (safe in a shell word as it is).
-RULE_PLACEHOLDER = "RULE_ID"
 
 
-def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
+def build(
+    run: Session,
+    table: list[RuleResult],
+    summary: Summary,
+    expectations: ExpectationResult | None = None,
+) -> dict:
+    """report.json of a run: read from the session and the per-rule results
+    (and, with ``--expect``, what the known deviations came to)."""
     options = run.options
     profile = options.profile
     rules = []
@@ -82,8 +88,8 @@ def build(run: Session, table: list[RuleResult], summary: Summary) -> dict:
         "rerun_template": rerun_command(run, RULE_PLACEHOLDER),
         "rules": rules,
     }
-    if run.expectation_result is not None:
-        data["expectations"] = run.expectation_result.to_json()
+    if expectations is not None:
+        data["expectations"] = expectations.to_json()
     return data
 
 

@@ -13,13 +13,9 @@ from pathlib import Path
 
 from conformance import __version__
 from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP
-from conformance.report.json_report import (
-    RULE_PLACEHOLDER,
-    SCHEMA,
-    ReportError,
-    load_report,
-)
+from conformance.report.json_report import SCHEMA, ReportError, load_report
 from conformance.report.mcap_trace import Trace, TraceError, read_trace
+from conformance.report.rerun import RULE_PLACEHOLDER
 from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.spec.verdicts import Verdict, summarise, worst
 from conformance.suite import console

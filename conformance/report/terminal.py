@@ -8,10 +8,10 @@ failure the command that reruns just it.
 
 from __future__ import annotations
 
-import shlex
 import sys
 from pathlib import Path
 
+from conformance.report.rerun import rerun_command
 from conformance.spec.verdicts import Verdict
 
 COLOURS = {
@@ -50,21 +50,6 @@ def case_line(result) -> None:
         file=out,
         flush=True,
     )
-
-
-def rerun_command(run, rule_id: str) -> str:
-    options = run.options
-    args = ["jara-conform", "run", *options.target_args, "--rules", rule_id]
-    args += ["--seed", str(options.seed)]
-    if options.level != "strict":
-        args += ["--level", options.level]
-    profile = options.profile
-    if profile is not None and profile.name != "full":
-        built_in = profile.source == "built-in"
-        args += ["--profile", profile.name if built_in else profile.source]
-    if options.timeout_scale != 1.0:
-        args += ["--timeout-scale", str(options.timeout_scale)]
-    return shlex.join(args)
 
 
 def summary(run, table, summary, paths: list[Path]) -> None:

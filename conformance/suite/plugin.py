@@ -22,11 +22,11 @@ from pathlib import Path
 
 import pytest
 
-from conformance.report import terminal
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import ReplyClass
-from conformance.suite import console
+from conformance.suite import console, hooks
 from conformance.suite.checks import CaseStop, Judge, describe_reply
+from conformance.suite.results import rule_results, summary_of
 from conformance.suite.session import LEVELS, CaseResult, RunOptions, Session
 
 NOT_APPLICABLE_PREFIX = "not_applicable: "
@@ -120,6 +120,10 @@ def _session(config: pytest.Config) -> Session | None:
     return config.stash.get(SESSION_KEY, None)
 
 
+def pytest_addhooks(pluginmanager: pytest.PytestPluginManager) -> None:
+    pluginmanager.add_hookspecs(hooks)
+
+
 def pytest_configure(config: pytest.Config) -> None:
     config.addinivalue_line(
         "markers", "rules(*ids): the spec rule ids a conformance case checks"
@@ -188,16 +192,7 @@ def pytest_configure(config: pytest.Config) -> None:
         r.id for r in catalogue.select(options.include, options.exclude)
     }
     config.stash[SESSION_KEY] = session
-    if options.expect_file is not None:
-        from conformance.report.expectations import (
-            ExpectationsError,
-            load_expectations,
-        )
-
-        try:
-            session.expectations = load_expectations(options.expect_file)
-        except ExpectationsError as exc:
-            raise pytest.UsageError(str(exc)) from exc
+    config.hook.pytest_jara_run_configured(config=config, run=session)
     _configure_hypothesis(session)
 
 
@@ -251,12 +246,12 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     if run is None or session.config.getoption("jara_list"):
         return
     from conformance.link.target import TargetError
-    from conformance.report import open_trace, trace_target
 
-    open_trace(run)  # before the first call, so that the trace holds them all
+    # Before the first call, so that the trace holds them all.
+    session.config.hook.pytest_jara_run_started(config=session.config, run=run)
     try:
         _open(run)
-        trace_target(run)
+        session.config.hook.pytest_jara_target_known(config=session.config, run=run)
         _confirm_motion(run)
         _StopOnSignal.install(run)
     except (TargetError, _ArmSetupError) as exc:
@@ -492,7 +487,7 @@ def _open_data_ports(run: Session) -> None:
 def _measure_link(run: Session) -> None:
     """Round trips and sampling jitter, which widen every timing tolerance."""
     from conformance.suite.checks import CaseError
-    from conformance.suite.observe import measure_link
+    from conformance.suite.link_timing import measure_link
 
     run.recorder.case_id = "run:link"
     try:
@@ -806,10 +801,9 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
         notes=list(judge.notes) if judge is not None else [],
     )
     run.results.append(result)
-    terminal.case_line(result)
-    from conformance.report import trace_case
-
-    trace_case(run, result)
+    item.config.hook.pytest_jara_case_finished(
+        config=item.config, run=run, result=result
+    )
     return result
 
 
@@ -888,7 +882,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if run is None or session.config.getoption("jara_list"):
         return
     if run.common is None:
-        _write_reports(run)  # the target could not be opened
+        _finish(session.config, run)  # the target could not be opened
         return
     _StopOnSignal.uninstall()
     interrupted = exitstatus == pytest.ExitCode.INTERRUPTED or run.interrupted
@@ -924,20 +918,14 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
                 err=True,
             )
         run.recorder.case_id = None
-    _write_reports(run)
+    _finish(session.config, run)
 
 
-def _write_reports(run: Session) -> None:
-    from conformance.report import judge_expectations, write_all
-    from conformance.report.expectations import terminal_lines
-    from conformance.suite.results import rule_results, summary_of
-
+def _finish(config: pytest.Config, run: Session) -> None:
+    """Give every rule its verdict and tell the listeners (the writers)."""
     table = rule_results(run)
     summary = summary_of(run, table)
     run.summary = summary
-    judge_expectations(run, table)
-    paths = write_all(run, table, summary) if run.options.report_dir else []
-    terminal.summary(run, table, summary, paths)
-    if run.expectation_result is not None:
-        for text in terminal_lines(run.expectation_result):
-            console.line(text)
+    config.hook.pytest_jara_run_finished(
+        config=config, run=run, table=table, summary=summary
+    )

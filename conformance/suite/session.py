@@ -1,8 +1,10 @@
 """One run of the suite: its options, the live target, and what the cases found.
 
-The pytest plugin builds one :class:`Session` per run; the fixtures hand its
-clients to the cases, the cases' results are collected into it, and the report
-writers read it at the end. Nothing here judges a rule.
+The pytest plugin builds one :class:`Session` per run and is the only one that
+writes into it: the fixtures hand its clients to the cases, the cases' results
+are collected into it. The report writers read it (through the hooks of
+:mod:`conformance.suite.hooks`) and keep their own state elsewhere. Nothing
+here judges a rule.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING
 
 from conformance.link.client import ArmClient
 from conformance.link.records import Recorder
@@ -21,6 +25,11 @@ from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import Summary, Verdict
 from conformance.spec.vocabulary import BROKEN_LINK
 from conformance.suite.arm_state import ArmState
+
+if TYPE_CHECKING:  # types only: the plugin imports this module in every pytest run
+    from conformance.link.envelope import EnvelopeGuard
+    from conformance.openrtm.data_ports import DataPorts
+    from conformance.suite.link_timing import LinkStats
 
 LEVELS = ("strict", "lenient")
 
@@ -97,29 +106,25 @@ class Session:
     rules_with_cases: set[str] = field(default_factory=set)
     # Rule ids the user's selection keeps.
     selected_rules: set[str] = field(default_factory=set)
-    # Filled in once the target answers (see plugin._open).
-    jara: object = None
+    # Filled in once the target answers (see plugin._open): the JARA_ARM
+    # stubs module, the run's timing and the known-state keeper.
+    jara: ModuleType | None = None
     timing: Timing | None = None
     arm: ArmState | None = None
     summary: Summary | None = None
     completed: bool = True
     abort_reason: str | None = None
     target_dead: bool = False
-    # The report writers' state (conformance/report/): the loaded --expect
-    # entries, what they came to, and the trace writer while the run goes.
-    expectations: list | None = None
-    expectation_result: object = None
-    trace: object = None
-    # Round trips and sampling jitter measured at the start (observe.LinkStats).
-    link: object = None
-    # A servo-level component's data ports (data_ports.DataPorts), or why
-    # there are none (their rules are then not_applicable) or why they
-    # cannot be used (an error of their cases).
-    data_ports: object = None
+    # Round trips and sampling jitter measured at the start.
+    link: LinkStats | None = None
+    # A servo-level component's data ports, or why there are none (their
+    # rules are then not_applicable) or why they cannot be used (an error of
+    # their cases).
+    data_ports: DataPorts | None = None
     data_ports_absent: str = "the target has no data ports"
     data_ports_error: str = ""
     # The motion envelope every call passes (conformance/link/envelope.py).
-    guard: object = None
+    guard: EnvelopeGuard | None = None
     # Ctrl-C or SIGTERM arrived (the arm was sent stop at once).
     interrupted: bool = False
 

@@ -1,0 +1,210 @@
+"""The report writers at work during a run: the pytest plugin of the report layer.
+
+It answers the suite's hooks (:mod:`conformance.suite.hooks`) and keeps its
+own state, a :class:`LiveReports` in the pytest config's stash, never in the
+run's session:
+
+- ``pytest_jara_run_configured``: load the ``--expect`` file (bad input stops the run
+  before anything is called);
+- ``pytest_jara_run_started``: open ``trace.mcap`` in the report directory (it grows
+  as the run goes); ``pytest_jara_target_known``: note ManipInfo in it;
+- ``pytest_jara_case_finished``: print the case's line and add it to the trace;
+- ``pytest_jara_run_finished``: judge the known deviations, write every report, print
+  the summary.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pytest
+
+from conformance import __version__
+from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP, terminal
+from conformance.report.expectations import (
+    Expectation,
+    ExpectationResult,
+    ExpectationsError,
+    evaluate,
+    load_expectations,
+    terminal_lines,
+)
+from conformance.report.json_report import build, write_json
+from conformance.report.mcap_trace import TraceWriter
+from conformance.report.rerun import RULE_PLACEHOLDER, rerun_command
+from conformance.spec.verdicts import Summary
+from conformance.suite import console
+from conformance.suite.results import RuleResult
+from conformance.suite.session import CaseResult, Session
+
+
+@dataclass
+class LiveReports:
+    """What the writers hold while a run goes: the loaded ``--expect`` entries,
+    what they came to, the trace writer, and the paths written at the end."""
+
+    expectations: list[Expectation] | None = None
+    expectation_result: ExpectationResult | None = None
+    trace: TraceWriter | None = None
+    paths: list[Path] = field(default_factory=list)
+
+
+LIVE_KEY = pytest.StashKey[LiveReports]()
+
+
+def live_reports(config: pytest.Config) -> LiveReports | None:
+    """The writers' state of the run of ``config`` (None before it began)."""
+    return config.stash.get(LIVE_KEY, None)
+
+
+def pytest_jara_run_configured(config: pytest.Config, run: Session) -> None:
+    live = LiveReports()
+    config.stash[LIVE_KEY] = live
+    if run.options.expect_file is not None:
+        try:
+            live.expectations = load_expectations(run.options.expect_file)
+        except ExpectationsError as exc:
+            raise pytest.UsageError(str(exc)) from exc
+
+
+def pytest_jara_run_started(config: pytest.Config, run: Session) -> None:
+    """Start ``trace.mcap`` in the report directory and record into it."""
+    live = config.stash[LIVE_KEY]
+    folder = run.options.report_dir
+    if folder is None or live.trace is not None:
+        return
+    try:
+        writer = TraceWriter(folder / TRACE_MCAP, run_metadata(run))
+    except OSError as exc:
+        print(
+            f"jara-conformance: cannot write {folder / TRACE_MCAP}: {exc.strerror}",
+            file=sys.stderr,
+        )
+        return
+    live.trace = writer
+    run.recorder.subscribe(writer)
+
+
+def pytest_jara_target_known(config: pytest.Config, run: Session) -> None:
+    trace = config.stash[LIVE_KEY].trace
+    if trace is not None and run.manip_info is not None:
+        trace.add_metadata("jara.target", {"manip_info": run.manip_info})
+
+
+def pytest_jara_case_finished(
+    config: pytest.Config, run: Session, result: CaseResult
+) -> None:
+    terminal.case_line(result)
+    trace = config.stash[LIVE_KEY].trace
+    if trace is not None:
+        trace.add_case(case_entry(result), time.time())
+
+
+def pytest_jara_run_finished(
+    config: pytest.Config, run: Session, table: list[RuleResult], summary: Summary
+) -> None:
+    live = config.stash[LIVE_KEY]
+    if live.expectations is not None:
+        rules = {r.rule_id: (r.verdict.value, r.reason) for r in table}
+        live.expectation_result = evaluate(
+            live.expectations, rules, str(run.options.expect_file)
+        )
+    if run.options.report_dir:
+        live.paths = write_all(run, table, summary, live)
+    terminal.summary(run, table, summary, live.paths)
+    if live.expectation_result is not None:
+        for text in terminal_lines(live.expectation_result):
+            console.line(text)
+
+
+def run_metadata(run: Session) -> dict:
+    """What the trace says of the run before any case ran."""
+    options = run.options
+    profile = options.profile
+    return {
+        "suite_version": __version__,
+        "started": run.started_wall,
+        "common": options.common_ref,
+        "middle": options.middle_ref or "",
+        "level": options.level,
+        "profile": profile.name if profile else "full",
+        "optional": sorted(profile.optional_operations) if profile else [],
+        "seed": options.seed,
+        "quick": options.quick,
+        "rules": list(options.include),
+        "exclude_rules": list(options.exclude),
+        "timeout_scale": options.timeout_scale,
+        "selected_rules": sorted(run.selected_rules),
+        "rerun_template": rerun_command(run, RULE_PLACEHOLDER),
+    }
+
+
+def case_entry(result: CaseResult) -> dict:
+    """A case as the trace's /jara/case channel holds it."""
+    return {
+        "case_id": result.case_id,
+        "nodeid": result.nodeid,
+        "duration_s": result.duration_s,
+        "operations": list(result.operations),
+        "outcomes": {
+            rule: {"verdict": verdict.value, "message": message}
+            for rule, (verdict, message) in result.outcomes.items()
+        },
+    }
+
+
+def write_all(
+    run: Session, table: list[RuleResult], summary: Summary, live: LiveReports
+) -> list[Path]:
+    """Write every report of the run into its report directory.
+
+    report.json first (it is what the others are built from), then the
+    trace is closed with it attached, then junit.xml, report.html and, with
+    ``--package``, the certification package. A writer that breaks is said
+    on stderr and the others are still written.
+    """
+    folder = run.options.report_dir
+    assert folder is not None
+    folder.mkdir(parents=True, exist_ok=True)
+    report = build(run, table, summary, live.expectation_result)
+    paths = [write_json(report, folder / REPORT_JSON)]
+    records = [record.to_json() for record in run.recorder.records]
+    if live.trace is not None:
+        live.trace.close(report)
+    for name, write in (
+        (JUNIT_XML, lambda path: _junit(report, path)),
+        (REPORT_HTML, lambda path: _html(report, records, path)),
+    ):
+        try:
+            paths.append(write(folder / name))
+        except Exception as exc:  # noqa: BLE001 - one broken writer, not all
+            print(
+                f"jara-conformance: could not write {name}: "
+                f"{type(exc).__name__}: {exc}",
+                file=sys.stderr,
+            )
+    if live.trace is not None:
+        paths.append(live.trace.path)
+    if run.options.package:
+        # lazy: only --package runs need the archive writer
+        from conformance.report.package import write_package
+
+        paths.append(write_package(folder, report))
+    return paths
+
+
+def _junit(report: dict, path: Path) -> Path:
+    # lazy: this plugin loads in every pytest run; the writer only at a run's end
+    from conformance.report.junit import write_junit
+
+    return write_junit(report, path)
+
+
+def _html(report: dict, records: list[dict], path: Path) -> Path:
+    # lazy: the HTML writer imports matplotlib (seconds), only at a run's end
+    from conformance.report.html import write_html
+
+    return write_html(report, records, path)
