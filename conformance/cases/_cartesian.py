@@ -22,14 +22,8 @@ from conformance.spec.vocabulary import (
     VALUE_ERR,
 )
 from conformance.suite.arm_state import ArmStateError
-from conformance.suite.observe import (
-    judge_finding,
-    on_arc,
-    pose_matrix,
-    reached_pose,
-    require_trace,
-    watch_motion,
-)
+from conformance.suite.motion_checks import judge_finding, on_arc, reached_pose
+from conformance.suite.sampling import pose_matrix, require_trace, watch_motion
 
 
 def car_pos(jara, pose: np.ndarray, elbow: float = 0.0, flag: int = 0):

@@ -8,7 +8,7 @@ spare each case the same few lines.
 
 from __future__ import annotations
 
-from conformance.suite.observe import MotionTolerances
+from conformance.suite.link_timing import MotionTolerances
 
 # Joint step (rad or m) of a case's motion: small, so a motion takes tenths
 # of a second at the speed cap, and far above every tolerance.

@@ -2,12 +2,14 @@
 MID.MOVE.*), and MID.FB.1 of 3.4.
 
 Every motion is judged from samples of the arm while it moves
-(``conformance.suite.observe``), never from its replies alone. Cartesian targets are
-*taught*: the arm is sent by a small joint step inside the envelope, its
-Cartesian feedback there is read, and it comes back; the pose read is then a
-target the arm can reach by construction, whatever its kinematics (with
-``--urdf`` too: no guessed pose is ever sent). Motions are small (a few
-hundredths of a radian or metre) so the whole section takes seconds.
+(``conformance.suite.sampling``, checked by ``conformance.suite.motion_checks``),
+never from its replies alone. Cartesian targets are *taught*
+(``conformance.cases._cartesian``): the arm is sent by a small joint step
+inside the envelope, its Cartesian feedback there is read, and it comes back;
+the pose read is then a target the arm can reach by construction, whatever
+its kinematics (with ``--urdf`` too: no guessed pose is ever sent). Motions
+are small (a few hundredths of a radian or metre) so the whole section takes
+seconds.
 """
 
 from __future__ import annotations
@@ -59,21 +61,19 @@ from conformance.spec.vocabulary import (
     VALUE_ERR,
 )
 from conformance.suite.arm_state import ArmStateError
-from conformance.suite.observe import (
-    fastest_ptp_duration_s,
+from conformance.suite.estimators import fastest_ptp_duration_s, motion_window
+from conformance.suite.geometry import rotation_angle
+from conformance.suite.motion_checks import (
     judge_finding,
-    motion_window,
     moving_bit_over_motion,
     reached_joint,
     reached_pose,
-    require_trace,
-    rotation_angle,
     stayed_in_box,
     straight_line,
     synchronised,
     visits_in_order,
-    watch_motion,
 )
+from conformance.suite.sampling import require_trace, watch_motion
 
 # The linear cases' step, in _motion.MOTION_STEP_RAD (bounded by the envelope's step).
 LINE_STEP_FACTOR = 4.0

@@ -30,12 +30,8 @@ from conformance.spec.vocabulary import (
     NG,
     NG_BELOW_FOUR_AXES,
 )
-from conformance.suite.observe import (
-    judge_finding,
-    reached_pose,
-    require_trace,
-    watch_motion,
-)
+from conformance.suite.motion_checks import judge_finding, reached_pose
+from conformance.suite.sampling import require_trace, watch_motion
 
 # Parts of a target an arm must ignore are changed by these amounts.
 IGNORED_Z_OFFSET_M = 0.05

@@ -1,7 +1,7 @@
 """Spec 3.3: flow control (MID.FLOW.1 pause, MID.FLOW.2 resume, MID.FLOW.3 stop).
 
-Judged from what the arm does: a sampler (``conformance.suite.observe``) polls the
-joints and the state bits while the suite pauses, resumes and stops motions,
+Judged from what the arm does: a sampler (``conformance.suite.sampling``) polls
+the joints and the state bits while the suite pauses, resumes and stops motions,
 and the cases check where the arm came to rest, what ran afterwards, and
 which bits it showed. Every motion is a joint step inside the profile's
 envelope at the speed-ratio cap the reset set.
@@ -37,15 +37,13 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
 )
 from conformance.suite.arm_state import AlarmAttempt, ArmStateError
-from conformance.suite.observe import (
-    MotionTolerances,
-    Sampler,
-    Trace,
+from conformance.suite.link_timing import MotionTolerances
+from conformance.suite.motion_checks import (
     judge_finding,
     reached_joint,
-    require_trace,
     visits_in_order,
 )
+from conformance.suite.sampling import Sampler, Trace, require_trace
 
 IGNORED = (OK, STATUS_ERR)
 # A pause or stop is commanded once the arm has covered this fraction of its

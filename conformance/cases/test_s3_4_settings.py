@@ -40,22 +40,22 @@ from conformance.spec.tolerances import (
     READBACK_RELATIVE,
 )
 from conformance.spec.vocabulary import OK, STATE_MOVING, VALUE_ERR, code_name
-from conformance.suite.observe import (
-    MotionTolerances,
-    Trace,
-    accel_within,
-    cruise_not_before,
+from conformance.suite.estimators import (
     fastest_ptp_duration_s,
-    judge_finding,
     motion_window,
     peak_accel_cartesian,
     peak_accel_joint,
     peak_speed_cartesian,
     peak_speed_joint,
-    require_trace,
-    speed_within,
-    watch_motion,
 )
+from conformance.suite.link_timing import MotionTolerances
+from conformance.suite.motion_checks import (
+    accel_within,
+    cruise_not_before,
+    judge_finding,
+    speed_within,
+)
+from conformance.suite.sampling import Trace, require_trace, watch_motion
 
 # Base and control-point offsets drawn: small, so that the control point seen
 # in the new frame stays well inside the Cartesian box (m, rad).

@@ -2,7 +2,11 @@
 
 Owns the pytest plugin (:mod:`.plugin`: options, fixtures, collecting each
 case's verdicts), the run's :class:`.session.Session`, the known-state reset
-(:mod:`.arm_state`), watching the arm (:mod:`.observe`), the shared checks
+(:mod:`.arm_state`), watching the arm move (sampling it, :mod:`.sampling`;
+the link and the motion tolerances it widens, :mod:`.link_timing`; path
+geometry, :mod:`.geometry`; estimates of when and how fast,
+:mod:`.estimators`; the checks judged from the samples,
+:mod:`.motion_checks`), the shared checks
 every case judges with (:mod:`.checks`), the per-rule results
 (:mod:`.results`), the dry run (:mod:`.dry_run`), starting the bundled
 reference as a process of its own (:mod:`.reference_process`) and what the

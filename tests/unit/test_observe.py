@@ -1,5 +1,6 @@
-"""conformance.suite.observe: the sampler over a stand-in arm, and every check on
-synthetic traces whose truth is known (a trapezoid, a line, an arc)."""
+"""Watching a motion (conformance.suite.sampling, link_timing, geometry,
+estimators, motion_checks): the sampler over a stand-in arm, and every check
+on synthetic traces whose truth is known (a trapezoid, a line, an arc)."""
 
 from __future__ import annotations
 
@@ -12,15 +13,41 @@ import pytest
 
 from conformance.link.records import Recorder, SampleRecord
 from conformance.spec.tolerances import Timing
-from conformance.spec.vocabulary import ReplyClass
-from conformance.suite import observe as ob
+from conformance.spec.vocabulary import STATE_MOVING, ReplyClass
+from conformance.suite.estimators import (
+    fastest_ptp_duration_s,
+    motion_window,
+    peak_accel_joint,
+    peak_speed_joint,
+)
+from conformance.suite.geometry import circle_through, pose_error
+from conformance.suite.link_timing import LinkStats, MotionTolerances
+from conformance.suite.motion_checks import (
+    accel_within,
+    cruise_not_before,
+    moving_bit_over_motion,
+    on_arc,
+    reached_joint,
+    speed_within,
+    stayed_in_box,
+    straight_line,
+    synchronised,
+    visits_in_order,
+)
+from conformance.suite.sampling import (
+    JointSample,
+    PoseSample,
+    Sampler,
+    StateSample,
+    Trace,
+)
 
 CYCLE_S = 0.002
 TIMING = Timing(cmd_cycle_s=CYCLE_S)
-LINK = ob.LinkStats(
+LINK = LinkStats(
     rtt_median_s=2e-4, rtt_p95_s=4e-4, sample_period_s=CYCLE_S, sample_jitter_s=1e-4
 )
-TOL = ob.MotionTolerances(TIMING, LINK, noise=1e-6)
+TOL = MotionTolerances(TIMING, LINK, noise=1e-6)
 V_MAX = 0.5  # rad/s
 ACCEL_TIME_S = 0.1
 
@@ -55,24 +82,24 @@ def times(duration_s: float, jitter_s: float = 0.0, seed: int = 1) -> np.ndarray
     return t + rng.uniform(-jitter_s, jitter_s, len(t))
 
 
-def joint_trace(t: np.ndarray, q: np.ndarray, states=None) -> ob.Trace:
-    trace = ob.Trace(t_start=float(t[0]), t_end=float(t[-1]))
+def joint_trace(t: np.ndarray, q: np.ndarray, states=None) -> Trace:
+    trace = Trace(t_start=float(t[0]), t_end=float(t[-1]))
     trace.joints = [
-        ob.JointSample(float(x), tuple(row)) for x, row in zip(t, q, strict=True)
+        JointSample(float(x), tuple(row)) for x, row in zip(t, q, strict=True)
     ]
     if states is not None:
         trace.states = [
-            ob.StateSample(float(x), int(b)) for x, b in zip(t, states, strict=True)
+            StateSample(float(x), int(b)) for x, b in zip(t, states, strict=True)
         ]
     return trace
 
 
-def pose_trace(t: np.ndarray, positions: np.ndarray, rotations=None) -> ob.Trace:
-    trace = ob.Trace(t_start=float(t[0]), t_end=float(t[-1]))
+def pose_trace(t: np.ndarray, positions: np.ndarray, rotations=None) -> Trace:
+    trace = Trace(t_start=float(t[0]), t_end=float(t[-1]))
     for i, (x, p) in enumerate(zip(t, positions, strict=True)):
         rot = np.eye(3) if rotations is None else rotations[i]
         pose = np.hstack([rot, np.asarray(p, float).reshape(3, 1)])
-        trace.poses.append(ob.PoseSample(float(x), pose, 0.0, 0))
+        trace.poses.append(PoseSample(float(x), pose, 0.0, 0))
     return trace
 
 
@@ -100,14 +127,14 @@ def ptp(distances=(0.15, 0.3), jitter_s=1e-4, lag_axis_s=0.0):
 def test_reached_and_synchronised_on_a_synchronised_ptp():
     t, q = ptp()
     trace = joint_trace(t, q)
-    assert ob.reached_joint(trace, [0.15, 0.3], TOL.reached_rad, "ptp").ok
-    assert not ob.reached_joint(trace, [0.15, 0.31], TOL.reached_rad, "ptp").ok
-    assert ob.synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
+    assert reached_joint(trace, [0.15, 0.3], TOL.reached_rad, "ptp").ok
+    assert not reached_joint(trace, [0.15, 0.31], TOL.reached_rad, "ptp").ok
+    assert synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
 
 
 def test_an_axis_that_starts_late_is_not_synchronised():
     t, q = ptp(lag_axis_s=0.05)
-    finding = ob.synchronised(joint_trace(t, q), [0, 0], [0.15, 0.3], TOL, "ptp")
+    finding = synchronised(joint_trace(t, q), [0, 0], [0.15, 0.3], TOL, "ptp")
     assert not finding.ok
     assert "of their way" in finding.actual
 
@@ -115,47 +142,47 @@ def test_an_axis_that_starts_late_is_not_synchronised():
 def test_synchronised_needs_a_motion():
     t = times(0.2)
     trace = joint_trace(t, np.zeros((len(t), 2)))
-    assert not ob.synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
+    assert not synchronised(trace, [0, 0], [0.15, 0.3], TOL, "ptp").ok
 
 
 def test_peak_speed_by_fits_matches_the_cruise_speed():
     t, q = ptp(distances=(0.3,))
-    est = ob.peak_speed_joint(joint_trace(t, q), 1, TOL)
+    est = peak_speed_joint(joint_trace(t, q), 1, TOL)
     assert est.windows > 5
     assert abs(est.peak[0] - V_MAX) <= 0.01 * V_MAX
     assert est.uncertainty[0] < 0.05 * V_MAX
-    assert ob.speed_within(est, [V_MAX], 0.05, "speed", "rad/s").ok
-    assert not ob.speed_within(est, [0.8 * V_MAX], 0.05, "speed", "rad/s").ok
+    assert speed_within(est, [V_MAX], 0.05, "speed", "rad/s").ok
+    assert not speed_within(est, [0.8 * V_MAX], 0.05, "speed", "rad/s").ok
 
 
 def test_peak_acceleration_and_cruise_time():
     t, q = ptp(distances=(0.3,))
     trace = joint_trace(t, q)
-    est = ob.peak_accel_joint(trace, 1, TOL)
+    est = peak_accel_joint(trace, 1, TOL)
     limit = V_MAX / ACCEL_TIME_S
     assert abs(est.peak[0] - limit) <= 0.1 * limit
-    assert ob.accel_within(est, [limit], 0.05, "accel", "rad/s2").ok
-    assert not ob.accel_within(est, [0.5 * limit], 0.05, "accel", "rad/s2").ok
-    assert ob.cruise_not_before(trace, 1, ACCEL_TIME_S, TOL, "accel").ok
+    assert accel_within(est, [limit], 0.05, "accel", "rad/s2").ok
+    assert not accel_within(est, [0.5 * limit], 0.05, "accel", "rad/s2").ok
+    assert cruise_not_before(trace, 1, ACCEL_TIME_S, TOL, "accel").ok
     # An arm that reached cruise in a third of the time breaks it.
-    assert not ob.cruise_not_before(trace, 1, 3 * ACCEL_TIME_S, TOL, "accel").ok
+    assert not cruise_not_before(trace, 1, 3 * ACCEL_TIME_S, TOL, "accel").ok
 
 
 def test_noise_widens_the_speed_uncertainty():
     t, q = ptp(distances=(0.3,))
     noisy = q + np.random.default_rng(3).normal(0, 1e-4, q.shape)
-    clean = ob.peak_speed_joint(joint_trace(t, q), 1, TOL)
-    rough = ob.peak_speed_joint(joint_trace(t, noisy), 1, TOL)
+    clean = peak_speed_joint(joint_trace(t, q), 1, TOL)
+    rough = peak_speed_joint(joint_trace(t, noisy), 1, TOL)
     assert rough.uncertainty[0] > clean.uncertainty[0]
 
 
 def test_fastest_ptp_duration():
     # Cruising: d / v + accel time; triangular: 2 sqrt(d / a).
-    assert ob.fastest_ptp_duration_s([0.3], [0.5], 0.1) == pytest.approx(0.7)
-    assert ob.fastest_ptp_duration_s([0.01], [0.5], 0.1) == pytest.approx(
+    assert fastest_ptp_duration_s([0.3], [0.5], 0.1) == pytest.approx(0.7)
+    assert fastest_ptp_duration_s([0.01], [0.5], 0.1) == pytest.approx(
         2 * math.sqrt(0.01 / 5.0)
     )
-    assert ob.fastest_ptp_duration_s([0.0, 0.3], [0.5, 1.0], 0.1) == pytest.approx(0.4)
+    assert fastest_ptp_duration_s([0.0, 0.3], [0.5, 1.0], 0.1) == pytest.approx(0.4)
 
 
 # -- state bits and order ---------------------------------------------------------
@@ -163,15 +190,15 @@ def test_fastest_ptp_duration():
 
 def test_moving_bit_over_a_motion():
     t, q = ptp()
-    window = ob.motion_window(joint_trace(t, q), 2, TOL.departure)
+    window = motion_window(joint_trace(t, q), 2, TOL.departure)
     moving = [(window.departed - 0.004 <= x <= window.arrived) for x in t]
     good = [0x03 if m else 0x01 for m in moving]
-    assert ob.moving_bit_over_motion(joint_trace(t, q, good), 2, TOL, "bit").ok
+    assert moving_bit_over_motion(joint_trace(t, q, good), 2, TOL, "bit").ok
     mid = len(t) // 2
     dropped = [0x01 if i == mid else b for i, b in enumerate(good)]
-    assert not ob.moving_bit_over_motion(joint_trace(t, q, dropped), 2, TOL, "b").ok
+    assert not moving_bit_over_motion(joint_trace(t, q, dropped), 2, TOL, "b").ok
     stuck = [0x03 if x >= window.departed - 0.004 else 0x01 for x in t]
-    finding = ob.moving_bit_over_motion(joint_trace(t, q, stuck), 2, TOL, "bit")
+    finding = moving_bit_over_motion(joint_trace(t, q, stuck), 2, TOL, "bit")
     assert not finding.ok and "0x02 = 0" in finding.expected
 
 
@@ -181,8 +208,8 @@ def test_visits_in_order():
     back = np.clip((t - 0.3) / 0.3, 0, 1)
     q = (0.2 * law - 0.3 * back).reshape(-1, 1)
     trace = joint_trace(t, q)
-    assert ob.visits_in_order(trace, [[0.2], [-0.1]], 1e-3, "order").ok
-    assert not ob.visits_in_order(trace, [[-0.1], [0.2]], 1e-3, "order").ok
+    assert visits_in_order(trace, [[0.2], [-0.1]], 1e-3, "order").ok
+    assert not visits_in_order(trace, [[-0.1], [0.2]], 1e-3, "order").ok
 
 
 # -- line and arc ------------------------------------------------------------------
@@ -197,14 +224,14 @@ def test_straight_line_with_orientation():
     trace = pose_trace(t, positions, rotations)
     start = np.hstack([np.eye(3), a.reshape(3, 1)])
     target = np.hstack([rot_z(0.3), b.reshape(3, 1)])
-    assert ob.straight_line(trace, start, target, TOL, "line").ok
+    assert straight_line(trace, start, target, TOL, "line").ok
     bowed = positions + np.sin(np.pi * s)[:, None] * np.array([0.0, 0.0, 0.005])
-    assert not ob.straight_line(
+    assert not straight_line(
         pose_trace(t, bowed, rotations), start, target, TOL, "line"
     ).ok
     # Orientation done at the start, position at the end: progress disagrees.
     early = [rot_z(0.3 * min(1.0, 3 * x)) for x in s]
-    finding = ob.straight_line(pose_trace(t, positions, early), start, target, TOL, "l")
+    finding = straight_line(pose_trace(t, positions, early), start, target, TOL, "l")
     assert not finding.ok and "progress" in finding.expected
 
 
@@ -225,32 +252,32 @@ def test_arc_through_the_via_point():
     p0, via, pt, positions = arc_points(2.0, 1.0, s)
     poses = [np.hstack([np.eye(3), p.reshape(3, 1)]) for p in (p0, via, pt)]
     trace = pose_trace(t, positions)
-    assert ob.on_arc(trace, *poses, TOL, "arc").ok
+    assert on_arc(trace, *poses, TOL, "arc").ok
     # The long way round: away from the via point, the other direction.
     _, _, _, reverse = arc_points(2 * math.pi - 2.0, 1.0, s, reverse=True)
-    assert not ob.on_arc(pose_trace(t, reverse, None), *poses, TOL, "arc").ok
+    assert not on_arc(pose_trace(t, reverse, None), *poses, TOL, "arc").ok
     # A straight chord misses the circle.
     chord = p0 + s[:, None] * (pt - p0)
-    assert not ob.on_arc(pose_trace(t, chord), *poses, TOL, "arc").ok
+    assert not on_arc(pose_trace(t, chord), *poses, TOL, "arc").ok
 
 
 def test_circle_through_collinear_points_is_none():
     a = np.zeros(3)
-    assert ob.circle_through(a, a + 1, a + 2) is None
-    c = ob.circle_through(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), -np.ones(3))
+    assert circle_through(a, a + 1, a + 2) is None
+    c = circle_through(np.array([1.0, 0, 0]), np.array([0, 1.0, 0]), -np.ones(3))
     assert c is not None
 
 
 def test_pose_error_by_task():
     a = np.hstack([rot_z(0.5), np.array([[0.1], [0.2], [0.3]])])
     b = np.hstack([np.eye(3), np.array([[0.1], [0.2], [0.5]])])
-    assert ob.pose_error(a, b, "xy") == (pytest.approx(0.0), 0.0)
-    assert ob.pose_error(a, b, "position")[1] == 0.0
-    assert ob.pose_error(a, b, "scara")[1] == pytest.approx(0.5)
-    assert ob.pose_error(a, b, "position_approach")[1] == pytest.approx(0.0)
-    assert ob.pose_error(a, b, "full")[1] == pytest.approx(0.5)
+    assert pose_error(a, b, "xy") == (pytest.approx(0.0), 0.0)
+    assert pose_error(a, b, "position")[1] == 0.0
+    assert pose_error(a, b, "scara")[1] == pytest.approx(0.5)
+    assert pose_error(a, b, "position_approach")[1] == pytest.approx(0.0)
+    assert pose_error(a, b, "full")[1] == pytest.approx(0.5)
     with pytest.raises(ValueError):
-        ob.pose_error(a, b, "banana")
+        pose_error(a, b, "banana")
 
 
 def test_stayed_in_box():
@@ -258,8 +285,8 @@ def test_stayed_in_box():
     positions = np.array([[0.1 * x, 0.0, 0.0] for x in np.clip(t / 0.1, 0, 1)])
     trace = pose_trace(t, positions)
     box = [(-0.01, 0.2), (-0.1, 0.1), (-0.1, 0.1)]
-    assert ob.stayed_in_box(trace, box, 1e-3, "box").ok
-    assert not ob.stayed_in_box(trace, [(-0.01, 0.05)] + box[1:], 1e-3, "box").ok
+    assert stayed_in_box(trace, box, 1e-3, "box").ok
+    assert not stayed_in_box(trace, [(-0.01, 0.05)] + box[1:], 1e-3, "box").ok
 
 
 # -- the sampler -------------------------------------------------------------------
@@ -318,7 +345,7 @@ class FakeArm:
 def test_sampler_samples_records_and_waits_for_rest():
     recorder = Recorder()
     arm = FakeArm(recorder)
-    sampler = ob.Sampler(arm, None, recorder, TIMING)
+    sampler = Sampler(arm, None, recorder, TIMING)
     assert sampler.kinds == ("joint", "state")  # no Middle: no Cartesian
     with sampler:
         assert sampler.wait_rest(timeout_s=2.0)
@@ -329,13 +356,13 @@ def test_sampler_samples_records_and_waits_for_rest():
     samples = [r for r in recorder.records if isinstance(r, SampleRecord)]
     assert {r.kind for r in samples} == {"joint", "state"}
     assert len(samples) == len(trace.joints) + len(trace.states)
-    assert not trace.states[-1].bits & ob.STATE_MOVING
+    assert not trace.states[-1].bits & STATE_MOVING
     assert trace.link_error is None
 
 
 def test_sampler_keeps_a_broken_link():
     recorder = Recorder()
-    sampler = ob.Sampler(FakeArm(recorder, broken_after=4), None, recorder, TIMING)
+    sampler = Sampler(FakeArm(recorder, broken_after=4), None, recorder, TIMING)
     with sampler:
         sampler.wait_for(lambda tr: tr.link_error is not None, 2.0)
     assert "getFeedbackPosJoint" in (sampler.trace.link_error or "") or (
