@@ -151,7 +151,7 @@ def _urdf_speeds(session_, axis_num: int) -> list[float] | None:
     path = session_.options.urdf
     if path is None:
         return None
-    import pinocchio as pin
+    import pinocchio as pin  # lazy: needed only with --urdf, and slow to import
 
     model = pin.buildModelFromUrdf(str(path))
     # The arm axes are the first movable joints in tree order (urdf_model.py).
