@@ -288,27 +288,33 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return EXIT_USAGE
     if args.command == "run":
+        # lazy: each command loads only its own modules
         from conformance.cli.run import run_suite
 
         return run_suite(args)
     if args.command == "discover":
-        from conformance.openrtm.discovery import discover_command
+        # lazy: each command loads only its own modules
+        from conformance.cli.discover import discover_command
 
         return discover_command(args.naming, args.timeout_scale)
     if args.command == "list":
+        # lazy: each command loads only its own modules
         from conformance.cli.run import list_cases
 
         return list_cases(args)
     if args.command == "report":
+        # lazy: each command loads only its own modules
         from conformance.report.rebuild import rebuild_command
 
         return rebuild_command(args.source, args.out)
     if args.command == "compare":
-        from conformance.report.compare import compare_command
+        # lazy: each command loads only its own modules
+        from conformance.cli.compare import compare_command
 
         return compare_command(args.a, args.b)
     if args.command == "fleet":
-        from conformance.fleet.runner import fleet_command
+        # lazy: each command loads only its own modules
+        from conformance.cli.fleet import fleet_command
 
         return fleet_command(args)
     if args.command == "proxy":
@@ -316,10 +322,11 @@ def main(argv: list[str] | None = None) -> int:
 
         return proxy_command(args)
     if args.command == "verify":
-        from conformance.verifier.judge import verify_command as verify_trace_command
+        from conformance.traffic.recorded import verify_command as verify_trace_command
 
         return verify_trace_command(args)
     if args.command == "verify-package":
+        # lazy: each command loads only its own modules
         from conformance.report.package import verify_command
 
         return verify_command(args.file)

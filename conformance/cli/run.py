@@ -17,8 +17,24 @@ from pathlib import Path
 import pytest
 
 import conformance.cases
+from conformance.link.client import deadline_s
+from conformance.link.orb import client_orb
+from conformance.link.target import TargetError, read_reference, read_target_file
+from conformance.link.urdf_model import UrdfError, check_urdf
+from conformance.openrtm.data_ports import DataPortError, find_data_ports
+from conformance.openrtm.discovery import DiscoveryError, attach
+from conformance.report.expectations import (
+    ExpectationsError,
+    exit_status,
+    load_expectations,
+)
 from conformance.report.live import LiveReports, live_reports
-from conformance.suite.plugin import SESSION_KEY
+from conformance.spec.profile import ProfileError, load_profile
+from conformance.spec.rules import base_rule_id, load_catalogue
+from conformance.suite import console
+from conformance.suite.dry_run import PlannedCase, case_source, plan_lines
+from conformance.suite.plugin import SESSION_KEY, case_id_of, case_rules
+from conformance.suite.reference_process import ReferenceError_, start_reference
 from conformance.suite.session import Session
 
 EXIT_USAGE = 2
@@ -48,8 +64,6 @@ def default_report_dir() -> Path:
 
 
 def _check_options(args: argparse.Namespace) -> None:
-    from conformance.spec.profile import ProfileError, load_profile
-    from conformance.spec.rules import load_catalogue
 
     try:
         load_profile(args.profile)
@@ -63,18 +77,11 @@ def _check_options(args: argparse.Namespace) -> None:
     if getattr(args, "timeout_scale", 1.0) <= 0:
         raise UsageProblem("--timeout-scale must be a positive number")
     if getattr(args, "expect", None):
-        from conformance.report.expectations import (
-            ExpectationsError,
-            load_expectations,
-        )
-
         try:
             load_expectations(args.expect)
         except ExpectationsError as exc:
             raise UsageProblem(str(exc)) from exc
     if getattr(args, "urdf", None):
-        from conformance.link.urdf_model import UrdfError, check_urdf
-
         try:
             check_urdf(args.urdf)
         except UrdfError as exc:
@@ -87,7 +94,6 @@ def _split(text: str | None) -> tuple[str, ...]:
 
 def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
     """The references the user gave, or (None, None) for the bundled arm."""
-    from conformance.link.target import TargetError, read_reference, read_target_file
 
     given = [bool(args.common), bool(args.target_file), bool(args.naming or args.rtc)]
     if sum(given) > 1:
@@ -112,9 +118,6 @@ def resolve_target(args: argparse.Namespace) -> tuple[str | None, str | None]:
 def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
     """Find the RT component by name (conformance/openrtm/discovery.py); the connector
     it makes is kept in ``args.component`` and removed after the run."""
-    from conformance.link.client import deadline_s
-    from conformance.openrtm.discovery import DiscoveryError, attach
-    from conformance.suite import console
 
     if not args.rtc:
         raise UsageProblem(
@@ -141,9 +144,6 @@ def _attach_component(args: argparse.Namespace) -> tuple[str, str | None]:
 def _find_data_ports(args: argparse.Namespace, component) -> None:
     """A servo-level component's TimedJointPos ports, from the same component
     (conformance/openrtm/data_ports.py); kept in ``args.data_ports``."""
-    from conformance.link.orb import client_orb
-    from conformance.openrtm.data_ports import DataPortError, find_data_ports
-    from conformance.suite import console
 
     try:
         found = find_data_ports([p.ref for p in component.info.ports])
@@ -173,7 +173,6 @@ def _find_data_ports(args: argparse.Namespace, component) -> None:
 
 
 def _release_component(args: argparse.Namespace) -> None:
-    from conformance.suite import console
 
     component = getattr(args, "component", None)
     if component is not None:
@@ -265,9 +264,6 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
 
 
 def run_suite(args: argparse.Namespace) -> int:
-    from conformance.report.expectations import exit_status
-    from conformance.suite import console
-    from conformance.suite.reference_process import ReferenceError_, start_reference
 
     if getattr(args, "dry_run", False):
         return dry_run(args)
@@ -344,9 +340,6 @@ class _Planned:
 
     @pytest.hookimpl(trylast=True)
     def pytest_collection_modifyitems(self, items: list[pytest.Item]) -> None:
-        from conformance.spec.rules import base_rule_id
-        from conformance.suite.dry_run import PlannedCase, case_source
-        from conformance.suite.plugin import case_id_of, case_rules
 
         for item in items:
             rules = case_rules(item)
@@ -371,10 +364,6 @@ class _Planned:
 
 def dry_run(args: argparse.Namespace) -> int:
     """--dry-run: the motions of the cases and the envelope; moves nothing."""
-    from conformance.spec.profile import load_profile
-    from conformance.spec.rules import load_catalogue
-    from conformance.suite import console
-    from conformance.suite.dry_run import plan_lines
 
     try:
         _check_options(args)
@@ -403,7 +392,6 @@ def dry_run(args: argparse.Namespace) -> int:
 
 
 def list_cases(args: argparse.Namespace) -> int:
-    from conformance.suite import console
 
     try:
         _check_options(args)

@@ -56,6 +56,11 @@ from typing import Any
 
 from jara_idl.ior import iiop_address
 
+from conformance.link.target import TargetError, read_reference, read_target_file
+from conformance.report.expectations import ExpectationsError, load_expectations
+from conformance.spec.profile import BUILTIN_PROFILES, ProfileError, load_profile
+from conformance.spec.rules import load_catalogue
+
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
@@ -339,7 +344,6 @@ def _globs(where: str, key: str, value: str | list) -> tuple[str, ...]:
 
 
 def _target(path: Path, where: str, raw: dict[str, Any]) -> Target:
-    from conformance.spec.rules import load_catalogue
 
     base = path.parent
     address_keys = [k for k in ("common", "target_file", "naming") if k in raw]
@@ -395,7 +399,6 @@ def _target(path: Path, where: str, raw: dict[str, Any]) -> Target:
 
 
 def _address(base: Path, where: str, raw: dict[str, Any]) -> dict[str, Any]:
-    from conformance.link.target import TargetError, read_reference, read_target_file
 
     if "naming" in raw:
         return {
@@ -431,7 +434,6 @@ def _relative_file_ref(base: Path, ref: str) -> str:
 
 
 def _profile(base: Path, where: str, value: str) -> dict[str, Any]:
-    from conformance.spec.profile import BUILTIN_PROFILES, ProfileError, load_profile
 
     if value in BUILTIN_PROFILES:
         return {"profile": value}
@@ -444,7 +446,6 @@ def _profile(base: Path, where: str, value: str) -> dict[str, Any]:
 
 
 def _expect(base: Path, where: str, value: str) -> dict[str, Any]:
-    from conformance.report.expectations import ExpectationsError, load_expectations
 
     path = _relative(base, value)
     try:

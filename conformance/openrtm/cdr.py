@@ -18,6 +18,8 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+from conformance.link.orb import client_orb
+
 BYTE_ORDERS = ("little", "big")
 DEFAULT_BYTE_ORDER = "little"  # what OpenRTM's connectors default to
 TIMED_JOINT_POS_REPO_ID = "IDL:JARA_ARM/TimedJointPos:1.0"
@@ -57,8 +59,6 @@ class JointSample:
 def _stubs() -> tuple[Any, Any]:
     import jara_idl
     from rtctree.rtc import RTC
-
-    from conformance.link.orb import client_orb
 
     client_orb()  # omniORB marshals only once an ORB exists
     jara, _ = jara_idl.load()

@@ -884,26 +884,3 @@ def format_component(info: ComponentInfo) -> list[str]:
                 f"  {port.short_name}  {how} {i.type_name} ({i.instance_name}){note}"
             )
     return lines
-
-
-def discover_command(naming: str, timeout_scale: float) -> int:
-    """``jara-conform discover``: 0 when some component provides JARA_ARM,
-    1 when none does, 2 when the naming service cannot be read."""
-    from conformance.link.client import deadline_s
-    from conformance.suite import console
-
-    try:
-        found, problems, total = discover(naming, deadline_s(timeout_scale))
-    except (DiscoveryError, ValueError) as exc:
-        console.line(f"jara-conform: {exc}", err=True)
-        return 2
-    for info in found:
-        for text in format_component(info):
-            console.line(text)
-    for problem in problems:
-        console.line(f"jara-conform: warning: {problem}", err=True)
-    console.line(
-        f"{len(found)} of {total} component{'s' if total != 1 else ''} at "
-        f"{parse_naming(naming)} provide a JARA_ARM interface"
-    )
-    return 0 if found else 1

@@ -1,8 +1,9 @@
 """``jara-conform compare A B``: which rules changed verdict from run A to B.
 
 A and B are report directories or report.json files (or finished traces,
-which carry their report), or two fleet reports (``jara-conform fleet``'s
-folders or fleet.json files: conformance/fleet/report.py). A change is
+which carry their report); two fleet reports are compared by
+:mod:`conformance.fleet.compare`, and ``jara-conform compare`` chooses
+between the two (:mod:`conformance.cli.compare`). A change is
 *worse* when a rule moved to a more
 serious verdict (pass or not judged -> warning -> fail or error), or when B
 did not complete where A did, or B is not conformant where A was; then the
@@ -17,6 +18,7 @@ from pathlib import Path
 
 from conformance.report import REPORT_JSON, TRACE_MCAP
 from conformance.report.json_report import ReportError, load_report
+from conformance.report.mcap_trace import TraceError, read_trace
 from conformance.suite import console
 
 EXIT_WORSE = 1
@@ -50,8 +52,6 @@ def _load(source: str | Path) -> dict:
             raise ReportError(f"{path} holds neither {REPORT_JSON} nor {TRACE_MCAP}")
         path = path / TRACE_MCAP
     if path.suffix == ".mcap" and path.is_file():
-        from conformance.report.mcap_trace import TraceError, read_trace
-
         try:
             trace = read_trace(path)
         except TraceError as exc:
@@ -65,7 +65,8 @@ def _load(source: str | Path) -> dict:
     return load_report(path)
 
 
-def _kind(before: str | None, after: str | None) -> str:
+def change_kind(before: str | None, after: str | None) -> str:
+    """How a verdict's change from ``before`` to ``after`` counts."""
     if before is None or after is None:
         return "changed"
     a, b = SEVERITY.get(before, 0), SEVERITY.get(after, 0)
@@ -88,7 +89,7 @@ def compare(a: dict, b: dict) -> tuple[list[Change], list[str]]:
     for rule_id in list(before) + [r for r in after if r not in before]:
         old, new = before.get(rule_id), after.get(rule_id)
         if old != new:
-            changes.append(Change(rule_id, old, new, _kind(old, new)))
+            changes.append(Change(rule_id, old, new, change_kind(old, new)))
     run_worse = []
     sa, sb = a["summary"], b["summary"]
     if sa.get("completed") and not sb.get("completed"):
@@ -98,20 +99,17 @@ def compare(a: dict, b: dict) -> tuple[list[Change], list[str]]:
     return changes, run_worse
 
 
-def compare_command(a_source: str, b_source: str) -> int:
-    # Two fleet reports: which target regressed on which rule.
-    from conformance.fleet.report import compare_fleet_command, is_fleet_report
+def change_line(change: Change) -> str:
+    """One changed rule as the compare commands print it."""
+    kind = change.kind.upper() if change.kind == "worse" else change.kind
+    return (
+        f"  {kind:<13}{change.rule_id:<18} {change.before or '(absent)'} -> "
+        f"{change.after or '(absent)'}"
+    )
 
-    fleets = is_fleet_report(a_source), is_fleet_report(b_source)
-    if all(fleets):
-        return compare_fleet_command(a_source, b_source)
-    if any(fleets):
-        console.line(
-            "jara-conform compare: give two run reports or two fleet reports, "
-            "not one of each",
-            err=True,
-        )
-        return EXIT_USAGE
+
+def compare_runs_command(a_source: str, b_source: str) -> int:
+    """Print which rules changed verdict from run A to run B; 1 when B is worse."""
     try:
         a, b = _load(a_source), _load(b_source)
     except ReportError as exc:
@@ -123,11 +121,7 @@ def compare_command(a_source: str, b_source: str) -> int:
     if not changes:
         console.line("no rule changed verdict")
     for change in changes:
-        console.line(
-            f"  {change.kind.upper() if change.kind == 'worse' else change.kind:<13}"
-            f"{change.rule_id:<18} {change.before or '(absent)'} -> "
-            f"{change.after or '(absent)'}"
-        )
+        console.line(change_line(change))
     for reason in run_worse:
         console.line(f"  {reason}")
     worse = run_worse or any(c.kind == "worse" for c in changes)

@@ -172,6 +172,7 @@ def _call_rows(calls: list[dict]) -> tuple[list[dict], int]:
 def _figures(
     cases: dict[str, CaseView], by_case: dict[str, list[dict]], records: list[dict]
 ) -> dict[str, object]:
+    # lazy: plots imports matplotlib (seconds), only once report.html is written
     from conformance.report.plots import case_figure, series_of
 
     first_index = {}

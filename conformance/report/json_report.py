@@ -10,7 +10,8 @@ from pathlib import Path
 from conformance import __version__
 from conformance.report.expectations import ExpectationResult
 from conformance.report.rerun import RULE_PLACEHOLDER, rerun_command
-from conformance.spec.verdicts import Summary
+from conformance.spec.rules import load_catalogue
+from conformance.spec.verdicts import ORDER, Summary
 from conformance.suite.results import RuleResult
 from conformance.suite.session import Session
 
@@ -153,8 +154,6 @@ def build_verifier(
     ``summary.conformant`` and ``certifiable`` are always false; ``kind`` is
     "verifier" and ``verifier`` says how many rules the traffic exercised.
     """
-    from conformance.spec.rules import load_catalogue
-    from conformance.spec.verdicts import ORDER
 
     catalogue = load_catalogue()
     counts = {verdict.value: 0 for verdict in ORDER}

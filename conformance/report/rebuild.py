@@ -13,7 +13,8 @@ from pathlib import Path
 
 from conformance import __version__
 from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP
-from conformance.report.json_report import SCHEMA, ReportError, load_report
+from conformance.report.json_report import SCHEMA, ReportError, load_report, write_json
+from conformance.report.junit import write_junit
 from conformance.report.mcap_trace import Trace, TraceError, read_trace
 from conformance.report.rerun import RULE_PLACEHOLDER
 from conformance.spec.rules import base_rule_id, load_catalogue
@@ -129,9 +130,8 @@ def _duration(trace: Trace) -> float:
 
 def rebuild(source: str | Path, out: str | Path | None = None) -> list[Path]:
     """Write junit.xml and report.html (and report.json when it was missing)."""
+    # lazy: the HTML writer's plots import matplotlib; `report --help` needs none
     from conformance.report.html import write_html
-    from conformance.report.json_report import write_json
-    from conformance.report.junit import write_junit
 
     source = Path(source)
     json_path, trace_path = _locate(source)

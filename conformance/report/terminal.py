@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from conformance.report.rerun import rerun_command
-from conformance.spec.verdicts import Verdict
+from conformance.spec.verdicts import Verdict, worst
 
 COLOURS = {
     Verdict.PASS: "32",
@@ -38,7 +38,6 @@ def _label(verdict: Verdict, stream) -> str:
 
 def case_line(result) -> None:
     """Progress: the verdict this case gave each of its rules."""
-    from conformance.spec.verdicts import worst
 
     out = sys.stdout
     verdict = worst(v for v, _ in result.outcomes.values())

@@ -22,10 +22,31 @@ from pathlib import Path
 
 import pytest
 
+from conformance.link.client import ArmClient, deadline_s
+from conformance.link.envelope import (
+    EnvelopeGuard,
+    EnvelopeLimits,
+    describe_limits,
+    narrowed_box,
+)
+from conformance.link.orb import client_orb
+from conformance.link.records import Recorder
+from conformance.link.target import TargetError, open_target
+from conformance.openrtm.data_ports import (
+    DataPortError,
+    DataPorts,
+    PortSession,
+    describe_port,
+)
+from conformance.spec.profile import for_bundled_reference, load_profile
+from conformance.spec.rules import base_rule_id, load_catalogue
+from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import ReplyClass
 from conformance.suite import console, hooks
-from conformance.suite.checks import CaseStop, Judge, describe_reply
+from conformance.suite.arm_state import ArmState, ArmStateError
+from conformance.suite.checks import CaseError, CaseStop, Judge, describe_reply
+from conformance.suite.link_timing import measure_link
 from conformance.suite.results import rule_results, summary_of
 from conformance.suite.session import LEVELS, CaseResult, RunOptions, Session
 
@@ -139,10 +160,6 @@ def pytest_configure(config: pytest.Config) -> None:
     )
     if not (config.getoption("jara_common") or config.getoption("jara_list")):
         return
-    from conformance.link.client import deadline_s
-    from conformance.link.records import Recorder
-    from conformance.spec.profile import load_profile
-    from conformance.spec.rules import load_catalogue
 
     catalogue = load_catalogue()
     seed_opt = config.getoption("jara_seed")
@@ -179,8 +196,6 @@ def pytest_configure(config: pytest.Config) -> None:
         no_data_ports_reason=config.getoption("jara_no_data_ports"),
     )
     if options.bundled_reference and config.getoption("jara_profile") is None:
-        from conformance.spec.profile import for_bundled_reference
-
         options.profile = for_bundled_reference(options.profile)
     session = Session(
         options=options,
@@ -245,7 +260,6 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     run = _session(session.config)
     if run is None or session.config.getoption("jara_list"):
         return
-    from conformance.link.target import TargetError
 
     # Before the first call, so that the trace holds them all.
     session.config.hook.pytest_jara_run_started(config=session.config, run=run)
@@ -269,11 +283,6 @@ class _ArmSetupError(Exception):
 
 def _open(run: Session) -> None:
     import jara_idl
-
-    from conformance.link.client import ArmClient
-    from conformance.link.target import open_target
-    from conformance.spec.tolerances import Timing
-    from conformance.suite.arm_state import ArmState, ArmStateError
 
     jara, _ = jara_idl.load()
     options = run.options
@@ -329,7 +338,6 @@ INVALID_MOTION_REASON = (
 def _install_guard(run: Session) -> None:
     """The envelope every motion of the run is checked against, from the
     profile and the baseline just read; both clients share it."""
-    from conformance.link.envelope import EnvelopeGuard, EnvelopeLimits, narrowed_box
 
     base = run.arm.baseline
     env = run.profile.envelope
@@ -364,7 +372,6 @@ def _confirm_motion(run: Session) -> None:
             "the target is not the bundled reference and there is no terminal "
             "to confirm motion on: pass --yes to let the suite move the arm"
         )
-    from conformance.link.envelope import describe_limits
 
     console.line("The suite is about to move the arm under test, inside:")
     for text in describe_limits(run.guard.limits):
@@ -460,9 +467,6 @@ def _open_data_ports(run: Session) -> None:
     import omniORB
     from omniORB import CORBA
 
-    from conformance.link.orb import client_orb
-    from conformance.openrtm.data_ports import DataPortError, DataPorts, describe_port
-
     options = run.options
     if not (options.command_port_ref and options.feedback_port_ref):
         run.data_ports_absent = options.no_data_ports_reason or (
@@ -486,8 +490,6 @@ def _open_data_ports(run: Session) -> None:
 
 def _measure_link(run: Session) -> None:
     """Round trips and sampling jitter, which widen every timing tolerance."""
-    from conformance.suite.checks import CaseError
-    from conformance.suite.link_timing import measure_link
 
     run.recorder.case_id = "run:link"
     try:
@@ -518,7 +520,6 @@ def pytest_collection_modifyitems(
     run = _session(config)
     if run is None:
         return
-    from conformance.spec.rules import base_rule_id
 
     keep: list[pytest.Item] = []
     dropped: list[pytest.Item] = []
@@ -610,7 +611,6 @@ JUDGE_KEY = pytest.StashKey[Judge]()
 @pytest.fixture
 def arm(request: pytest.FixtureRequest):
     """The arm, brought to the known state; stopped again after the case."""
-    from conformance.suite.arm_state import ArmStateError
 
     run = _live(request)
     try:
@@ -641,7 +641,6 @@ def ports(request: pytest.FixtureRequest, arm):
     """A servo-level component's data ports, connected for the case
     (``conformance.openrtm.data_ports.PortSession``); the rules are not applicable to
     a target without them. Depends on ``arm``: the arm is in the known state."""
-    from conformance.openrtm.data_ports import DataPortError, PortSession
 
     run = _live(request)
     if run.data_ports_error:
@@ -891,7 +890,6 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         run.abort_reason = run.abort_reason or "the run was interrupted"
     if interrupted and not run.target_dead:
         # Stop at once; put the settings back but never move the arm back.
-        from conformance.suite.arm_state import ArmStateError
 
         run.recorder.case_id = "run:interrupted"
         if run.guard is not None:
@@ -907,8 +905,6 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
             )
         run.recorder.case_id = None
     elif not run.target_dead:
-        from conformance.suite.arm_state import ArmStateError
-
         run.recorder.case_id = "run:finish"
         try:
             run.arm.finish()

@@ -7,16 +7,11 @@ import json
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from conformance.cli.compare import compare_command
+from conformance.fleet.compare import compare_fleets, is_fleet_report, load_fleet_report
 from conformance.fleet.config import Fleet, Target
-from conformance.fleet.report import (
-    SCHEMA,
-    compare_fleets,
-    is_fleet_report,
-    load_fleet_report,
-    write_fleet_reports,
-)
+from conformance.fleet.report import SCHEMA, write_fleet_reports
 from conformance.fleet.runner import FleetRun, worst_status
-from conformance.report.compare import compare_command
 
 JUNIT = """<?xml version='1.0' encoding='utf-8'?>
 <testsuites name="jara-conformance" tests="2" failures="1" errors="0" skipped="0">

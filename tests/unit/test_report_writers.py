@@ -14,8 +14,9 @@ from pathlib import Path
 import pytest
 from junitparser import Error, Failure, JUnitXml, Skipped
 
+from conformance.cli.compare import compare_command
 from conformance.link.records import CallRecord, SampleRecord
-from conformance.report.compare import compare, compare_command
+from conformance.report.compare import compare
 from conformance.report.html import parse_message, render_html
 from conformance.report.junit import write_junit
 from conformance.report.mcap_trace import TraceWriter, read_trace
