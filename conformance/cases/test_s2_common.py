@@ -30,6 +30,8 @@ from conformance.cases._helpers import (
 )
 from conformance.spec import strategies as gen
 from conformance.spec.vocabulary import (
+    ALARM_CARTESIAN_SOFT_LIMIT,
+    ALARM_JOINT_SOFT_LIMIT,
     CIRCULAR_MOTION_OPERATIONS,
     DEFINED_ALARM_CODES,
     FIRST_VENDOR_ALARM_CODE,
@@ -48,8 +50,6 @@ from conformance.spec.vocabulary import (
 )
 from conformance.suite import console
 
-CARTESIAN_LIMIT_ALARM = 0x5
-JOINT_LIMIT_ALARM = 0x4
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
 
 
@@ -323,7 +323,7 @@ def test_motion_never_leaves_the_soft_limits(
     codes = [int(a.code) for a in alarms]
     judge.check(
         rule,
-        JOINT_LIMIT_ALARM in codes,
+        ALARM_JOINT_SOFT_LIMIT in codes,
         "getActiveAlarm after an accepted motion past the joint soft limit",
         "alarm 0x00000004 (the arm stopped at the limit)",
         f"alarms {[hex(c) for c in codes]}",
@@ -581,7 +581,7 @@ def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
     codes = [int(a.code) for a in alarms]
     judge.check(
         "COMMON.ALARM.2",
-        CARTESIAN_LIMIT_ALARM in codes,
+        ALARM_CARTESIAN_SOFT_LIMIT in codes,
         "getActiveAlarm after the arm stopped at its Cartesian soft limit",
         "alarm 0x00000005 listed",
         f"codes {[hex(c) for c in codes]}",

@@ -39,7 +39,13 @@ from conformance.spec.tolerances import (
     FRAME_TOLERANCE_M,
     READBACK_RELATIVE,
 )
-from conformance.spec.vocabulary import OK, STATE_MOVING, VALUE_ERR, code_name
+from conformance.spec.vocabulary import (
+    ALARM_CARTESIAN_SOFT_LIMIT,
+    OK,
+    STATE_MOVING,
+    VALUE_ERR,
+    code_name,
+)
 from conformance.suite.estimators import (
     fastest_ptp_duration_s,
     motion_window,
@@ -69,7 +75,6 @@ FRAME_MOVE_STEP_M = 0.01
 ACCEL_TIME_MAX_FACTOR = 3.0
 # The Cartesian box drawn for MID.LIMIT.1 is at least this wide on each axis (m).
 BOX_MIN_WIDTH_M = 0.02
-CARTESIAN_LIMIT_ALARM = 0x5
 IDENTITY_HG = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
 
 
@@ -979,7 +984,7 @@ def test_cartesian_box_applies_to_joint_motions(
     codes = [int(a.code) for a in alarms]
     judge.check(
         rule,
-        CARTESIAN_LIMIT_ALARM in codes,
+        ALARM_CARTESIAN_SOFT_LIMIT in codes,
         "getActiveAlarm after an accepted joint motion across the Cartesian box",
         "alarm 0x00000005 (the arm stopped at the box)",
         f"alarms {[hex(c) for c in codes]}",

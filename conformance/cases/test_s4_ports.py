@@ -48,11 +48,13 @@ from conformance.spec.tolerances import (
     POSE_REACHED_RAD,
 )
 from conformance.spec.verdicts import Verdict
-from conformance.spec.vocabulary import OK, STATE_ALARM
+from conformance.spec.vocabulary import (
+    ALARM_JOINT_SOFT_LIMIT,
+    ALARM_OVERSPEED,
+    OK,
+    STATE_ALARM,
+)
 from conformance.suite.checks import CaseError, CheckFailed, RuleOutcome
-
-ALARM_OVERSPEED = 0x3
-ALARM_JOINT_SOFT_LIMIT = 0x4
 
 
 class ServoCase:

@@ -60,13 +60,13 @@ from conformance.link.target import TargetError, read_reference, read_target_fil
 from conformance.report.expectations import ExpectationsError, load_expectations
 from conformance.spec.profile import BUILTIN_PROFILES, ProfileError, load_profile
 from conformance.spec.rules import load_catalogue
+from conformance.spec.verdicts import LEVELS
 
 if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-LEVELS = ("strict", "lenient")
 DEFAULT_REFERENCE_MODEL = "six_axis"
 # A job (one target's whole run) still running after this is stopped: far
 # beyond a full strict run of the reference (minutes), yet it bounds a fleet.

@@ -36,7 +36,8 @@ from typing import Any
 
 import jara_idl
 
-from conformance.spec.rules import ALL_OPERATIONS, load_catalogue
+from conformance.spec.rules import load_catalogue
+from conformance.spec.vocabulary import ALL_OPERATIONS
 
 if sys.version_info >= (3, 11):
     import tomllib

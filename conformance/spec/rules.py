@@ -125,7 +125,7 @@ class Catalogue:
         return chosen
 
     def rules_for_operation(self, op: str) -> list[Rule]:
-        if op not in ALL_OPERATIONS:
+        if op not in operation_groups()["all"]:
             raise KeyError(f"{op!r} is not an operation of the JARA_ARM interfaces")
         return [rule for rule in self.rules if op in rule.operations]
 
@@ -201,20 +201,19 @@ def load_catalogue() -> Catalogue:
     return _loaded()[0]
 
 
-_GROUPS = _loaded()[1]
-COMMON_OPERATIONS: tuple[str, ...] = _GROUPS["common"]
-MIDDLE_OPERATIONS: tuple[str, ...] = _GROUPS["middle"]
-ALL_OPERATIONS: tuple[str, ...] = COMMON_OPERATIONS + MIDDLE_OPERATIONS
-# The operations of the spec's table 3.1: what "every motion command" means.
-MOTION_OPERATIONS: tuple[str, ...] = _GROUPS["motion"]
-CARTESIAN_MOTION_OPERATIONS: tuple[str, ...] = _GROUPS["cartesian_motion"]
+def operation_groups() -> dict[str, tuple[str, ...]]:
+    """The operation groups: ``common`` and ``middle`` (from the IDL listing),
+    ``all``, and the groups of rules.toml. Named for the rest of the suite by
+    :mod:`conformance.spec.vocabulary`."""
+    return _loaded()[1]
 
 
 def interface_of(op: str) -> str:
     """The interface ("common" or "middle") that declares ``op``."""
-    if op in COMMON_OPERATIONS:
+    groups = operation_groups()
+    if op in groups["common"]:
         return "common"
-    if op in MIDDLE_OPERATIONS:
+    if op in groups["middle"]:
         return "middle"
     raise KeyError(f"{op!r} is not an operation of the JARA_ARM interfaces")
 

@@ -35,7 +35,7 @@ ORTHONORMAL_TOLERANCE = 1e-6
 # over a lever this long (m): the suite's MID.FRAME.* cases and the verifier.
 FRAME_TOLERANCE_M = 1e-6
 FRAME_NOISE_LEVER_M = 2.0
-# -- watching motions (conformance/suite/observe.py) ---------------------------
+# -- watching motions (suite/sampling.py, link_timing.py, motion_checks.py) ---
 # Getter calls the run makes to measure its round trip, and samples to measure
 # the sampler's period jitter, at the start of the run.
 LINK_PROBE_CALLS = 200

@@ -13,6 +13,8 @@ from collections.abc import Collection, Iterable, Mapping
 from dataclasses import dataclass, field
 from enum import Enum
 
+# The two levels a run is judged at: strict certifies; lenient also passes what
+# a rule's "lenient" entries allow.
 LEVELS = ("strict", "lenient")
 
 

@@ -107,6 +107,20 @@ BROKEN_LINK: frozenset[ReplyClass] = frozenset(
     }
 )
 
+# Replies that break RET.1 wherever they occur: neither a code of spec 1.1 nor
+# a vendor code, nor a broken link (which is an error, not the arm's fault).
+NONCONFORMING_REPLIES: frozenset[ReplyClass] = frozenset(
+    {
+        ReplyClass.RESERVED,
+        ReplyClass.INVALID,
+        ReplyClass.NO_IMPLEMENT,
+        ReplyClass.BAD_PARAM,
+        ReplyClass.MARSHAL,
+        ReplyClass.UNKNOWN,
+        ReplyClass.OTHER_EXCEPTION,
+    }
+)
+
 
 def classify_code(code: int) -> ReplyClass:
     if code == OK:
@@ -140,8 +154,21 @@ DEFINED_STATE_BITS |= STATE_BUFFER_FULL | STATE_PAUSED
 
 # -- alarms (spec 1.3; the IDL's enum AlarmType) ------------------------------
 ALARM_TYPES: tuple[str, ...] = _LISTING.enums["AlarmType"]
-# Alarm codes 0x1-0x5 are defined, 0x6-0x3FF reserved, from 0x400 the maker's.
-DEFINED_ALARM_CODES = frozenset(range(0x1, 0x6))
+# The alarm codes of spec 1.3; 0x6-0x3FF are reserved, from 0x400 the maker's.
+ALARM_EMERGENCY_STOP = 0x1
+ALARM_OVERLOAD = 0x2
+ALARM_OVERSPEED = 0x3
+ALARM_JOINT_SOFT_LIMIT = 0x4
+ALARM_CARTESIAN_SOFT_LIMIT = 0x5
+DEFINED_ALARM_CODES = frozenset(
+    {
+        ALARM_EMERGENCY_STOP,
+        ALARM_OVERLOAD,
+        ALARM_OVERSPEED,
+        ALARM_JOINT_SOFT_LIMIT,
+        ALARM_CARTESIAN_SOFT_LIMIT,
+    }
+)
 FIRST_VENDOR_ALARM_CODE = 0x400
 
 # -- ratios (spec 3: speed and gripper ratios are percentages) ----------------
@@ -150,14 +177,15 @@ GRIPPER_CLOSED_PERCENT = 0
 
 # -- operation groups ---------------------------------------------------------
 # Which interface declares each operation, from the listing (IDL order).
-COMMON_OPERATIONS: tuple[str, ...] = rules.COMMON_OPERATIONS
-MIDDLE_OPERATIONS: tuple[str, ...] = rules.MIDDLE_OPERATIONS
-ALL_OPERATIONS: tuple[str, ...] = rules.ALL_OPERATIONS
+_GROUPS = rules.operation_groups()
+COMMON_OPERATIONS: tuple[str, ...] = _GROUPS["common"]
+MIDDLE_OPERATIONS: tuple[str, ...] = _GROUPS["middle"]
+ALL_OPERATIONS: tuple[str, ...] = _GROUPS["all"]
 # The getters: operations whose every parameter is an out-parameter.
 GETTERS: tuple[str, ...] = tuple(op.name for op in _LISTING.operations if op.reads_only)
 # Table 3.1, "every motion command" (rules.toml's groups).
-MOTION_OPERATIONS: tuple[str, ...] = rules.MOTION_OPERATIONS
-CARTESIAN_MOTION_OPERATIONS: tuple[str, ...] = rules.CARTESIAN_MOTION_OPERATIONS
+MOTION_OPERATIONS: tuple[str, ...] = _GROUPS["motion"]
+CARTESIAN_MOTION_OPERATIONS: tuple[str, ...] = _GROUPS["cartesian_motion"]
 JOINT_MOTION_OPERATIONS: tuple[str, ...] = ("movePTPJointAbs", "movePTPJointRel")
 CIRCULAR_MOTION_OPERATIONS: tuple[str, ...] = (
     "moveCircularCartesianAbs",

@@ -41,28 +41,16 @@ from conformance.openrtm.data_ports import (
 from conformance.spec.profile import for_bundled_reference, load_profile
 from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.spec.tolerances import Timing
-from conformance.spec.verdicts import Verdict
-from conformance.spec.vocabulary import ReplyClass
+from conformance.spec.verdicts import LEVELS, Verdict
+from conformance.spec.vocabulary import BROKEN_LINK, NONCONFORMING_REPLIES
 from conformance.suite import console, hooks
 from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.checks import CaseError, CaseStop, Judge, describe_reply
 from conformance.suite.link_timing import measure_link
 from conformance.suite.results import rule_results, summary_of
-from conformance.suite.session import LEVELS, CaseResult, RunOptions, Session
+from conformance.suite.session import CaseResult, RunOptions, Session
 
 NOT_APPLICABLE_PREFIX = "not_applicable: "
-# Replies that break RET.1 wherever they occur (link failures are errors).
-RET1_BREAKERS = frozenset(
-    {
-        ReplyClass.RESERVED,
-        ReplyClass.INVALID,
-        ReplyClass.NO_IMPLEMENT,
-        ReplyClass.BAD_PARAM,
-        ReplyClass.MARSHAL,
-        ReplyClass.UNKNOWN,
-        ReplyClass.OTHER_EXCEPTION,
-    }
-)
 SESSION_KEY = pytest.StashKey[Session]()
 HYPOTHESIS_PROFILE = "jara-live"
 EXAMPLES_FULL = 25
@@ -814,7 +802,7 @@ def _judge_every_reply(run: Session, item: pytest.Item) -> None:
     bad = [
         rec
         for rec in run.recorder.of_case(case_id)
-        if getattr(rec, "reply_class", None) in RET1_BREAKERS
+        if getattr(rec, "reply_class", None) in NONCONFORMING_REPLIES
     ]
     if not bad:
         return
@@ -864,13 +852,7 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem):
 
 
 def _target_alive(run: Session) -> bool:
-    reply = run.common.call("getState")
-    return reply.reply_class not in (
-        ReplyClass.TRANSIENT,
-        ReplyClass.COMM_FAILURE,
-        ReplyClass.OBJECT_NOT_EXIST,
-        ReplyClass.TIMEOUT,
-    )
+    return run.common.call("getState").reply_class not in BROKEN_LINK
 
 
 # -- the end ------------------------------------------------------------------

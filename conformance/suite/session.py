@@ -31,8 +31,6 @@ if TYPE_CHECKING:  # types only: the plugin imports this module in every pytest 
     from conformance.openrtm.data_ports import DataPorts
     from conformance.suite.link_timing import LinkStats
 
-LEVELS = ("strict", "lenient")
-
 
 @dataclass
 class RunOptions:

@@ -214,3 +214,47 @@ def test_a_breach_is_caught_and_named(tmp_path: Path, monkeypatch) -> None:
         test_layers_import_only_the_layers_before_them()
     with pytest.raises(AssertionError, match="lazy"):
         test_function_level_imports_say_why_they_are_lazy()
+
+
+def _module_level_names(path: Path) -> dict[str, int]:
+    """The names a module binds at its top level (assignments, defs, classes)."""
+    names: dict[str, int] = {}
+    for node in ast.parse(path.read_text("utf-8")).body:
+        targets: list[ast.expr] = []
+        if isinstance(node, ast.Assign):
+            targets = node.targets
+        elif isinstance(node, ast.AnnAssign):
+            targets = [node.target]
+        elif isinstance(node, (ast.FunctionDef, ast.ClassDef)):
+            names[node.name] = node.lineno
+        for target in targets:
+            if isinstance(target, ast.Name):
+                names[target.id] = node.lineno
+    return names
+
+
+VOCABULARY_HOMES = ("spec/vocabulary.py", "spec/tolerances.py")
+
+
+def test_the_spec_vocabulary_is_defined_once() -> None:
+    """No module binds again a name that spec/vocabulary.py or
+    spec/tolerances.py defines (a state bit, a return code, an operation
+    group, a tolerance): it imports it."""
+    homes = {PACKAGE_DIR / home for home in VOCABULARY_HOMES}
+    owned: dict[str, Path] = {}
+    for home in homes:
+        for name in _module_level_names(home):
+            if not name.startswith("_"):
+                owned[name] = home
+    again = []
+    for path in sorted(PACKAGE_DIR.rglob("*.py")):
+        if path in homes:
+            continue
+        for name, line in _module_level_names(path).items():
+            if name in owned:
+                home = owned[name].relative_to(PACKAGE_DIR.parent)
+                again.append(
+                    f"{path.relative_to(PACKAGE_DIR.parent)}:{line} defines {name}, "
+                    f"which {home} defines"
+                )
+    assert not again, "vocabulary defined again:\n" + "\n".join(again)
