@@ -18,36 +18,7 @@ Start reading at :mod:`.live`.
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
-
-from conformance.report.json_report import write_json
-
 REPORT_JSON = "report.json"
 JUNIT_XML = "junit.xml"
 REPORT_HTML = "report.html"
 TRACE_MCAP = "trace.mcap"
-
-
-def _html(report: dict, records: list[dict], path: Path) -> Path:
-    from conformance.report.html import write_html
-
-    return write_html(report, records, path)
-
-
-def write_verifier_reports(
-    report: dict, records: list[dict], folder: Path
-) -> list[Path]:
-    """report.json and report.html of the protocol verifier (``report`` from
-    ``json_report.build_verifier``); a broken HTML writer is said on stderr."""
-    folder.mkdir(parents=True, exist_ok=True)
-    paths = [write_json(report, folder / REPORT_JSON)]
-    try:
-        paths.append(_html(report, records, folder / REPORT_HTML))
-    except Exception as exc:  # noqa: BLE001 - report.json is written already
-        print(
-            f"jara-conformance: could not write {REPORT_HTML}: "
-            f"{type(exc).__name__}: {exc}",
-            file=sys.stderr,
-        )
-    return paths

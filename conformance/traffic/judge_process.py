@@ -10,12 +10,12 @@ input, a length (4 bytes, little-endian) then a pickle:
    noise, the arm's ManipInfo and target, the start time;
 2. one tuple per forwarded call, the fields of :class:`Captured` in order,
    in the order the calls ended (which a trace reproduces, see
-   ``verifier.ordered_calls``);
+   :func:`conformance.verifier.ordered_calls`);
 3. the end, a dict: whether every call in flight came back.
 
 For each call it builds the record the suite's client would have made,
 writes it to ``trace.mcap``, feeds it to the
-:class:`~conformance.verifier.judge.Verifier` and prints each violation and client
+:class:`~conformance.verifier.Verifier` and prints each violation and client
 finding. At the end of its input (the end frame, or the proxy gone) it writes
 report.json and report.html, prints the summary and exits with the verifier's
 status: 0 no violation, 1 some, 2 it could not start or the feed broke.
@@ -42,7 +42,7 @@ import jara_idl
 
 from conformance import __version__
 from conformance.link.records import CallRecord, safe_text, to_jsonable
-from conformance.spec.vocabulary import classify_code
+from conformance.spec.vocabulary import ReplyClass, classify_code
 
 FRAME_HEADER = struct.Struct("<I")
 PICKLE_PROTOCOL = 5
@@ -107,8 +107,6 @@ def _n_outs(interface: str, op: str) -> int:
 
 def record_of(call: Captured) -> CallRecord:
     """The call record of a forwarded call (what the suite's client records)."""
-    from conformance.spec.vocabulary import ReplyClass
-
     code: int | None = None
     comment: str | None = None
     outs: list = []
@@ -161,8 +159,11 @@ class Judge:
     """Record, write and judge each call, in order; then the reports."""
 
     def __init__(self, start: dict, say: Any = print_line) -> None:
-        from conformance.report.mcap_trace import TraceWriter
-        from conformance.verifier.judge import FindingPrinter, Verifier
+        # proxy.py imports this module for its frames: the forwarding process
+        # never loads the trace writer, the verifier or the verifier's reports.
+        from conformance.report.mcap_trace import TraceWriter  # lazy: as said
+        from conformance.report.verifier_report import FindingPrinter  # lazy: as said
+        from conformance.verifier import Verifier  # lazy: as said
 
         self.start = start
         self.say = say
@@ -223,7 +224,8 @@ class Judge:
 
     def finish(self, completed: bool, abort_reason: str | None) -> int:
         """Write the trace's end and the reports, print the summary; the status."""
-        from conformance.verifier.judge import (
+        # lazy: as in __init__ (the forwarding process never loads them)
+        from conformance.report.verifier_report import (
             exit_status,
             publish_verdicts,
             verifier_report,

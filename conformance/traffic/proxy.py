@@ -4,7 +4,7 @@ The proxy serves one Common and one Middle object (corbaloc keys, like
 ``serve``), forwards every call to the arm unchanged (a CORBA exception from
 the arm is raised to the application as it came) and hands each call to its
 judge, a child process (:mod:`conformance.traffic.judge_process`) that records it to
-``trace.mcap``, judges it with the :class:`~conformance.verifier.judge.Verifier`
+``trace.mcap``, judges it with the :class:`~conformance.verifier.Verifier`
 and prints each violation and client finding. On SIGINT or SIGTERM the proxy
 stops forwarding and closes the judge's input; the judge writes report.json
 and report.html, and the proxy exits with its status: 0 when no rule was
@@ -13,12 +13,13 @@ violated, 1 when one was, 2 when it could not start or the judge was lost.
 Only forwarding happens in this process. At a call's end the servant stamps
 it and keeps a reference to its CORBA values, under one lock (so the judge
 sees calls in the order they ended, which a trace reproduces exactly, see
-``verifier.ordered_calls``); a feeder thread pickles them and writes them to
-the judge only when no call is in flight and none ended for ``FEED_QUIET_S``, so that
-neither the write nor the judging (on another core, in another interpreter)
-competes with a call on its way (``benchmarks/proxy_latency.py`` measures
-what is left). Under traffic that never pauses, it writes at least every
-``FEED_MAX_DELAY_S``, so findings are printed promptly all the same.
+:func:`conformance.verifier.ordered_calls`); a feeder thread pickles them and
+writes them to the judge only when no call is in flight and none ended for
+``FEED_QUIET_S``, so that neither the write nor the judging (on another core,
+in another interpreter) competes with a call on its way
+(``benchmarks/proxy_latency.py`` measures what is left). Under traffic that
+never pauses, it writes at least every ``FEED_MAX_DELAY_S``, so findings are
+printed promptly all the same.
 """
 
 from __future__ import annotations
@@ -456,8 +457,12 @@ class ProxyHandle:
         The trace is flushed as it grows, so it holds the calls the judge
         recorded before it ended; the calls after were forwarded unjudged.
         """
+        # lazy: the forwarding process reads a trace only once its judge is lost
         from conformance.report.mcap_trace import TraceError
-        from conformance.verifier.judge import publish_verdicts, verify_trace
+
+        # lazy: and only then loads the verifier and its reports
+        from conformance.report.verifier_report import publish_verdicts
+        from conformance.traffic.recorded import verify_trace  # lazy: as above
 
         how = "was killed" if status is None or status < 0 else f"exited {status}"
         reason = (

@@ -14,7 +14,7 @@ import jara_idl
 import pytest
 
 import conformance.report.plots  # noqa: F401 - the judge's lazy imports, at collection
-import conformance.verifier.judge  # noqa: F401 - so that each test's time is its own
+import conformance.report.verifier_report  # noqa: F401 - so that each test's time is its own
 from conformance.link.records import to_jsonable
 from conformance.report.mcap_trace import read_trace
 from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD

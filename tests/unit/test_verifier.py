@@ -11,9 +11,10 @@ import jsonschema
 import pytest
 
 from conformance.report.json_report import VERIFIER_KIND
+from conformance.report.verifier_report import verifier_report
 from conformance.spec.rules import load_catalogue
 from conformance.spec.verdicts import Verdict
-from conformance.verifier.judge import (
+from conformance.verifier import (
     JUDGED_RULES,
     NOT_EXERCISED,
     NOT_JUDGEABLE,
@@ -21,7 +22,6 @@ from conformance.verifier.judge import (
     Verifier,
     Violation,
     ordered_calls,
-    verifier_report,
     verify_calls,
 )
 
