@@ -318,10 +318,12 @@ def main(argv: list[str] | None = None) -> int:
 
         return fleet_command(args)
     if args.command == "proxy":
+        # lazy: each command loads only its own modules
         from conformance.traffic.proxy import proxy_command
 
         return proxy_command(args)
     if args.command == "verify":
+        # lazy: each command loads only its own modules
         from conformance.traffic.recorded import verify_command as verify_trace_command
 
         return verify_trace_command(args)

@@ -44,7 +44,17 @@ from typing import Any
 import jara_idl
 import jara_idl.ior
 
+from conformance.link.client import classify_exception, describe_exception
+from conformance.link.orb import FALLBACK_CALL_TIMEOUT_S
 from conformance.link.records import to_jsonable
+from conformance.link.target import TargetError, open_target, read_reference
+from conformance.report.json_report import write_text_atomic
+from conformance.spec.profile import (
+    DEFAULT_FEEDBACK_NOISE_RAD,
+    ProfileError,
+    load_profile,
+)
+from conformance.spec.vocabulary import COMMON_OPERATIONS, MIDDLE_OPERATIONS
 from conformance.traffic.judge_process import READY_LINE, UNRECORDED, frame
 from conformance.traffic.judge_process import print_line as _say
 
@@ -244,8 +254,6 @@ class JudgeFeed:
 
 
 def _describe_error(exc: BaseException) -> tuple[str, str]:
-    from conformance.link.client import classify_exception, describe_exception
-
     return classify_exception(exc).value, describe_exception(exc)
 
 
@@ -317,8 +325,6 @@ class Forwarder:
 
 def servant_class(interface: str, forwarder: Forwarder) -> type:
     """A servant class of ``interface`` whose every operation forwards."""
-    from conformance.spec.vocabulary import COMMON_OPERATIONS, MIDDLE_OPERATIONS
-
     _, jara_poa = jara_idl.load()
     base = getattr(jara_poa, f"ManipulatorCommonInterface_{interface.capitalize()}")
     operations = COMMON_OPERATIONS if interface == "common" else MIDDLE_OPERATIONS
@@ -505,10 +511,6 @@ def start_proxy(
     import omniORB
     from omniORB import CORBA
 
-    from conformance.link.orb import FALLBACK_CALL_TIMEOUT_S
-    from conformance.link.target import open_target
-    from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
-
     if omniORB.orb is not None:
         raise ProxyError("this process already has an ORB: the proxy needs its own")
     if not 0 <= port <= 65535:
@@ -611,16 +613,11 @@ def _serve(
 
 def proxy_command(args: argparse.Namespace) -> int:
     """The ``proxy`` program: serve, forward and judge until SIGINT/SIGTERM."""
-    from conformance.link.target import TargetError, read_reference
-    from conformance.report.json_report import write_text_atomic
-
     if not (math.isfinite(args.timeout_scale) and args.timeout_scale > 0):
         _say("jara-conform proxy: --timeout-scale must be a positive number", err=True)
         return EXIT_USAGE
     noise = None
     if args.profile:
-        from conformance.spec.profile import ProfileError, load_profile
-
         try:
             noise = load_profile(args.profile).feedback_noise
         except ProfileError as exc:
