@@ -3,7 +3,7 @@
 Owns ``jara-conform proxy`` (:mod:`.proxy`: a forwarding servant between an
 application and an arm) and its judge process (:mod:`.judge_process`: records
 the traffic to a trace, feeds it to the verifier, writes its reports), and
-``jara-conform verify`` (judging a recorded trace).
+``jara-conform verify`` (:mod:`.recorded`: judging a recorded trace).
 
 These sit above the report writers because they write the verifier's
 reports; the judging itself is :mod:`conformance.verifier`'s.
