@@ -126,7 +126,7 @@ class ReportError(Exception):
     """A report file that cannot be used (one clear line)."""
 
 
-# -- the protocol verifier's report (conformance/verifier/judge.py) ------------------
+# -- the protocol verifier's report (conformance/verifier/) ---------------------
 VERIFIER_KIND = "verifier"
 VERIFIER_DISCLAIMER = (
     "This is a protocol verifier report: it judges only the traffic it saw "
