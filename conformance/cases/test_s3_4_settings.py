@@ -42,6 +42,7 @@ from conformance.spec.tolerances import (
 from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
     OK,
+    SPEED_RATIO_SETTERS,
     STATE_MOVING,
     VALUE_ERR,
     code_name,
@@ -158,11 +159,9 @@ def _needs_cartesian_motion(judge, rule: str, manip_info) -> None:
 
 # -- MID.SPEED.1 -----------------------------------------------------------------
 
-SPEED_SETTERS = ("setSpeedJoint", "setSpeedCartesian")
-
 
 @pytest.mark.rules("MID.SPEED.1")
-@pytest.mark.parametrize("op", SPEED_SETTERS)
+@pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 @given(data=st.data())
 def test_speed_ratio_up_to_the_cap_is_accepted(arm, middle, judge, session_, op, data):
     arm.reset()
@@ -174,7 +173,7 @@ def test_speed_ratio_up_to_the_cap_is_accepted(arm, middle, judge, session_, op,
 
 
 @pytest.mark.rules("MID.SPEED.1")
-@pytest.mark.parametrize("op", SPEED_SETTERS)
+@pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 def test_speed_ratio_zero(arm, middle, judge, op):
     reply = middle.call(op, 0)
     judge.usable("MID.SPEED.1", reply)
@@ -190,7 +189,7 @@ def test_speed_ratio_zero(arm, middle, judge, op):
 
 
 @pytest.mark.rules("MID.SPEED.1")
-@pytest.mark.parametrize("op", SPEED_SETTERS)
+@pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 @given(data=st.data())
 def test_speed_ratio_above_100_is_refused(arm, middle, judge, op, data):
     arm.reset()

@@ -1,4 +1,10 @@
-"""The ``jara-conform`` command: parse the command line, then hand over.
+"""The face: the ``jara-conform`` command parses its command line, then hands
+over to the layers below (each command loads only its own modules).
+
+Owns the parser and dispatch (this module), the commands that compose several
+layers (:mod:`.run`: run and list, :mod:`.discover`, :mod:`.compare`,
+:mod:`.fleet`) and the pytest entry point (:mod:`.pytest_plugin`). May import
+every layer of ``conformance``, never ``reference_impl``.
 
 ``serve`` runs the reference arm as a program of its own (``python -m
 reference_impl``): the suite never imports the reference arm, and the pid a

@@ -59,6 +59,7 @@ from conformance.spec.vocabulary import (
     JOINT_MOTION_OPERATIONS,
     MOTION_OPERATIONS,
     RATIO_MAX_PERCENT,
+    SPEED_RATIO_SETTERS,
     STATE_MOVING,
     STATE_PAUSED,
 )
@@ -392,7 +393,7 @@ class EnvelopeGuard:
             return _Ticket(op)
         if op in FLOW_COMMANDS:
             return _Ticket(op)
-        if op in ("setSpeedJoint", "setSpeedCartesian"):
+        if op in SPEED_RATIO_SETTERS:
             return self._speed_ratio(op, int(args[0]))
         if op == "setMaxSpeedJoint":
             return self._max_speed_joint(op, args[0])

@@ -29,7 +29,11 @@ import matplotlib.pyplot as plt  # noqa: E402 - after choosing the backend
 import numpy as np  # noqa: E402
 
 from conformance.report.mcap_trace import carpos_translation
-from conformance.spec.vocabulary import MOTION_OPERATIONS, STATE_BITS
+from conformance.spec.vocabulary import (
+    JOINT_MOTION_OPERATIONS,
+    MOTION_OPERATIONS,
+    STATE_BITS,
+)
 
 FIGURE_WIDTH_IN = 9.0
 PANEL_HEIGHT_IN = 2.3
@@ -40,7 +44,6 @@ MIN_STATE_READINGS = 3
 ARC_POINTS = 120
 PERCENT = 100.0
 
-_JOINT_TARGET_OPS = ("movePTPJointAbs", "movePTPJointRel")
 _CARTESIAN_PATH_OPS = (
     "moveLinearCartesianAbs",
     "moveCircularCartesianAbs",
@@ -190,7 +193,7 @@ def _commanded(out: CaseSeries, calls: list[dict], t0: float) -> None:
         t = c["t_start"] - t0
         if op in MOTION_OPERATIONS:
             out.moved = True
-        if op in _JOINT_TARGET_OPS and (q := _numbers(c["args"][0])):
+        if op in JOINT_MOTION_OPERATIONS and (q := _numbers(c["args"][0])):
             if op == "movePTPJointRel":
                 start = joint_goal or _before(out.joint_t, out.joint_q, t)
                 if start is None or len(start) != len(q):

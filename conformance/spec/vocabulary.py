@@ -217,5 +217,7 @@ GRIPPER_OPERATIONS: tuple[str, ...] = tuple(
 CARTESIAN_AND_FRAME_OPERATIONS: frozenset[str] = jara_idl.CARTESIAN_AND_FRAME_OPERATIONS
 # The operations that change the frame Cartesian feedback is given in.
 FRAME_OPERATIONS: tuple[str, ...] = ("setBaseOffset", "setControlPointOffset")
+# Spec 3.4: the speed ratios (percent) of joint and Cartesian motions.
+SPEED_RATIO_SETTERS: tuple[str, ...] = ("setSpeedJoint", "setSpeedCartesian")
 # The flow commands of spec 3.3 that act on the current motion.
 FLOW_OPERATIONS: tuple[str, ...] = ("stop", "pause", "resume")

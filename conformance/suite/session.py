@@ -23,7 +23,7 @@ from conformance.spec.profile import Profile
 from conformance.spec.rules import Catalogue
 from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import Summary, Verdict
-from conformance.spec.vocabulary import BROKEN_LINK
+from conformance.spec.vocabulary import BROKEN_LINK, GRIPPER_OPERATIONS
 from conformance.suite.arm_state import ArmState
 
 if TYPE_CHECKING:  # types only: the plugin imports this module in every pytest run
@@ -140,7 +140,7 @@ class Session:
         if self.manip_info is not None and not self.manip_info.get("isGripper"):
             # Spec section 5: an arm without a gripper may answer
             # NOT_IMPLEMENTED to the gripper operations.
-            ops |= {"openGripper", "closeGripper", "moveGripper"}
+            ops |= set(GRIPPER_OPERATIONS)
         return frozenset(ops)
 
     def link_broken(self, case_id: str) -> bool:

@@ -10,7 +10,7 @@ family, and every set of a setting to the read-back (:mod:`.readback`).
 
 from __future__ import annotations
 
-from conformance.spec.vocabulary import OK, VALUE_ERR, code_name
+from conformance.spec.vocabulary import OK, SPEED_RATIO_SETTERS, VALUE_ERR, code_name
 from conformance.verifier.model import SETTINGS, Model, Obs, Pending
 
 # The rule an invalid argument of each other setter is judged by.
@@ -55,7 +55,7 @@ class SetterRules(Model):
                 self._pending.append(
                     Pending(obs, "limit_while_moving", code, bool(invalid))
                 )
-        elif op in ("setSpeedJoint", "setSpeedCartesian"):
+        elif op in SPEED_RATIO_SETTERS:
             if invalid:
                 self._judge_invalid("MID.SPEED.1", obs, code, invalid)
             elif first == 0:
