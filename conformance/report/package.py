@@ -6,6 +6,10 @@ suite's version and the hash of its own files, the target, ManipInfo, level,
 profile, seed and host. ``verify-package`` recomputes every hash and says
 which file was altered, added or removed, and checks that the manifest and
 report.json agree and that report.json's summary follows from its rules.
+Members are compared as files: directory entries are ignored and names are
+taken below the root folder, so a package unpacked and re-tarred unchanged
+(``tar czf p.tar.gz jara-certification``) still verifies; a link or a device
+in place of a file, or a name given twice, is a finding.
 
 A hash proves a package unaltered since it was made, not who made it: the
 package is no signature.
@@ -17,10 +21,12 @@ import hashlib
 import io
 import json
 import platform
+import posixpath
 import socket
 import sys
 import tarfile
 import time
+from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from importlib import resources
 from pathlib import Path
@@ -131,58 +137,171 @@ class PackageError(Exception):
     """The file is no readable package (one clear line)."""
 
 
-def read_package(path: str | Path) -> dict[str, bytes]:
-    """The regular files of the archive, by name below its root folder."""
+@dataclass
+class Archive:
+    """What a package holds, compared as files.
+
+    ``files``: each regular file's bytes by its name below the root folder
+    (``jara-certification/report.json`` and ``./report.json`` are both
+    ``report.json``): a package re-tarred by hand, with or without directory
+    entries, reads the same. Directory entries are not files and are left out.
+    ``odd``: what else the archive holds, one sentence each (a link or a
+    device in place of a file, a name given twice).
+    """
+
+    files: dict[str, bytes] = field(default_factory=dict)
+    odd: dict[str, str] = field(default_factory=dict)  # name -> sentence
+
+
+def member_name(name: str) -> str:
+    """A member's name as a file of the package: below the root folder,
+    without ``./`` or a trailing ``/`` ("" for the root folder itself)."""
+    name = posixpath.normpath(name.replace("\\", "/")) if name else ""
+    while name.startswith("./"):
+        name = name[2:]
+    if name in (".", ROOT):
+        return ""
+    if name.startswith(f"{ROOT}/"):
+        name = name[len(ROOT) + 1 :]
+    return name
+
+
+def _kind(member: tarfile.TarInfo) -> str:
+    if member.issym():
+        return f"symbolic link to {member.linkname}"
+    if member.islnk():
+        return f"hard link to {member.linkname}"
+    if member.isfifo():
+        return "named pipe"
+    if member.ischr() or member.isblk():
+        return "device"
+    return "special member"
+
+
+def read_archive(path: str | Path) -> Archive:
+    """The package's files (directory entries ignored) and what else it holds."""
     try:
         tar = tarfile.open(path, "r:gz")
     except (OSError, tarfile.TarError) as exc:
         raise PackageError(f"{path} is not a readable .tar.gz: {exc}") from exc
-    files: dict[str, bytes] = {}
+    archive = Archive()
+    copies: dict[str, int] = {}
     with tar:
         try:
             members = tar.getmembers()
+            for member in members:
+                if member.isdir():
+                    continue  # a folder is no file: re-tarring adds them
+                name = member_name(member.name)
+                copies[name] = copies.get(name, 0) + 1
+                if not member.isfile():
+                    archive.odd[name] = f"{name} is a {_kind(member)}, not a file"
+                    continue
+                extracted = tar.extractfile(member)
+                archive.files[name] = extracted.read() if extracted else b""
         except (OSError, tarfile.TarError, EOFError) as exc:
             raise PackageError(f"{path} is damaged: {exc}") from exc
-        for member in members:
-            name = member.name
-            if not member.isfile():
-                files[name] = b""  # reported as not a regular file
-                continue
-            if name.startswith(f"{ROOT}/"):
-                name = name[len(ROOT) + 1 :]
-            extracted = tar.extractfile(member)
-            files[name] = extracted.read() if extracted else b""
-    return files
+    for name, count in sorted(copies.items()):
+        if count > 1:
+            archive.odd[name] = (
+                f"{name} is in the archive {count} times (which copy is meant?)"
+            )
+    return archive
 
 
-def verify(path: str | Path) -> list[str]:
-    """What is wrong with the package: one sentence per finding, [] if intact."""
-    files = read_package(path)
+def read_package(path: str | Path) -> dict[str, bytes]:
+    """The regular files of the archive, by name below its root folder."""
+    return read_archive(path).files
+
+
+@dataclass
+class Differences:
+    """The archive's files against the manifest's list, by name."""
+
+    altered: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    added: list[str] = field(default_factory=list)
+
+    def tally(self) -> str:
+        """ "2 files differ: 1 altered, 1 added", or "" when the files match."""
+        parts = [
+            f"{len(names)} {what}"
+            for what, names in (
+                ("altered", self.altered),
+                ("removed", self.removed),
+                ("added", self.added),
+            )
+            if names
+        ]
+        total = len(self.altered) + len(self.removed) + len(self.added)
+        if not total:
+            return ""
+        noun = "file differs" if total == 1 else "files differ"
+        return f"{total} {noun}: " + ", ".join(parts)
+
+
+def compare_files(
+    files: dict[str, bytes], listed: dict, odd: dict[str, str]
+) -> tuple[Differences, list[str]]:
+    """Each file the manifest lists against the archive's file of that name;
+    the sentences name every file that was altered, removed or added."""
+    diff = Differences()
+    findings = []
+    for name, entry in listed.items():
+        if name not in files:
+            if name not in odd:  # a link in its place is said already
+                diff.removed.append(name)
+                findings.append(f"{name} was removed (the manifest lists it)")
+            continue
+        data = files[name]
+        entry = entry if isinstance(entry, dict) else {}
+        if sha256_bytes(data) != entry.get("sha256"):
+            diff.altered.append(name)
+            findings.append(
+                f"{name} was altered: {len(data)} bytes, SHA-256 "
+                f"{sha256_bytes(data)[:16]}…; the manifest says "
+                f"{entry.get('size')} bytes, {str(entry.get('sha256'))[:16]}…"
+            )
+    for name in sorted(set(files) - set(listed) - {MANIFEST}):
+        diff.added.append(name)
+        findings.append(f"{name} was added (the manifest does not list it)")
+    return diff, findings
+
+
+def check(path: str | Path) -> tuple[Differences, list[str]]:
+    """The package's differences from its manifest and every finding, one
+    sentence each ([] if intact)."""
+    archive = read_archive(path)
+    files = archive.files
     if MANIFEST not in files:
         raise PackageError(f"{path} holds no {MANIFEST}: it is not a package")
     try:
         manifest = json.loads(files[MANIFEST])
     except ValueError as exc:
-        return [f"{MANIFEST} is not JSON any more ({exc}): it was altered"]
+        return Differences(), [
+            f"{MANIFEST} is not JSON any more ({exc}): it was altered"
+        ]
     if not isinstance(manifest, dict) or manifest.get("schema") != MANIFEST_SCHEMA:
-        return [f"{MANIFEST} is not a manifest of schema {MANIFEST_SCHEMA}"]
-    findings = []
-    listed = manifest.get("files", {})
-    for name, entry in listed.items():
-        if name not in files:
-            findings.append(f"{name} was removed")
-            continue
-        data = files[name]
-        if sha256_bytes(data) != entry.get("sha256"):
-            findings.append(
-                f"{name} was altered (SHA-256 {sha256_bytes(data)[:16]}…, "
-                f"the manifest says {str(entry.get('sha256'))[:16]}…)"
-            )
-    for name in sorted(set(files) - set(listed) - {MANIFEST}):
-        findings.append(f"{name} was added (the manifest does not list it)")
+        return Differences(), [
+            f"{MANIFEST} is not a manifest of schema {MANIFEST_SCHEMA}"
+        ]
+    listed = manifest.get("files")
+    if not isinstance(listed, dict):
+        return Differences(), [f"{MANIFEST} lists no files: it was altered"]
+    diff, findings = compare_files(files, listed, archive.odd)
+    findings = list(archive.odd.values()) + findings
     if "report.json" in files:
         findings += _check_report(manifest, files["report.json"])
-    return findings
+    return diff, findings
+
+
+def verify(path: str | Path) -> list[str]:
+    """What is wrong with the package: one sentence per finding, [] if intact.
+
+    Files are compared as files: directory entries are ignored, and each
+    altered, removed or added file is named.
+    """
+    return check(path)[1]
 
 
 def _check_report(manifest: dict, data: bytes) -> list[str]:
@@ -203,9 +322,9 @@ def _check_report(manifest: dict, data: bytes) -> list[str]:
         "seed": (manifest.get("seed"), report.get("seed")),
         "summary": (manifest.get("summary"), report.get("summary")),
     }
-    for field, (in_manifest, in_report) in pairs.items():
+    for key, (in_manifest, in_report) in pairs.items():
         if in_manifest != in_report:
-            findings.append(f"the manifest and report.json disagree on {field}")
+            findings.append(f"the manifest and report.json disagree on {key}")
     rules = report.get("rules") or []
     for rule in rules:
         cases = rule.get("cases") or []
@@ -246,16 +365,19 @@ def _pick(target: dict | None) -> dict:
 def verify_command(path: str) -> int:
     """0 intact, 1 altered (each finding said), 2 not a readable package."""
     try:
-        findings = verify(path)
+        diff, findings = check(path)
         manifest = json.loads(read_package(path)[MANIFEST])
     except PackageError as exc:
         console.line(f"jara-conform verify-package: {exc}", err=True)
         return EXIT_UNREADABLE
     except ValueError:
         manifest = {}
+    if not isinstance(manifest, dict):
+        manifest = {}
     suite = manifest.get("suite") or {}
     if findings:
-        console.line(f"{path}: ALTERED")
+        tally = diff.tally()
+        console.line(f"{path}: ALTERED" + (f" ({tally})" if tally else ""))
         for finding in findings:
             console.line(f"  - {finding}")
         return EXIT_ALTERED
