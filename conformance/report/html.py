@@ -21,6 +21,7 @@ import jinja2
 from conformance.report.expectations import ExpectationResult
 from conformance.report.json_report import write_text_atomic
 from conformance.report.sections import section_title
+from conformance.spec.profile import DEFAULT_CMD_CYCLE_UNIT
 from conformance.spec.verdicts import ORDER, Verdict, worst
 from conformance.spec.vocabulary import (
     ALL_OPERATIONS,
@@ -170,8 +171,14 @@ def _call_rows(calls: list[dict]) -> tuple[list[dict], int]:
 
 
 def _figures(
-    cases: dict[str, CaseView], by_case: dict[str, list[dict]], records: list[dict]
+    cases: dict[str, CaseView],
+    by_case: dict[str, list[dict]],
+    records: list[dict],
+    manip_info: dict | None,
 ) -> dict[str, object]:
+    """Each case's picture, by case id: every case that did not pass gets one
+    with the panels of the rules it did not pass (a flat state series too);
+    passing cases that moved the arm share what is left of MAX_FIGURES."""
     # lazy: plots imports matplotlib (seconds), only once report.html is written
     from conformance.report.plots import case_figure, series_of
 
@@ -197,7 +204,9 @@ def _figures(
         if not own:
             continue
         context = records[: first_index.get(case.case_id, 0)]
-        figure = case_figure(case.case_id, series_of(own, context))
+        unpassed = [r for r, (v, _msg) in case.rules.items() if v in NOT_PASSED]
+        series = series_of(own, context, manip_info)
+        figure = case_figure(case.case_id, series, unpassed)
         if figure is not None:
             figures[case.case_id] = figure
     return figures
@@ -221,8 +230,20 @@ def _badge(report: dict) -> tuple[str, str]:
     return "failing", "NOT CONFORMANT"
 
 
-def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
-    """The page's text. ``trace_note`` says when the trace was incomplete."""
+def render_html(
+    report: dict, records: list[dict], trace_note: str = "", plots: bool = True
+) -> str:
+    """The page's text. ``trace_note`` says when the trace was incomplete.
+    Without ``plots`` (an interrupted run, which must end at once) no figure
+    is drawn and matplotlib is not loaded; each failure card says so."""
+    if plots:
+        # lazy: plots imports matplotlib (seconds), only once report.html is written
+        from conformance.report.plots import rule_panels
+    else:
+
+        def rule_panels(rule_id: str) -> None:
+            return None  # left out: the template says why
+
     cases = _cases(report)
     by_case: dict[str, list[dict]] = defaultdict(list)
     for rec in records:
@@ -230,7 +251,8 @@ def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
     sections: dict[str, list[dict]] = {}
     for rule in report["rules"]:
         sections.setdefault(rule.get("section", ""), []).append(rule)
-    figures = _figures(cases, by_case, records)
+    info = report["target"].get("manip_info") or {}
+    figures = _figures(cases, by_case, records, info) if plots else {}
     failures = []
     for rule in report["rules"]:
         for case in rule.get("cases", []):
@@ -246,11 +268,14 @@ def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
                     "calls": rows,
                     "omitted": omitted,
                     "figure": figures.get(case["id"]),
+                    "panels": rule_panels(rule["id"]),
                 }
             )
     failing_ids = {f["case"]["id"] for f in failures}
     motion_figures = [
-        (case_id, fig) for case_id, fig in figures.items() if case_id not in failing_ids
+        (case_id, fig)
+        for case_id, fig in figures.items()
+        if case_id not in failing_ids and fig.svg
     ]
     expectations = None
     if report.get("expectations"):
@@ -259,7 +284,9 @@ def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
     env = _environment()
     return env.get_template("report.html.j2").render(
         report=report,
-        info=report["target"].get("manip_info") or {},
+        info=info,
+        # The spec's Ruling; report.json does not say a profile's other unit.
+        cmd_cycle_unit=DEFAULT_CMD_CYCLE_UNIT,
         badge=badge,
         badge_class=css_class,
         sections=[(section_title(k), v) for k, v in sections.items()],
@@ -278,6 +305,8 @@ def render_html(report: dict, records: list[dict], trace_note: str = "") -> str:
     )
 
 
-def write_html(report: dict, records: list[dict], path, trace_note: str = ""):
-    write_text_atomic(path, render_html(report, records, trace_note))
+def write_html(
+    report: dict, records: list[dict], path, trace_note: str = "", plots: bool = True
+):
+    write_text_atomic(path, render_html(report, records, trace_note, plots))
     return path

@@ -1,13 +1,20 @@
-"""The pictures of report.html: what a motion case saw, as inline SVG.
+"""The pictures of report.html: what a case saw, as inline SVG.
 
 For one case, from its records (calls and samples, the ``to_json`` forms):
 
 - joint positions against time, with each commanded joint target dashed;
 - joint speed as a share of each axis's maximum, against the speed ratio set;
-- the Cartesian path (two projections) against the ideal line or arc;
+- the gripper axis of the feedback against the gripper commands;
 - the state bits over time;
 - for a servo-level arm's data ports, each axis's commanded position (dashed)
-  against its feedback over time.
+  against its feedback over time;
+- the Cartesian path (two projections) against the ideal line or arc.
+
+Which panels a case gets: those its data show (a motion, a state that
+changed) and, for a case that did not pass a rule, the panels that hold that
+rule's evidence (``RULE_PANELS``): a state-bit rule gets the state bits even
+when no bit ever changed, a gripper rule the gripper. The panels against time
+share their time axis.
 
 Samples of the motion sampler are used where the case has them; otherwise
 the case's own getter calls (``getFeedbackPosJoint``, ``getFeedbackPosCartesian``,
@@ -27,34 +34,124 @@ matplotlib.use("Agg")  # no display: render to SVG text only
 
 import matplotlib.pyplot as plt  # noqa: E402 - after choosing the backend
 import numpy as np  # noqa: E402
+from matplotlib.figure import Figure  # noqa: E402
 
-from conformance.report.mcap_trace import carpos_translation
-from conformance.spec.vocabulary import (
+from conformance.report.mcap_trace import carpos_translation  # noqa: E402
+from conformance.spec.vocabulary import (  # noqa: E402
+    GRIPPER_CLOSED_PERCENT,
+    GRIPPER_OPERATIONS,
     JOINT_MOTION_OPERATIONS,
     MOTION_OPERATIONS,
+    RATIO_MAX_PERCENT,
     STATE_BITS,
 )
 
 FIGURE_WIDTH_IN = 9.0
-PANEL_HEIGHT_IN = 2.3
+PANEL_HEIGHT_IN = 2.4
 MAX_POINTS_PER_LINE = 600  # more are thinned: the picture stays light
+MARKED_POINTS = 30  # a line of this many points or fewer shows each reading
 SPEED_FIT_WINDOW_SAMPLES = 5  # samples in each display fit of a speed
 MIN_SAMPLES_FOR_SPEED = SPEED_FIT_WINDOW_SAMPLES + 2
 MIN_STATE_READINGS = 3
 ARC_POINTS = 120
 PERCENT = 100.0
+LEGEND_FONT = 7
+TIME_LABEL = "time since the case began (s)"
+
+# The panels, in the order they are stacked; those against time share it.
+JOINT, SPEED, GRIPPER, STATE, PORT, CARTESIAN = (
+    "joint",
+    "speed",
+    "gripper",
+    "state",
+    "port",
+    "cartesian",
+)
+PANEL_ORDER = (JOINT, SPEED, GRIPPER, STATE, PORT, CARTESIAN)
+
+# Where each rule's evidence is seen, by rule id or by a prefix ending in ".";
+# the longest match wins. () for rules judged on replies alone (return codes,
+# values read back): their evidence is the table of calls, not a picture.
+RULE_PANELS: dict[str, tuple[str, ...]] = {
+    "RET.": (),
+    "STATE.": (STATE,),
+    "STATE.MOVING": (STATE, JOINT),
+    "COMMON.ALARM.": (STATE,),
+    "COMMON.ALARM.3": (STATE, JOINT),
+    "COMMON.FB.": (JOINT,),
+    "COMMON.FB.2": (JOINT, STATE),
+    "COMMON.INFO.": (),
+    "COMMON.LIMIT.": (),
+    "COMMON.LIMIT.4": (JOINT,),
+    "COMMON.LIMIT.5": (STATE, JOINT),
+    "COMMON.SERVO.": (STATE,),
+    "COMMON.SERVO.1": (STATE, JOINT),
+    "COMMON.SERVO.3": (STATE, JOINT),
+    "MID.PTP.J.": (JOINT,),
+    "MID.PTP.C.": (CARTESIAN, JOINT),
+    "MID.LIN.": (CARTESIAN,),
+    "MID.CIRC.": (CARTESIAN,),
+    "MID.AXES.": (CARTESIAN,),
+    "MID.AXES.7": (CARTESIAN, JOINT),
+    "MID.HOME.": (),
+    "MID.HOME.3": (JOINT,),
+    "MID.GRIP.": (GRIPPER,),
+    "MID.MOVE.": (JOINT,),
+    "MID.MOVE.1": (STATE, JOINT),
+    "MID.MOVE.2": (STATE, JOINT),
+    "MID.MOVE.3": (STATE,),
+    "MID.MOVE.4": (STATE, JOINT),
+    "MID.MOVE.6": (CARTESIAN,),
+    "MID.MOVE.7": (JOINT, CARTESIAN),
+    "MID.FLOW.": (STATE, JOINT),
+    "MID.SPEED.": (),
+    "MID.SPEED.2": (SPEED, JOINT),
+    "MID.SPEED.3": (SPEED, JOINT),
+    "MID.SPEED.4": (CARTESIAN,),
+    "MID.ACCEL.": (),
+    "MID.ACCEL.3": (SPEED, JOINT),
+    "MID.LIMIT.": (),
+    "MID.FRAME.": (CARTESIAN,),
+    "MID.FB.": (CARTESIAN,),
+    "PORT.": (PORT,),
+}
 
 _CARTESIAN_PATH_OPS = (
     "moveLinearCartesianAbs",
     "moveCircularCartesianAbs",
     "movePTPCartesianAbs",
 )
+_CARTESIAN_RELATIVE_OPS = (
+    "moveLinearCartesianRel",
+    "moveCircularCartesianRel",
+    "movePTPCartesianRel",
+)
+_NO_DATA = {
+    JOINT: "getFeedbackPosJoint was never read",
+    SPEED: "too few joint samples, or no maximum speeds read, to draw speeds",
+    GRIPPER: "the feedback has no gripper axis (ManipInfo isGripper false)",
+    STATE: "getState was never read",
+    PORT: "nothing was sent or received on the data ports",
+    CARTESIAN: "getFeedbackPosCartesian was never read",
+}
+_PANEL_TITLES = {
+    JOINT: "joint positions",
+    SPEED: "joint speed",
+    GRIPPER: "gripper",
+    STATE: "state bits",
+    PORT: "data ports: command against feedback",
+    CARTESIAN: "Cartesian path",
+}
 
 
 @dataclass
 class Plot:
+    """A case's picture: ``svg`` ("" when nothing could be drawn) and, for
+    each panel a rule asked for that the case's records cannot show, why."""
+
     title: str
     svg: str
+    notes: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -78,6 +175,12 @@ class CaseSeries:
     port_cmd_q: list[list[float]] = field(default_factory=list)
     port_fb_t: list[float] = field(default_factory=list)
     port_fb_q: list[list[float]] = field(default_factory=list)
+    # The index of the gripper axis in the joint feedback (spec: the arm axes
+    # J1..Jn, then the gripper where ManipInfo says isGripper), else None.
+    gripper_axis: int | None = None
+    # Each gripper command: when, its ratio (0 % closed, 100 % open), its name.
+    gripper_commands: list[tuple[float, float, str]] = field(default_factory=list)
+    t_end: float = 0.0  # the case's last record
 
 
 def _numbers(value) -> list[float] | None:
@@ -106,13 +209,25 @@ def _latest_settings(context: list[dict]) -> tuple[list[float] | None, float | N
     return max_speed, ratio
 
 
-def series_of(records: list[dict], context: list[dict] = ()) -> CaseSeries:
+def gripper_axis_of(manip_info: dict | None) -> int | None:
+    """Where the gripper is in the joint feedback: after the arm's axes."""
+    if not isinstance(manip_info, dict) or not manip_info.get("isGripper"):
+        return None
+    axes = manip_info.get("axisNum")
+    return axes if isinstance(axes, int) and axes >= 0 else None
+
+
+def series_of(
+    records: list[dict], context: list[dict] = (), manip_info: dict | None = None
+) -> CaseSeries:
     """The series of one case's ``records``; ``context`` are the run's records
-    before the case (where the speed limits in force were read or set)."""
-    out = CaseSeries()
+    before the case (where the speed limits in force were read or set);
+    ``manip_info`` says which feedback axis is the gripper."""
+    out = CaseSeries(gripper_axis=gripper_axis_of(manip_info))
     if not records:
         return out
     t0 = min(r.get("t_start", r.get("t", math.inf)) for r in records)
+    out.t_end = max(r.get("t_end", r.get("t", t0)) for r in records) - t0
     samples = [r for r in records if r.get("type") == "sample"]
     calls = [r for r in records if r.get("type") == "call"]
     out.max_speed_joint, out.speed_ratio_percent = _latest_settings(
@@ -167,7 +282,10 @@ def _sort(out: CaseSeries) -> None:
         ("port_cmd_t", "port_cmd_q"),
         ("port_fb_t", "port_fb_q"),
     ):
-        pairs = sorted(zip(getattr(out, t_name), getattr(out, v_name), strict=True))
+        pairs = sorted(
+            zip(getattr(out, t_name), getattr(out, v_name), strict=True),
+            key=lambda p: p[0],
+        )
         setattr(out, t_name, [p[0] for p in pairs])
         setattr(out, v_name, [p[1] for p in pairs])
 
@@ -183,39 +301,72 @@ def _before(times: list[float], values: list, t: float):
     return best
 
 
+def _offset(start: list[float], delta: list[float] | None) -> list[float] | None:
+    """A relative Cartesian argument's position: the spec's Ruling adds the
+    translation in the robot frame (spec 3.1, MID.PTP.C.2)."""
+    if delta is None:
+        return None
+    return [a + b for a, b in zip(start, delta, strict=True)]
+
+
+def _gripper_ratio(op: str, args: list) -> float | None:
+    if op == "openGripper":
+        return float(RATIO_MAX_PERCENT)
+    if op == "closeGripper":
+        return float(GRIPPER_CLOSED_PERCENT)
+    if args and isinstance(args[0], (int, float)) and not isinstance(args[0], bool):
+        return float(args[0])
+    return None
+
+
 def _commanded(out: CaseSeries, calls: list[dict], t0: float) -> None:
+    """The targets and ideal paths of the case's accepted motion commands."""
     joint_goal: list[float] | None = None
     cart_goal: list[float] | None = None
     for c in calls:
-        if c.get("code") != 0 or not c.get("args"):
+        if c.get("code") != 0:
             continue
         op = c["op"]
+        args = c.get("args") or []
         t = c["t_start"] - t0
-        if op in MOTION_OPERATIONS:
-            out.moved = True
-        if op in JOINT_MOTION_OPERATIONS and (q := _numbers(c["args"][0])):
+        if op not in MOTION_OPERATIONS:
+            continue
+        out.moved = True
+        if op in GRIPPER_OPERATIONS:
+            ratio = _gripper_ratio(op, args)
+            if ratio is not None:
+                out.gripper_commands.append((t, ratio, op))
+            continue  # the arm's axes and its pose stay where they were
+        if op in JOINT_MOTION_OPERATIONS and (q := _numbers(args[0] if args else None)):
             if op == "movePTPJointRel":
                 start = joint_goal or _before(out.joint_t, out.joint_q, t)
-                if start is None or len(start) != len(q):
+                if start is None or len(start) < len(q):
+                    joint_goal = None
                     continue
-                q = [a + b for a, b in zip(start, q, strict=True)]
+                q = [a + b for a, b in zip(start[: len(q)], q, strict=True)]
             joint_goal = q
             out.joint_targets.append((t, q))
-        elif op in _CARTESIAN_PATH_OPS:
-            start = cart_goal or _before(out.cart_t, out.cart_xyz, t)
-            goal = carpos_translation(c["args"][-1])
-            if start is None or goal is None:
-                continue
-            if op == "moveCircularCartesianAbs":
-                via = carpos_translation(c["args"][0])
-                path = _arc(start, via, goal) if via else None
-                if path:
-                    out.ideal_paths.append(("ideal arc", path))
-            elif op == "moveLinearCartesianAbs":
-                out.ideal_paths.append(("ideal line", [start, goal]))
-            cart_goal = goal
-        elif op in ("movePTPCartesianRel", "moveLinearCartesianRel"):
-            cart_goal = None  # the frame of a relative move is the arm's own
+            cart_goal = None
+            continue
+        joint_goal = None  # a Cartesian motion or goHome: joints end elsewhere
+        if op not in _CARTESIAN_PATH_OPS + _CARTESIAN_RELATIVE_OPS or not args:
+            cart_goal = None
+            continue
+        start = cart_goal or _before(out.cart_t, out.cart_xyz, t)
+        goal = carpos_translation(args[-1])
+        via = carpos_translation(args[0]) if len(args) > 1 else None
+        if start is not None and op in _CARTESIAN_RELATIVE_OPS:
+            goal, via = _offset(start, goal), _offset(start, via)
+        if start is None or goal is None:
+            cart_goal = None
+            continue
+        if op.startswith("moveCircular"):
+            path = _arc(start, via, goal) if via else None
+            if path:
+                out.ideal_paths.append(("ideal arc", path))
+        elif op.startswith("moveLinear"):
+            out.ideal_paths.append(("ideal line", [start, goal]))
+        cart_goal = goal
 
 
 def _arc(p0, p1, p2) -> list[list[float]] | None:
@@ -272,62 +423,193 @@ def windowed_speed(t: list[float], q: list[list[float]]) -> tuple[np.ndarray, ..
     return np.asarray(mids), np.asarray(speeds)
 
 
-def _panel_count(s: CaseSeries) -> list[str]:
-    panels = []
-    if s.joint_q and (s.moved or s.joint_targets):
-        panels.append("joint")
-        if (
-            s.max_speed_joint
-            and len(s.joint_t) >= MIN_SAMPLES_FOR_SPEED
-            and len(s.max_speed_joint) == len(s.joint_q[0])
-        ):
-            panels.append("speed")
-    if len(s.cart_xyz) >= 2 and (s.moved or s.ideal_paths):
-        panels.append("cartesian")
-    if len(s.state_v) >= MIN_STATE_READINGS and (s.moved or len(set(s.state_v)) > 1):
-        panels.append("state")
-    if s.port_fb_q or s.port_cmd_q:
-        panels.append("port")
-    return panels
+# -- which panels ----------------------------------------------------------------
 
 
-def case_figure(case_id: str, s: CaseSeries) -> Plot | None:
-    """One SVG with a panel per picture the case's series allow, or None."""
-    panels = _panel_count(s)
+def rule_panels(rule_id: str) -> tuple[str, ...]:
+    """The panels that show ``rule_id``'s evidence (the longest match in
+    ``RULE_PANELS``); () for a rule judged on replies alone or not listed."""
+    best, length = (), -1
+    for key, panels in RULE_PANELS.items():
+        matches = rule_id == key or (key.endswith(".") and rule_id.startswith(key))
+        if matches and len(key) > length:
+            best, length = panels, len(key)
+    return best
+
+
+def _axis_count(s: CaseSeries) -> int:
+    return len(s.joint_q[0]) if s.joint_q else 0
+
+
+def _arm_axes(s: CaseSeries) -> int:
+    """The arm's axes in the joint feedback (the gripper axis left out)."""
+    n = _axis_count(s)
+    return s.gripper_axis if s.gripper_axis is not None and s.gripper_axis < n else n
+
+
+def _speed_axes(s: CaseSeries) -> int:
+    """How many axes have a maximum speed to compare with (0: none)."""
+    if not s.max_speed_joint or len(s.joint_t) < MIN_SAMPLES_FOR_SPEED:
+        return 0
+    if len(s.max_speed_joint) in (_axis_count(s), _arm_axes(s)):
+        return len(s.max_speed_joint)
+    return 0
+
+
+def _has_data(s: CaseSeries, panel: str) -> bool:
+    """Whether the series can draw ``panel`` at all (a flat series can)."""
+    if panel == JOINT:
+        return bool(s.joint_q)
+    if panel == SPEED:
+        return _speed_axes(s) > 0
+    if panel == GRIPPER:
+        return (
+            s.gripper_axis is not None
+            and bool(s.joint_q)
+            and s.gripper_axis < _axis_count(s)
+        )
+    if panel == STATE:
+        return bool(s.state_v)
+    if panel == PORT:
+        return bool(s.port_fb_q or s.port_cmd_q)
+    return bool(s.cart_xyz)
+
+
+def _shown_anyway(s: CaseSeries, panel: str) -> bool:
+    """Whether the data alone make the panel worth drawing (a motion)."""
+    if panel == JOINT:
+        return s.moved or bool(s.joint_targets)
+    if panel == SPEED:
+        return s.moved and JOINT in _shown(s)
+    if panel == GRIPPER:
+        return bool(s.gripper_commands)
+    if panel == STATE:
+        return len(s.state_v) >= MIN_STATE_READINGS and (
+            s.moved or len(set(s.state_v)) > 1
+        )
+    if panel == PORT:
+        return True
+    return len(s.cart_xyz) >= 2 and (s.moved or bool(s.ideal_paths))
+
+
+def _shown(s: CaseSeries) -> set[str]:
+    return {
+        p
+        for p in (JOINT, GRIPPER, STATE, PORT, CARTESIAN)
+        if _has_data(s, p) and _shown_anyway(s, p)
+    }
+
+
+def choose_panels(
+    s: CaseSeries, rules: tuple[str, ...] | list[str] = ()
+) -> tuple[list[str], list[str]]:
+    """The panels of a case's picture, in stacking order, and a note for each
+    panel one of ``rules`` (those the case did not pass) asks for but the
+    case's records cannot show."""
+    wanted = {p for rule in rules for p in rule_panels(rule)}
+    chosen = set(_shown(s))
+    if SPEED not in wanted and _has_data(s, SPEED) and _shown_anyway(s, SPEED):
+        chosen.add(SPEED)
+    notes = []
+    for panel in PANEL_ORDER:
+        if panel not in wanted:
+            continue
+        if _has_data(s, panel):
+            chosen.add(panel)
+        else:
+            notes.append(f"no {_PANEL_TITLES[panel]} to plot: {_NO_DATA[panel]}")
+    return [p for p in PANEL_ORDER if p in chosen], notes
+
+
+# -- drawing ---------------------------------------------------------------------
+
+
+def build_figure(
+    case_id: str, s: CaseSeries, rules: tuple[str, ...] | list[str] = ()
+) -> tuple[Figure | None, list[str], list[str]]:
+    """The case's figure (None when no panel can be drawn), the titles of its
+    panels and the notes of ``choose_panels``. The caller closes the figure."""
+    panels, notes = choose_panels(s, rules)
     if not panels:
-        return None
-    rows = len(panels)
+        return None, [], notes
+    heights = [1.6 if p == CARTESIAN else (1.25 if p == STATE else 1.0) for p in panels]
     plt.rcParams["svg.fonttype"] = "none"  # text stays text: small and sharp
     plt.rcParams["svg.hashsalt"] = case_id  # ids unique across inline SVGs
-    fig = plt.figure(figsize=(FIGURE_WIDTH_IN, PANEL_HEIGHT_IN * rows))
-    grid = fig.add_gridspec(rows, 2, hspace=0.65, wspace=0.25)
+    fig = plt.figure(
+        figsize=(FIGURE_WIDTH_IN, PANEL_HEIGHT_IN * sum(heights)), layout="constrained"
+    )
+    grid = fig.add_gridspec(len(panels), 2, height_ratios=heights)
     titles = []
+    time_axes = []
     for row, panel in enumerate(panels):
-        if panel == "cartesian":
-            _cartesian(fig.add_subplot(grid[row, 0]), s, (0, 1), "x", "y")
-            _cartesian(fig.add_subplot(grid[row, 1]), s, (0, 2), "x", "z")
-            titles.append("Cartesian path")
+        titles.append(_PANEL_TITLES[panel])
+        if panel == CARTESIAN:
+            _cartesian(fig.add_subplot(grid[row, 0]), s, (0, 1), "x", "y", False)
+            _cartesian(fig.add_subplot(grid[row, 1]), s, (0, 2), "x", "z", True)
             continue
-        ax = fig.add_subplot(grid[row, :])
-        if panel == "joint":
-            _joint(ax, s)
-            titles.append("joint positions")
-        elif panel == "speed":
-            _speed(ax, s)
-            titles.append("joint speed")
-        elif panel == "port":
-            _port(ax, s)
-            titles.append("data ports: command against feedback")
-        else:
-            _state(ax, s)
-            titles.append("state bits")
+        share = time_axes[0] if time_axes else None
+        ax = fig.add_subplot(grid[row, :], sharex=share)
+        time_axes.append(ax)
+        {
+            JOINT: _joint,
+            SPEED: _speed,
+            GRIPPER: _gripper,
+            STATE: _state,
+            PORT: _port,
+        }[panel](ax, s)
+    for ax in time_axes:
+        ax.set_xlabel(TIME_LABEL)
+    if time_axes and s.t_end > 0:
+        left, right = time_axes[0].get_xlim()
+        time_axes[0].set_xlim(min(left, 0.0), max(right, s.t_end))
+    return fig, titles, notes
+
+
+def case_figure(
+    case_id: str, s: CaseSeries, rules: tuple[str, ...] | list[str] = ()
+) -> Plot | None:
+    """One SVG with a panel per picture the case's series and ``rules`` (the
+    rules it did not pass) call for; None when there is nothing to show."""
+    fig, titles, notes = build_figure(case_id, s, rules)
+    if fig is None:
+        return Plot("", "", notes) if notes else None
     buffer = io.StringIO()
     # No date in the picture: the same run draws the same page.
     fig.savefig(buffer, format="svg", metadata={"Date": None})
     plt.close(fig)
     svg = buffer.getvalue()
     svg = svg[svg.index("<svg") :]  # inline: no XML declaration or doctype
-    return Plot(", ".join(titles), svg)
+    return Plot(", ".join(titles), svg, notes)
+
+
+def _axis_label(s: CaseSeries, axis: int) -> str:
+    return "gripper" if axis == s.gripper_axis else f"J{axis + 1}"
+
+
+def _legend_outside(ax, title: str | None = None, columns: int = 1) -> None:
+    """The legend right of the axes, where it covers no curve."""
+    handles, _labels = ax.get_legend_handles_labels()
+    if not handles:
+        return
+    legend = ax.legend(
+        fontsize=LEGEND_FONT,
+        loc="upper left",
+        bbox_to_anchor=(1.01, 1.0),
+        borderaxespad=0.0,
+        ncol=columns,
+        title=title,
+        title_fontsize=LEGEND_FONT,
+        frameon=False,
+    )
+    legend.get_title().set_multialignment("left")
+
+
+def _line(ax, t, v, **style) -> None:
+    """A line, with a marker on each reading when there are few of them."""
+    if len(t) <= MARKED_POINTS:
+        style.setdefault("marker", "o")
+        style.setdefault("ms", 3)
+    ax.plot(t, v, **style)
 
 
 def _joint(ax, s: CaseSeries) -> None:
@@ -338,83 +620,118 @@ def _joint(ax, s: CaseSeries) -> None:
     q0 = q[0]
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     for axis in range(q.shape[1]):
-        colour = colours[axis % len(colours)]
         tt, qq = _thin(t, q[:, axis] - q0[axis])
-        ax.plot(
-            tt, qq, color=colour, lw=1.2, label=f"axis {axis + 1} ({q0[axis]:+.3g})"
-        )
-        for k, (t_cmd, goal) in enumerate(s.joint_targets):
-            if axis < len(goal):
-                ax.hlines(
-                    goal[axis] - q0[axis],
-                    t_cmd,
-                    max(t[-1], t_cmd),
-                    colors=colour,
-                    linestyles="dashed",
-                    lw=0.9,
-                    label="commanded target" if axis == 0 and k == 0 else None,
-                )
+        label = f"{_axis_label(s, axis)} {q0[axis]:+.3g}"
+        _line(ax, tt, qq, color=colours[axis % len(colours)], lw=1.2, label=label)
+    for k, (t_cmd, goal) in enumerate(s.joint_targets):
+        for axis in range(min(len(goal), q.shape[1])):
+            ax.hlines(
+                goal[axis] - q0[axis],
+                t_cmd,
+                max(t[-1], t_cmd),
+                colors=colours[axis % len(colours)],
+                linestyles="dashed",
+                lw=0.9,
+                label="commanded\ntarget (dashed)" if axis == 0 and k == 0 else None,
+            )
     ax.set_title(
-        f"Joint positions from their start ({s.source}); dashed: commanded targets"
+        f"Joint positions from their start ({s.source}); dashed: commanded targets",
+        fontsize=10,
     )
-    ax.set_xlabel("time since the case began (s)")
-    ax.set_ylabel("change (rad or m)")
-    ax.legend(fontsize=7, ncol=4, loc="best")
+    ax.set_ylabel("change since the\nstart (rad or m)")
+    _legend_outside(ax, "axis, its position\nat the start (rad or m)")
     ax.grid(alpha=0.3)
 
 
 def _speed(ax, s: CaseSeries) -> None:
-    mids, speeds = windowed_speed(s.joint_t, s.joint_q)
+    axes = _speed_axes(s)
+    mids, speeds = windowed_speed(s.joint_t, [q[:axes] for q in s.joint_q])
     if len(mids):
-        limits = np.asarray(s.max_speed_joint, dtype=float)
+        limits = np.asarray(s.max_speed_joint[:axes], dtype=float)
         share = speeds / np.where(limits > 0, limits, np.inf) * PERCENT
         for axis in range(share.shape[1]):
             tt, vv = _thin(mids, share[:, axis])
-            ax.plot(tt, vv, lw=1.1, label=f"axis {axis + 1}")
+            ax.plot(tt, vv, lw=1.1, label=_axis_label(s, axis))
     if s.speed_ratio_percent is not None:
         ax.axhline(
             s.speed_ratio_percent,
             color="crimson",
             ls="--",
             lw=1.2,
-            label=f"speed ratio {s.speed_ratio_percent:g} %",
+            label=f"speed ratio set\n{s.speed_ratio_percent:g} %",
         )
-    ax.set_title("Joint speed as a share of each axis's maximum speed")
-    ax.set_xlabel("time since the case began (s)")
-    ax.set_ylabel("% of max speed")
-    ax.legend(fontsize=7, ncol=4, loc="best")
+    ax.set_title("Joint speed as a share of each axis's maximum speed", fontsize=10)
+    ax.set_ylabel("% of the axis's\nmaximum speed")
+    _legend_outside(ax, "axis")
     ax.grid(alpha=0.3)
 
 
-def _cartesian(ax, s: CaseSeries, dims: tuple[int, int], xl: str, yl: str) -> None:
-    xyz = np.asarray(s.cart_xyz)
-    ax.plot(xyz[:, dims[0]], xyz[:, dims[1]], lw=1.4, label="measured path")
-    ax.plot(xyz[0, dims[0]], xyz[0, dims[1]], "o", ms=4, color="green", label="start")
-    for label, path in s.ideal_paths:
-        p = np.asarray(path)
-        ax.plot(p[:, dims[0]], p[:, dims[1]], "--", color="crimson", lw=1, label=label)
-    ax.set_title(f"Cartesian path, {xl}{yl} plane")
-    ax.set_xlabel(f"{xl} (m)")
-    ax.set_ylabel(f"{yl} (m)")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.legend(fontsize=7, loc="best")
+def _gripper(ax, s: CaseSeries) -> None:
+    axis = s.gripper_axis
+    pairs = [(t, q[axis]) for t, q in zip(s.joint_t, s.joint_q, strict=True)]
+    tt, vv = _thin(np.asarray([p[0] for p in pairs]), np.asarray([p[1] for p in pairs]))
+    _line(ax, tt, vv, color="tab:brown", lw=1.4, label="gripper axis\n(feedback)")
+    styles = ("-", "--", "-.", ":")
+    for k, (t_cmd, ratio, op) in enumerate(s.gripper_commands):
+        ax.axvline(
+            t_cmd,
+            color="dimgrey",
+            ls=styles[k % len(styles)],
+            lw=1.0,
+            label=f"{op} ({ratio:g} %)\nsent at {t_cmd:.3g} s",
+        )
+    ax.set_title(
+        "Gripper: its axis in the joint feedback against the gripper commands "
+        f"({GRIPPER_CLOSED_PERCENT} % closed, {RATIO_MAX_PERCENT} % open)",
+        fontsize=10,
+    )
+    ax.set_ylabel("gripper position\n(rad or m)")
+    _legend_outside(ax, "grey lines: a command")
     ax.grid(alpha=0.3)
+
+
+# The height of a raised bit in the state panel (a row is 1 high).
+BIT_HIGH = 0.7
 
 
 def _state(ax, s: CaseSeries) -> None:
-    t = np.asarray(s.state_t)
-    values = np.asarray(s.state_v, dtype=np.int64)
+    t = list(s.state_t)
+    values = list(s.state_v)
+    if s.t_end > t[-1]:  # the last reading holds until the case ended
+        t.append(s.t_end)
+        values.append(values[-1])
+    times = np.asarray(t)
+    bits = np.asarray(values, dtype=np.int64)
     names = list(STATE_BITS)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    marked = len(s.state_t) <= MARKED_POINTS
     for row, name in enumerate(names):
-        bit = (values & STATE_BITS[name]) > 0
-        ax.step(t, row + 0.8 * bit, where="post", lw=1.3)
-    ax.set_yticks([row + 0.4 for row in range(len(names))])
+        colour = colours[row % len(colours)]
+        level = row + BIT_HIGH * ((bits & STATE_BITS[name]) > 0)
+        ax.step(times, level, where="post", lw=1.3, color=colour)
+        ax.fill_between(times, row, level, step="post", color=colour, alpha=0.2)
+        if marked:
+            n = len(s.state_t)
+            ax.plot(times[:n], level[:n], "o", ms=3, color=colour)
+    ax.set_yticks([row + BIT_HIGH / 2 for row in range(len(names))])
     ax.set_yticklabels(
-        [f"{name} 0x{STATE_BITS[name]:02x}" for name in names], fontsize=7
+        [f"{name} 0x{STATE_BITS[name]:02x}" for name in names], fontsize=LEGEND_FONT
     )
+    ax.tick_params(axis="y", length=0)
     ax.set_ylim(-0.3, len(names))
-    ax.set_title("State bits over time (raised: 1)")
-    ax.set_xlabel("time since the case began (s)")
+    # The two levels of each row, on the right: what "up" means.
+    levels = ax.secondary_yaxis("right")
+    levels.set_yticks(
+        [row + h for row in range(len(names)) for h in (0.0, BIT_HIGH)],
+        ["0", "1"] * len(names),
+        fontsize=LEGEND_FONT - 1,
+    )
+    levels.set_ylabel("bit value (1: raised)", fontsize=LEGEND_FONT)
+    ax.set_title(
+        f"State bits read by getState ({len(s.state_t)} readings): a row is up "
+        "and shaded while its bit reads 1",
+        fontsize=10,
+    )
     ax.grid(alpha=0.3, axis="x")
 
 
@@ -443,10 +760,42 @@ def _port(ax, s: CaseSeries) -> None:
                 style,
                 color=colour,
                 lw=1.2 if style == "-" else 0.9,
-                label=f"axis {axis + 1} {what}",
+                label=f"{_axis_label(s, axis)} {what}",
             )
-    ax.set_title("Data ports: commanded positions (dashed) against feedback")
-    ax.set_xlabel("time since the case began (s; when the suite sent or got it)")
-    ax.set_ylabel("position (rad or m)")
-    ax.legend(fontsize=7, ncol=4, loc="best")
+    ax.set_title(
+        "Data ports: commanded positions (dashed) against feedback (when the "
+        "suite sent or got them)",
+        fontsize=10,
+    )
+    ax.set_ylabel("position\n(rad or m)")
+    _legend_outside(ax, columns=2 if axes > 4 else 1)
+    ax.grid(alpha=0.3)
+
+
+def _cartesian(
+    ax, s: CaseSeries, dims: tuple[int, int], xl: str, yl: str, legend: bool
+) -> None:
+    xyz = np.asarray(s.cart_xyz)
+    _line(ax, xyz[:, dims[0]], xyz[:, dims[1]], lw=1.4, label="measured path")
+    ax.plot(xyz[0, dims[0]], xyz[0, dims[1]], "o", ms=5, color="green", label="start")
+    ax.plot(xyz[-1, dims[0]], xyz[-1, dims[1]], "s", ms=4, color="black", label="end")
+    for label, path in s.ideal_paths:
+        p = np.asarray(path)
+        ax.plot(p[:, dims[0]], p[:, dims[1]], "--", color="crimson", lw=1, label=label)
+    ax.set_title(f"Cartesian path, {xl}{yl} plane (tool position)", fontsize=10)
+    ax.set_xlabel(f"{xl} (m)")
+    ax.set_ylabel(f"{yl} (m)")
+    ax.set_aspect("equal", adjustable="datalim")
+    if legend:
+        handles, labels = ax.get_legend_handles_labels()
+        unique = dict(zip(labels, handles, strict=True))
+        ax.legend(
+            unique.values(),
+            unique.keys(),
+            fontsize=LEGEND_FONT,
+            loc="upper left",
+            bbox_to_anchor=(1.02, 1.0),
+            borderaxespad=0.0,
+            frameon=False,
+        )
     ax.grid(alpha=0.3)

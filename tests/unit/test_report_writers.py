@@ -344,3 +344,201 @@ def test_verify_package_on_a_file_that_is_no_package(tmp_path, capsys):
     junk.write_bytes(b"not a tarball")
     assert verify_command(str(junk)) == 2
     assert "not a readable" in capsys.readouterr().err
+
+
+# -- issue 17: plots chosen by the rule, the header's units, re-tarred packages -
+
+from conformance.report import plots as report_plots  # noqa: E402
+from conformance.report.package import member_name, read_archive  # noqa: E402
+from conformance.spec.rules import load_catalogue  # noqa: E402
+
+
+def _flat_state_series(readings: int = 40) -> report_plots.CaseSeries:
+    """A case that read getState and nothing else: the servo bit never rose."""
+    s = report_plots.CaseSeries(source="getter calls")
+    s.state_t = [0.01 * i for i in range(readings)]
+    s.state_v = [0] * readings
+    s.t_end = s.state_t[-1] + 0.05
+    return s
+
+
+def _joint_series(axes: int = 3, gripper_axis: int | None = None):
+    s = report_plots.CaseSeries(source="samples", gripper_axis=gripper_axis)
+    for i in range(50):
+        s.joint_t.append(0.01 * i)
+        s.joint_q.append([0.01 * i * (a + 1) for a in range(axes)])
+        s.state_t.append(0.01 * i)
+        s.state_v.append(3 if i < 40 else 1)
+    s.joint_targets = [(0.0, [0.5] * axes)]
+    s.moved = True
+    s.t_end = 0.5
+    return s
+
+
+def test_the_panel_is_chosen_by_the_rule():
+    panels = report_plots.rule_panels
+    assert panels("STATE.SERVO") == ("state",)
+    assert panels("STATE.RESERVED") == ("state",)
+    assert panels("COMMON.SERVO.2") == ("state",)
+    assert "state" in panels("STATE.MOVING") and "joint" in panels("STATE.MOVING")
+    assert panels("MID.GRIP.1") == ("gripper",)
+    assert panels("MID.LIN.3") == ("cartesian",)
+    assert panels("MID.PTP.J.2") == ("joint",)
+    assert panels("PORT.CMD.1") == ("port",)
+    assert panels("RET.1") == ()  # judged on the replies: the calls are its evidence
+    # Every rule of the spec has its entry: a new rule is given its panel.
+    table = report_plots.RULE_PANELS
+    for rule_id in load_catalogue().ids():
+        assert any(
+            rule_id == key or (key.endswith(".") and rule_id.startswith(key))
+            for key in table
+        ), rule_id
+
+
+def test_a_flat_state_series_still_gets_its_panel_when_a_state_rule_failed():
+    s = _flat_state_series()
+    # Nothing moved and no bit changed: the data alone ask for no picture...
+    assert report_plots.case_figure("c::flat", s) is None
+    # ...but a case that failed a state-bit rule shows the bits it read.
+    plot = report_plots.case_figure("c::flat", s, ["COMMON.SERVO.2"])
+    assert plot is not None and plot.svg.startswith("<svg")
+    assert plot.title == "state bits" and not plot.notes
+    assert "servo_on 0x01" in plot.svg and "bit value (1: raised)" in plot.svg
+
+
+def test_a_panel_a_rule_needs_without_its_data_is_said_not_left_out():
+    s = _flat_state_series()
+    plot = report_plots.case_figure("c::flat", s, ["MID.PTP.J.2"])
+    assert plot is not None and plot.svg == ""
+    assert plot.notes == [
+        "no joint positions to plot: getFeedbackPosJoint was never read"
+    ]
+
+
+def test_the_gripper_is_labelled_the_gripper():
+    s = _joint_series(axes=3, gripper_axis=2)
+    s.gripper_commands = [(0.05, 0.0, "closeGripper"), (0.3, 100.0, "openGripper")]
+    fig, titles, _ = report_plots.build_figure("c::grip", s, ["MID.GRIP.1"])
+    try:
+        assert "gripper" in titles
+        labels = [
+            text.get_text()
+            for ax in fig.axes
+            if ax.get_legend()
+            for text in ax.get_legend().get_texts()
+        ]
+        assert any(label.startswith("gripper") for label in labels), labels
+        assert not any(label.startswith(("J3", "axis 3")) for label in labels)
+        assert any("closeGripper (0 %)" in label for label in labels), labels
+    finally:
+        report_plots.plt.close(fig)
+
+
+def test_stacked_panels_share_time_and_legends_cover_no_curve():
+    s = _joint_series(axes=3)
+    s.max_speed_joint = [1.0, 1.0, 1.0]
+    fig, titles, _ = report_plots.build_figure("c::ptp", s, ["STATE.MOVING"])
+    try:
+        assert titles == ["joint positions", "joint speed", "state bits"]
+        time_axes = [ax for ax in fig.axes if ax.get_xlabel().startswith("time")]
+        assert len(time_axes) == 3
+        first = time_axes[0]
+        for ax in time_axes[1:]:
+            assert first.get_shared_x_axes().joined(first, ax)
+        fig.canvas.draw()
+        for ax in time_axes:
+            legend = ax.get_legend()
+            if legend is None:
+                continue
+            box, inside = legend.get_window_extent(), ax.get_window_extent()
+            assert box.x0 >= inside.x1, "the legend overlaps the axes"
+        # What the legend's numbers mean is said on the plot.
+        legend_title = time_axes[0].get_legend().get_title().get_text()
+        assert "at the start (rad or m)" in legend_title
+    finally:
+        report_plots.plt.close(fig)
+
+
+def _carpos(x: float, y: float, z: float) -> dict:
+    return {
+        "carPos": [[1.0, 0.0, 0.0, x], [0.0, 1.0, 0.0, y], [0.0, 0.0, 1.0, z]],
+        "elbow": 0.0,
+        "structFlag": 0,
+    }
+
+
+def test_a_relative_linear_motion_has_its_ideal_line():
+    records = [
+        {"type": "call", "seq": 1, "op": "getFeedbackPosCartesian", "args": [],
+         "code": 0, "comment": "", "outs": [_carpos(0.5, 0.0, 0.7)],
+         "t_start": 1.0, "t_end": 1.001, "case_id": "c::lin"},
+        {"type": "call", "seq": 2, "op": "moveLinearCartesianRel",
+         "args": [_carpos(0.1, 0.2, -0.1)], "code": 0, "comment": "", "outs": [],
+         "t_start": 1.01, "t_end": 1.011, "case_id": "c::lin"},
+    ]  # fmt: skip
+    for i in range(20):
+        f = i / 19
+        pose = _carpos(0.5 + 0.1 * f, 0.2 * f, 0.7 - 0.1 * f)["carPos"]
+        records.append(
+            {"type": "sample", "kind": "cartesian", "t": 1.02 + 0.01 * i,
+             "wall": 0.0, "value": pose, "case_id": "c::lin"}
+        )  # fmt: skip
+    s = report_plots.series_of(records)
+    assert [name for name, _ in s.ideal_paths] == ["ideal line"]
+    start, goal = s.ideal_paths[0][1]
+    assert start == pytest.approx([0.5, 0.0, 0.7])
+    assert goal == pytest.approx([0.6, 0.2, 0.6])  # the start + the argument
+    plot = report_plots.case_figure("c::lin", s, ["MID.LIN.3"])
+    assert plot is not None and "ideal line" in plot.svg
+
+
+def test_the_header_gives_every_quantity_its_unit():
+    page = render_html(made_up_report(), motion_records())
+    facts = dict(re.findall(r'<dd id="fact-([a-z]+)"[^>]*>(.*?)</dd>', page, re.S))
+    text = {k: re.sub(r"<[^>]+>", "", v).strip() for k, v in facts.items()}
+    assert text["cmdcycle"] == "2 ms"
+    assert text["took"] == "1.5 s"
+    assert text["gripper"] == "no"
+    assert text["axes"].startswith("2")
+    assert "(the case took 0.25 s)" in page  # each failure card's duration
+
+
+def test_packages_are_compared_as_files(tmp_path):
+    assert member_name("jara-certification/report.json") == "report.json"
+    assert member_name("./jara-certification/report.json") == "report.json"
+    assert member_name("jara-certification/") == ""
+    assert member_name("./") == ""
+    path = _package(tmp_path)
+
+    with tarfile.open(path, "r:gz") as tar:
+        files = {m.name: tar.extractfile(m).read() for m in tar.getmembers()}
+    again = tmp_path / "again.tar.gz"
+    with tarfile.open(again, "w:gz") as tar:
+        for name in (".", "./jara-certification", "./jara-certification/empty"):
+            folder = tarfile.TarInfo(name)
+            folder.type = tarfile.DIRTYPE
+            tar.addfile(folder)
+        for name, data in files.items():
+            info = tarfile.TarInfo("./" + name)
+            info.size = len(data)
+            tar.addfile(info, io.BytesIO(data))
+        link = tarfile.TarInfo("jara-certification/trace.mcap")
+        link.type = tarfile.SYMTYPE
+        link.linkname = "/etc/passwd"
+        tar.addfile(link)
+    archive = read_archive(again)
+    assert set(archive.files) == {n.removeprefix(f"{ROOT}/") for n in files}
+    findings = verify(again)
+    assert findings == ["trace.mcap is a symbolic link to /etc/passwd, not a file"]
+
+
+def test_a_name_given_twice_in_a_package_is_a_finding(tmp_path):
+    path = _package(tmp_path)
+
+    def twice(files):
+        files[f"./{ROOT}/report.html"] = b"<html>another</html>"
+        return files
+
+    findings = verify(_repack(path, tmp_path / "twice.tar.gz", twice))
+    assert "report.html is in the archive 2 times (which copy is meant?)" in findings
+    assert any(f.startswith("report.html was altered") for f in findings)
