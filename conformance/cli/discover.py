@@ -19,13 +19,13 @@ def discover_command(naming: str, timeout_scale: float) -> int:
     try:
         found, problems, total = discover(naming, deadline_s(timeout_scale))
     except (DiscoveryError, ValueError) as exc:
-        console.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform discover: {exc}", err=True)
         return 2
     for info in found:
         for text in format_component(info):
             console.line(text)
     for problem in problems:
-        console.line(f"jara-conform: warning: {problem}", err=True)
+        console.line(f"jara-conform discover: warning: {problem}", err=True)
     console.line(
         f"{len(found)} of {total} component{'s' if total != 1 else ''} at "
         f"{parse_naming(naming)} provide a JARA_ARM interface"
