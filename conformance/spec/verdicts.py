@@ -3,8 +3,10 @@
 Exactly as the user-facing contract (shared/design/contract.md) says: a rule's
 verdict is the worst of its cases in the order fail, error, warning, pass,
 not_applicable, skipped; a run is conformant when it completed and no rule is
-fail or error; certifiable when, besides, it ran at the strict level on every
-rule, not ``--quick``, and no rule was skipped for lack of a case.
+fail or error, and some rule was judged (pass, warning or fail: a run in
+which every rule is skipped or not_applicable proved nothing); certifiable
+when, besides, it ran at the strict level on every rule, not ``--quick``, and
+no rule was skipped for lack of a case.
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ ORDER: tuple[Verdict, ...] = (
     Verdict.SKIPPED,
 )
 _RANK = {verdict: rank for rank, verdict in enumerate(ORDER)}
+# The verdicts that judge a rule: a run without one of them is never conformant.
+_JUDGING = (Verdict.PASS, Verdict.WARNING, Verdict.FAIL)
 
 
 def worst(verdicts: Iterable[Verdict | str]) -> Verdict:
@@ -98,7 +102,8 @@ def summarise(
     for verdict in verdicts.values():
         counts[verdict.value] += 1
     broken = [r for r, v in verdicts.items() if v in (Verdict.FAIL, Verdict.ERROR)]
-    conformant = completed and not broken
+    judged_any = any(v in _JUDGING for v in verdicts.values())
+    conformant = completed and not broken and judged_any
     caseless = sorted(
         r
         for r in rules_without_case
@@ -117,6 +122,11 @@ def summarise(
             reasons.append(
                 f"{_rules(len(errored))} could not be judged (error): {_ids(errored)}."
             )
+    if completed and not broken and not judged_any:
+        reasons.append(
+            "No rule was judged: none passed or failed (every rule is skipped or "
+            "not_applicable), so the run proves nothing."
+        )
     if level != "strict":
         reasons.append(
             "The run was made at the lenient level; only a strict run certifies."

@@ -132,6 +132,31 @@ def test_counts_add_up_and_conformant_means_no_fail_or_error(rule_verdicts) -> N
     assert sum(summary.counts.values()) == len(rule_verdicts)
     assert set(summary.counts) == {v.value for v in Verdict}
     broken = {V.FAIL, V.ERROR} & set(rule_verdicts.values())
-    assert summary.conformant is (not broken)
-    assert summary.certifiable is (not broken)
-    assert exit_code(summary) == (1 if broken else 0)
+    judged = {V.PASS, V.WARNING, V.FAIL} & set(rule_verdicts.values())
+    assert summary.conformant is (not broken and bool(judged))
+    assert summary.certifiable is (not broken and bool(judged))
+    assert exit_code(summary) == (0 if summary.conformant else 1)
+
+
+@pytest.mark.parametrize(
+    "nothing_judged",
+    [
+        {"RET.1": V.SKIPPED, "RET.2": V.SKIPPED},
+        {"RET.1": V.NOT_APPLICABLE, "MID.GRIP.1": V.SKIPPED},
+        {},
+    ],
+)
+def test_a_run_that_judged_no_rule_is_never_conformant(nothing_judged) -> None:
+    """--exclude-rules '*' once gave `conformant: yes` with 74 rules skipped."""
+    summary = _summary(nothing_judged, narrowed=True)
+    assert summary.completed
+    assert not summary.conformant and not summary.certifiable
+    assert exit_code(summary) == 1
+    assert any("No rule was judged" in r for r in summary.not_certifiable_because)
+
+
+def test_one_judged_rule_is_enough_to_be_conformant() -> None:
+    for judged in (V.PASS, V.WARNING):
+        summary = _summary({"RET.1": judged, "RET.2": V.SKIPPED}, level="lenient")
+        assert summary.conformant
+        assert not any("No rule" in r for r in summary.not_certifiable_because)
