@@ -82,7 +82,8 @@ def _file_path(ref: str) -> Path:
 
 def _read_text(path: Path, what: str) -> str:
     try:
-        return path.read_text(encoding="utf-8")
+        # utf-8-sig: a file an editor saved with a byte order mark reads too.
+        return path.read_text(encoding="utf-8-sig")
     except FileNotFoundError:
         raise TargetError("bad_file", f"{what} {path} does not exist") from None
     except IsADirectoryError:
