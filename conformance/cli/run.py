@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
 
@@ -70,10 +71,24 @@ def _check_options(args: argparse.Namespace) -> None:
     except ProfileError as exc:
         raise UsageProblem(str(exc)) from exc
     catalogue = load_catalogue()
+    include, exclude = _split(args.rules), _split(args.exclude_rules)
     try:
-        catalogue.select(_split(args.rules), _split(args.exclude_rules))
+        selected = catalogue.select(include, exclude)
     except ValueError as exc:
         raise UsageProblem(str(exc)) from exc
+    if not selected:
+        # A run that judges nothing must not be made at all (it would pass).
+        if include:
+            chosen = (
+                f"the {len(catalogue.select(include))} rules --rules "
+                f"{','.join(include)!r} selects"
+            )
+        else:
+            chosen = f"all {len(catalogue.ids())} rules"
+        raise UsageProblem(
+            f"--exclude-rules {','.join(exclude)!r} leaves out {chosen}: "
+            "no rule is left to judge"
+        )
     if getattr(args, "timeout_scale", 1.0) <= 0:
         raise UsageProblem("--timeout-scale must be a positive number")
     if getattr(args, "expect", None):
@@ -86,6 +101,46 @@ def _check_options(args: argparse.Namespace) -> None:
             check_urdf(args.urdf)
         except UrdfError as exc:
             raise UsageProblem(str(exc)) from exc
+
+
+def _prepare_report_dir(folder: Path, given: bool) -> list[Path]:
+    """Create ``folder`` and check that a file can be written in it, before
+    anything is called; returns the directories it created (removed again,
+    when empty, if the run is then refused)."""
+
+    what = f"--report-dir {folder}" if given else f"the report directory {folder}"
+    missing = []
+    for parent in (folder, *folder.parents):
+        if parent.exists() or parent.is_symlink():
+            break
+        missing.append(parent)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except FileExistsError:
+        raise UsageProblem(f"{what} is a file, not a directory") from None
+    except OSError as exc:
+        raise UsageProblem(
+            f"{what} cannot be created: {exc.strerror or exc}"
+            + (f" ({exc.filename})" if exc.filename not in (None, str(folder)) else "")
+        ) from None
+    if not folder.is_dir():
+        raise UsageProblem(f"{what} is not a directory")
+    try:
+        handle, probe = tempfile.mkstemp(prefix=".jara-write-check-", dir=folder)
+        os.close(handle)
+        os.unlink(probe)
+    except OSError as exc:
+        _remove_empty(missing)
+        raise UsageProblem(f"{what} cannot be written: {exc.strerror or exc}") from None
+    return missing
+
+
+def _remove_empty(created: list[Path]) -> None:
+    for folder in created:  # the deepest first
+        try:
+            folder.rmdir()
+        except OSError:
+            return
 
 
 def _split(text: str | None) -> tuple[str, ...]:
@@ -177,7 +232,7 @@ def _release_component(args: argparse.Namespace) -> None:
     component = getattr(args, "component", None)
     if component is not None:
         for warning in component.release():
-            console.line(f"jara-conform: warning: {warning}", err=True)
+            console.line(f"jara-conform run: warning: {warning}", err=True)
 
 
 def _base_args() -> list[str]:
@@ -267,16 +322,19 @@ def run_suite(args: argparse.Namespace) -> int:
 
     if getattr(args, "dry_run", False):
         return dry_run(args)
+    created: list[Path] = []
     try:
         _check_options(args)
+        report_dir = Path(args.report_dir) if args.report_dir else None
+        report_dir = report_dir or default_report_dir()
+        created = _prepare_report_dir(report_dir, given=bool(args.report_dir))
         common, middle = resolve_target(args)
         if common is not None and getattr(args, "reference_fault", None):
             raise UsageProblem("--reference-fault is for the bundled reference arm")
     except UsageProblem as exc:
-        console.line(f"jara-conform: {exc}", err=True)
+        _remove_empty(created)
+        console.line(f"jara-conform run: {exc}", err=True)
         return EXIT_USAGE
-    args.report_dir = Path(args.report_dir) if args.report_dir else None
-    report_dir = args.report_dir or default_report_dir()
     args.report_dir = report_dir
     seed = (
         args.seed if args.seed is not None else random.SystemRandom().randrange(2**31)
@@ -294,14 +352,16 @@ def run_suite(args: argparse.Namespace) -> int:
         if fault:
             target_args += ("--reference-fault", fault)
         console.line(
-            f"starting the bundled reference arm ({args.reference_model}"
+            "no target option was given: starting the bundled reference arm "
+            f"({args.reference_model}"
             + (f", fault {fault}" if fault else "")
-            + ") on a free loopback port"
+            + ") on a free loopback port (--common, --target-file or --rtc "
+            "tests your arm)"
         )
         try:
             reference = start_reference(args.reference_model, report_dir, serve_args)
         except ReferenceError_ as exc:
-            console.line(f"jara-conform: {exc}", err=True)
+            console.line(f"jara-conform run: {exc}", err=True)
             return EXIT_USAGE
         common, middle = reference.common_ref, reference.middle_ref
         args.bundled_reference = True
@@ -322,7 +382,17 @@ def run_suite(args: argparse.Namespace) -> int:
     session = keep.session
     if session is None or session.summary is None:
         console.line(
-            f"jara-conform: the run could not be made (pytest exit {int(code)})",
+            f"jara-conform run: the run could not be made (pytest exit {int(code)})",
+            err=True,
+        )
+        return EXIT_USAGE
+    problems = keep.reports.write_errors if keep.reports is not None else []
+    if problems:
+        written = [p.name for p in keep.reports.paths]
+        console.line(
+            f"jara-conform run: could not write the reports in {report_dir}: "
+            + "; ".join(problems)
+            + f"; written: {', '.join(written) if written else 'none'}",
             err=True,
         )
         return EXIT_USAGE
@@ -368,7 +438,7 @@ def dry_run(args: argparse.Namespace) -> int:
     try:
         _check_options(args)
     except UsageProblem as exc:
-        console.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform run: {exc}", err=True)
         return EXIT_USAGE
     bundled = not (args.common or args.target_file or args.naming or args.rtc)
     selected = {
@@ -378,7 +448,7 @@ def dry_run(args: argparse.Namespace) -> int:
     planned = _Planned(selected)
     code = pytest.main(_base_args() + ["--collect-only"], plugins=[planned])
     if code not in (0, pytest.ExitCode.NO_TESTS_COLLECTED):
-        console.line("jara-conform: the cases could not be collected", err=True)
+        console.line("jara-conform run: the cases could not be collected", err=True)
         return EXIT_USAGE
     lines = plan_lines(
         planned.cases,
@@ -396,7 +466,7 @@ def list_cases(args: argparse.Namespace) -> int:
     try:
         _check_options(args)
     except UsageProblem as exc:
-        console.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform list: {exc}", err=True)
         return EXIT_USAGE
     argv = _base_args() + ["--collect-only", "--jara-list", *_selection_args(args)]
     code = pytest.main(argv)

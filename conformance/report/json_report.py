@@ -63,6 +63,8 @@ def build(
         "target": {
             "common": options.common_ref,
             "middle": options.middle_ref,
+            # No target option was given: the suite started its own reference arm.
+            "bundled_reference": options.bundled_reference,
             "manip_info": run.manip_info,
         },
         "level": options.level,

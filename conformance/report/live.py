@@ -50,6 +50,8 @@ class LiveReports:
     expectation_result: ExpectationResult | None = None
     trace: TraceWriter | None = None
     paths: list[Path] = field(default_factory=list)
+    # What could not be written, and why (``jara-conform run`` exits 2 with it).
+    write_errors: list[str] = field(default_factory=list)
 
 
 LIVE_KEY = pytest.StashKey[LiveReports]()
@@ -113,7 +115,12 @@ def pytest_jara_run_finished(
             live.expectations, rules, str(run.options.expect_file)
         )
     if run.options.report_dir:
-        live.paths = write_all(run, table, summary, live)
+        try:
+            live.paths = write_all(run, table, summary, live)
+        except OSError as exc:  # live.paths holds what was written before it
+            path = exc.filename2 or exc.filename  # a rename names its target 2nd
+            where = f" ({path})" if path else ""
+            live.write_errors.append(f"{exc.strerror or exc}{where}")
     terminal.summary(run, table, summary, live.paths)
     if live.expectation_result is not None:
         for text in terminal_lines(live.expectation_result):
@@ -170,7 +177,7 @@ def write_all(
     assert folder is not None
     folder.mkdir(parents=True, exist_ok=True)
     report = build(run, table, summary, live.expectation_result)
-    paths = [write_json(report, folder / REPORT_JSON)]
+    paths = live.paths = [write_json(report, folder / REPORT_JSON)]
     records = [record.to_json() for record in run.recorder.records]
     if live.trace is not None:
         live.trace.close(report)
@@ -181,11 +188,7 @@ def write_all(
         try:
             paths.append(write(folder / name))
         except Exception as exc:  # noqa: BLE001 - one broken writer, not all
-            print(
-                f"jara-conformance: could not write {name}: "
-                f"{type(exc).__name__}: {exc}",
-                file=sys.stderr,
-            )
+            live.write_errors.append(f"{name}: {type(exc).__name__}: {exc}")
     if live.trace is not None:
         paths.append(live.trace.path)
     if run.options.package:
