@@ -56,6 +56,12 @@ MIN_STATE_READINGS = 3
 ARC_POINTS = 120
 PERCENT = 100.0
 LEGEND_FONT = 7
+# The figure's margins (in): y labels and bit names left, legends right.
+LEFT_MARGIN_IN = 1.25
+RIGHT_MARGIN_IN = 1.65
+TOP_MARGIN_IN = 0.3
+BOTTOM_MARGIN_IN = 0.5
+PANEL_GAP_IN = 0.8  # between stacked panels: a title and the time labels
 TIME_LABEL = "time since the case began (s)"
 
 # The panels, in the order they are stacked; those against time share it.
@@ -133,6 +139,14 @@ _NO_DATA = {
     STATE: "getState was never read",
     PORT: "nothing was sent or received on the data ports",
     CARTESIAN: "getFeedbackPosCartesian was never read",
+}
+_NOTE_NAMES = {
+    JOINT: "joint positions",
+    SPEED: "joint speeds",
+    GRIPPER: "gripper axis",
+    STATE: "state bits",
+    PORT: "data-port values",
+    CARTESIAN: "Cartesian path",
 }
 _PANEL_TITLES = {
     JOINT: "joint positions",
@@ -270,8 +284,21 @@ def series_of(
                 out.state_t.append(t)
                 out.state_v.append(outs[0])
     _sort(out)
+    _one_length(out)
     _commanded(out, calls, t0)
     return out
+
+
+def _one_length(out: CaseSeries) -> None:
+    """Keep the joint readings of the length most read: an arm whose
+    feedback changes length (a COMMON.FB.1 failure) still plots."""
+    lengths = [len(q) for q in out.joint_q]
+    if len(set(lengths)) <= 1:
+        return
+    common = max(set(lengths), key=lengths.count)
+    pairs = [(t, q) for t, q in zip(out.joint_t, out.joint_q, strict=True)]
+    out.joint_t = [t for t, q in pairs if len(q) == common]
+    out.joint_q = [q for t, q in pairs if len(q) == common]
 
 
 def _sort(out: CaseSeries) -> None:
@@ -517,7 +544,7 @@ def choose_panels(
         if _has_data(s, panel):
             chosen.add(panel)
         else:
-            notes.append(f"no {_PANEL_TITLES[panel]} to plot: {_NO_DATA[panel]}")
+            notes.append(f"no {_NOTE_NAMES[panel]} to plot: {_NO_DATA[panel]}")
     return [p for p in PANEL_ORDER if p in chosen], notes
 
 
@@ -535,10 +562,21 @@ def build_figure(
     heights = [1.6 if p == CARTESIAN else (1.25 if p == STATE else 1.0) for p in panels]
     plt.rcParams["svg.fonttype"] = "none"  # text stays text: small and sharp
     plt.rcParams["svg.hashsalt"] = case_id  # ids unique across inline SVGs
-    fig = plt.figure(
-        figsize=(FIGURE_WIDTH_IN, PANEL_HEIGHT_IN * sum(heights)), layout="constrained"
+    height_in = PANEL_HEIGHT_IN * sum(heights)
+    fig = plt.figure(figsize=(FIGURE_WIDTH_IN, height_in))
+    # Fixed margins (a layout engine costs a second a figure): the y labels
+    # on the left, the legends right of the axes, where they cover nothing.
+    grid = fig.add_gridspec(
+        len(panels),
+        2,
+        height_ratios=heights,
+        left=LEFT_MARGIN_IN / FIGURE_WIDTH_IN,
+        right=1.0 - RIGHT_MARGIN_IN / FIGURE_WIDTH_IN,
+        top=1.0 - TOP_MARGIN_IN / height_in,
+        bottom=BOTTOM_MARGIN_IN / height_in,
+        hspace=_hspace(height_in, len(panels)),
+        wspace=0.3,
     )
-    grid = fig.add_gridspec(len(panels), 2, height_ratios=heights)
     titles = []
     time_axes = []
     for row, panel in enumerate(panels):
@@ -563,6 +601,13 @@ def build_figure(
         left, right = time_axes[0].get_xlim()
         time_axes[0].set_xlim(min(left, 0.0), max(right, s.t_end))
     return fig, titles, notes
+
+
+def _hspace(height_in: float, rows: int) -> float:
+    """The gap between stacked panels as a share of a panel's mean height."""
+    usable = height_in - TOP_MARGIN_IN - BOTTOM_MARGIN_IN
+    panel = (usable - (rows - 1) * PANEL_GAP_IN) / rows
+    return PANEL_GAP_IN / panel
 
 
 def case_figure(
@@ -700,8 +745,15 @@ def _state(ax, s: CaseSeries) -> None:
     if s.t_end > t[-1]:  # the last reading holds until the case ended
         t.append(s.t_end)
         values.append(values[-1])
-    times = np.asarray(t)
-    bits = np.asarray(values, dtype=np.int64)
+    # A step line needs only the readings where the state changed (and the
+    # last): thousands of equal readings draw the same picture from two.
+    keep = [
+        i
+        for i in range(len(values))
+        if i in (0, len(values) - 1) or values[i] != values[i - 1]
+    ]
+    times = np.asarray([t[i] for i in keep])
+    bits = np.asarray([values[i] for i in keep], dtype=np.int64)
     names = list(STATE_BITS)
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     marked = len(s.state_t) <= MARKED_POINTS
@@ -711,8 +763,8 @@ def _state(ax, s: CaseSeries) -> None:
         ax.step(times, level, where="post", lw=1.3, color=colour)
         ax.fill_between(times, row, level, step="post", color=colour, alpha=0.2)
         if marked:
-            n = len(s.state_t)
-            ax.plot(times[:n], level[:n], "o", ms=3, color=colour)
+            read = np.asarray(s.state_v, dtype=np.int64) & STATE_BITS[name]
+            ax.plot(s.state_t, row + BIT_HIGH * (read > 0), "o", ms=3, color=colour)
     ax.set_yticks([row + BIT_HIGH / 2 for row in range(len(names))])
     ax.set_yticklabels(
         [f"{name} 0x{STATE_BITS[name]:02x}" for name in names], fontsize=LEGEND_FONT
