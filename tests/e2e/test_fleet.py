@@ -176,7 +176,7 @@ def test_fleet_through_an_execnet_gateway_spec(tmp_path: Path) -> None:
     ("args", "message"),
     [
         (["-n", "2", "--tx", "popen"], "not both"),
-        (["-n", "-1"], "-n must be 0 or more"),
+        (["-n", "-1"], "argument -n: '-1' is not a whole number from 0 to 256"),
     ],
 )
 def test_fleet_bad_usage_is_one_line(tmp_path: Path, args, message) -> None:
