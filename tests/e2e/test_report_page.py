@@ -9,6 +9,8 @@ certification package. Then:
   of a header value is broken across lines, and each value but the target's
   references stays on one line;
 - the failing card holds its plot (an ``<svg>``), the state bits panel;
+  two more faults (a linear motion run as PTP, an inverted gripper) show
+  MID.LIN.3's ideal line and MID.GRIP.1's gripper axis in their cards;
 - ``jara-conform verify-package`` on the package unpacked and re-tarred with
   its directory entries says intact (exit 0); with one file changed it names
   exactly that file (exit 1); with one file added it names it as added.
@@ -220,3 +222,34 @@ def test_verify_package_names_exactly_the_file_changed_or_added(failing_run, tmp
     assert "ALTERED (1 file differs: 1 added)" in lines[0], lines
     findings = [line for line in lines[1:] if line.startswith("  - ")]
     assert findings == ["  - notes.txt was added (the manifest does not list it)"]
+
+
+# Other faults whose failing card must show the rule's own evidence: the
+# ideal line of a relative linear motion run as PTP, the gripper axis of a
+# gripper that moves the wrong way (labelled the gripper, not an axis number).
+CARD_EVIDENCE = (
+    ("linear_as_ptp", "MID.LIN.3", ("ideal line", "measured path")),
+    ("gripper_inverted", "MID.GRIP.1", ("gripper axis", "closeGripper (0 %)")),
+)
+
+
+@pytest.mark.parametrize(("fault", "rule", "shown"), CARD_EVIDENCE)
+def test_a_failing_card_plots_the_evidence_of_its_rule(
+    serve, tmp_path, fault, rule, shown
+):
+    arm = serve("--fault", fault)
+    done = jara_conform(
+        "run", "--target-file", str(arm.out_file), "--rules", rule, "--quick",
+        "--yes", "--seed", "1", "--timeout-scale", str(TIMEOUT_SCALE),
+        "--report-dir", str(tmp_path),
+    )  # fmt: skip
+    assert done.returncode == 1, done.stdout[-3000:] + done.stderr[-3000:]
+    page = (tmp_path / "report.html").read_text(encoding="utf-8")
+    cards = [card for card in _failure_cards(page) if f">{rule}<" in card]
+    assert cards, f"no failure card of {rule}"
+    for card in cards:
+        figure = re.search(r"<svg.*?</svg>", card, re.S)
+        assert figure, f"the card of {rule} has no plot"
+        for text in shown:
+            assert text in figure.group(0), f"{text!r} not in the plot of {rule}"
+        assert "axis 7" not in figure.group(0)
