@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import random
+import shlex
 import tempfile
 from datetime import datetime, timezone
 from pathlib import Path
@@ -24,11 +25,13 @@ from conformance.link.target import TargetError, read_reference, read_target_fil
 from conformance.link.urdf_model import UrdfError, check_urdf
 from conformance.openrtm.data_ports import DataPortError, find_data_ports
 from conformance.openrtm.discovery import DiscoveryError, attach
+from conformance.report import terminal
 from conformance.report.expectations import (
     ExpectationsError,
     exit_status,
     load_expectations,
 )
+from conformance.report.json_report import write_text_atomic
 from conformance.report.live import LiveReports, live_reports
 from conformance.spec.profile import ProfileError, load_profile
 from conformance.spec.rules import base_rule_id, load_catalogue
@@ -62,6 +65,19 @@ class _Keep:
 def default_report_dir() -> Path:
     stamp = datetime.now(timezone.utc).strftime("%Y%m%dT%H%M%SZ")
     return Path("reports") / stamp
+
+
+TARGET_TXT = "target.txt"
+
+
+def write_target_file(report_dir: Path, common: str, middle: str | None) -> Path:
+    """``DIR/target.txt``: the target in the two-line format ``--target-file``
+    reads (what the rerun commands name)."""
+    report_dir.mkdir(parents=True, exist_ok=True)
+    path = report_dir / TARGET_TXT
+    text = f"common: {common}\n" + (f"middle: {middle}\n" if middle else "")
+    write_text_atomic(path, text)
+    return path
 
 
 def _check_options(args: argparse.Namespace) -> None:
@@ -284,7 +300,7 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
         "--jara-timeout-scale",
         str(args.timeout_scale),
         "--jara-target-args",
-        " ".join(target_args),
+        shlex.join(target_args),
         f"--hypothesis-seed={seed}",
         *_selection_args(args),
     ]
@@ -358,18 +374,30 @@ def run_suite(args: argparse.Namespace) -> int:
             + ") on a free loopback port (--common, --target-file or --rtc "
             "tests your arm)"
         )
+        # A sign of life until the run's own progress takes over.
+        terminal.activity("starting the bundled reference arm and the run")
         try:
             reference = start_reference(args.reference_model, report_dir, serve_args)
         except ReferenceError_ as exc:
+            terminal.activity_done()
             console.line(f"jara-conform run: {exc}", err=True)
             return EXIT_USAGE
         common, middle = reference.common_ref, reference.middle_ref
         args.bundled_reference = True
     else:
-        target_args = ("--common", common) + (("--middle", middle) if middle else ())
+        # The reruns name the target by the file the run keeps, not by IORs.
+        try:
+            target_file = write_target_file(report_dir, common, middle)
+        except OSError as exc:
+            _release_component(args)
+            console.line(
+                f"jara-conform run: cannot write {exc.filename}: {exc.strerror}",
+                err=True,
+            )
+            return EXIT_USAGE
+        target_args = ("--target-file", str(target_file))
         if getattr(args, "component", None) is not None:
             target_args = args.component.target_args
-    console.line(f"target: common {common}" + (f", middle {middle}" if middle else ""))
     keep = _Keep()
     try:
         code = pytest.main(
@@ -377,7 +405,9 @@ def run_suite(args: argparse.Namespace) -> int:
         )
     finally:
         if reference is not None:
+            terminal.activity("stopping the bundled reference arm")
             reference.stop()
+            terminal.activity_done()
         _release_component(args)
     session = keep.session
     if session is None or session.summary is None:

@@ -9,14 +9,20 @@ from pathlib import Path
 
 from conformance import __version__
 from conformance.report.expectations import ExpectationResult
-from conformance.report.rerun import RULE_PLACEHOLDER, rerun_command
+from conformance.report.rerun import (
+    RULE_PLACEHOLDER,
+    rerun_all_command,
+    rerun_command,
+)
 from conformance.spec.rules import load_catalogue
-from conformance.spec.verdicts import ORDER, Summary
+from conformance.spec.verdicts import ORDER, Summary, Verdict
 from conformance.suite.results import RuleResult
 from conformance.suite.session import Session
 
 SCHEMA = "jara-conformance/report/1"
 REPORT_FILE_MODE = 0o644
+# The verdicts a rerun is printed for (one per rule, and one for them all).
+FAILURES = (Verdict.FAIL, Verdict.ERROR)
 
 
 def build(
@@ -91,6 +97,9 @@ def build(
         "rerun_template": rerun_command(run, RULE_PLACEHOLDER),
         "rules": rules,
     }
+    failing = [r.rule_id for r in table if r.verdict in FAILURES and r.cases]
+    if failing:
+        data["rerun_failures"] = rerun_all_command(run, failing)
     if expectations is not None:
         data["expectations"] = expectations.to_json()
     return data

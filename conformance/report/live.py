@@ -50,6 +50,9 @@ class LiveReports:
     expectation_result: ExpectationResult | None = None
     trace: TraceWriter | None = None
     paths: list[Path] = field(default_factory=list)
+    # The target is ready (the header was printed); case nodeid -> (n, N).
+    ready: bool = False
+    numbers: dict[str, tuple[int, int]] = field(default_factory=dict)
     # What could not be written, and why (``jara-conform run`` exits 2 with it).
     write_errors: list[str] = field(default_factory=list)
 
@@ -75,6 +78,7 @@ def pytest_jara_run_configured(config: pytest.Config, run: Session) -> None:
 def pytest_jara_run_started(config: pytest.Config, run: Session) -> None:
     """Start ``trace.mcap`` in the report directory and record into it."""
     live = config.stash[LIVE_KEY]
+    terminal.activity("connecting to the target")
     folder = run.options.report_dir
     if folder is None or live.trace is not None:
         return
@@ -91,15 +95,43 @@ def pytest_jara_run_started(config: pytest.Config, run: Session) -> None:
 
 
 def pytest_jara_target_known(config: pytest.Config, run: Session) -> None:
+    terminal.activity_done()
     trace = config.stash[LIVE_KEY].trace
     if trace is not None and run.manip_info is not None:
         trace.add_metadata("jara.target", {"manip_info": run.manip_info})
 
 
+def pytest_jara_target_ready(config: pytest.Config, run: Session) -> None:
+    """Print the seed, level, profile and target as the run goes on."""
+    config.stash[LIVE_KEY].ready = True
+    terminal.run_header(run)
+    terminal.activity("collecting the cases")
+
+
+def pytest_collection(session: pytest.Session) -> None:
+    live = live_reports(session.config)
+    if live is not None and not live.ready:
+        terminal.activity_done()  # the run could not start: nothing runs now
+
+
+def pytest_jara_case_started(
+    config: pytest.Config,
+    run: Session,
+    case_id: str,
+    nodeid: str,
+    rule_ids: tuple[str, ...],
+    number: int,
+    total: int,
+) -> None:
+    config.stash[LIVE_KEY].numbers[nodeid] = (number, total)
+    terminal.case_started(case_id, rule_ids, number, total)
+
+
 def pytest_jara_case_finished(
     config: pytest.Config, run: Session, result: CaseResult
 ) -> None:
-    terminal.case_line(result)
+    number, total = config.stash[LIVE_KEY].numbers.get(result.nodeid, (0, 0))
+    terminal.case_line(result, number, total)
     trace = config.stash[LIVE_KEY].trace
     if trace is not None:
         trace.add_case(case_entry(result), time.time())
@@ -115,6 +147,8 @@ def pytest_jara_run_finished(
             live.expectations, rules, str(run.options.expect_file)
         )
     if run.options.report_dir:
+        if not terminal.could_not_start(run):
+            terminal.line(f"writing the reports to {run.options.report_dir}")
         try:
             live.paths = write_all(run, table, summary, live)
         except OSError as exc:  # live.paths holds what was written before it
@@ -176,6 +210,9 @@ def write_all(
     folder = run.options.report_dir
     assert folder is not None
     folder.mkdir(parents=True, exist_ok=True)
+    shown = not terminal.could_not_start(run)
+    if shown:
+        terminal.activity(f"writing {REPORT_JSON} and {TRACE_MCAP}")
     report = build(run, table, summary, live.expectation_result)
     paths = live.paths = [write_json(report, folder / REPORT_JSON)]
     records = [record.to_json() for record in run.recorder.records]
@@ -185,6 +222,8 @@ def write_all(
         (JUNIT_XML, lambda path: _junit(report, path)),
         (REPORT_HTML, lambda path: _html(report, records, path)),
     ):
+        if shown:
+            terminal.activity(f"writing {name}")
         try:
             paths.append(write(folder / name))
         except Exception as exc:  # noqa: BLE001 - one broken writer, not all
@@ -195,6 +234,8 @@ def write_all(
         # lazy: only --package runs need the archive writer
         from conformance.report.package import write_package
 
+        if shown:
+            terminal.activity("writing the certification package")
         paths.append(write_package(folder, report))
     return paths
 

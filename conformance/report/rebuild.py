@@ -96,6 +96,12 @@ def report_from_trace(trace: Trace) -> dict:
         rules_without_case=[],
     )
     target = trace.metadata.get("jara.target", {})
+    failing = [
+        r["id"] for r in rules if r["verdict"] in ("fail", "error") and r["cases"]
+    ]
+    extra = {}
+    if template and failing:
+        extra["rerun_failures"] = template.replace(RULE_PLACEHOLDER, ",".join(failing))
     return {
         "schema": SCHEMA,
         "suite": {"name": "jara-conformance", "version": meta.get("suite_version")},
@@ -120,6 +126,7 @@ def report_from_trace(trace: Trace) -> dict:
         f"report {__version__}",
         "rerun_template": template,
         "rules": rules,
+        **extra,
     }
 
 

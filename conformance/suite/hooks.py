@@ -54,3 +54,22 @@ def pytest_jara_run_finished(
     summary: Summary,
 ) -> None:
     """Every rule has its verdict; the run is over (completed or not)."""
+
+
+@hookspec
+def pytest_jara_target_ready(config: pytest.Config, run: Session) -> None:
+    """The target answered and motion was confirmed (or needs no confirming):
+    the run goes on to its cases. Not called when the run cannot start."""
+
+
+@hookspec
+def pytest_jara_case_started(
+    config: pytest.Config,
+    run: Session,
+    case_id: str,
+    nodeid: str,
+    rule_ids: tuple[str, ...],
+    number: int,
+    total: int,
+) -> None:
+    """Case ``number`` of the run's ``total`` is about to run (its setup)."""

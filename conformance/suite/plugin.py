@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import random
 import re
+import shlex
 import time
 from pathlib import Path
 
@@ -168,7 +169,7 @@ def pytest_configure(config: pytest.Config) -> None:
         if config.getoption("jara_report_dir")
         else None,
         operator=config.getoption("jara_operator"),
-        target_args=tuple(config.getoption("jara_target_args").split()),
+        target_args=tuple(shlex.split(config.getoption("jara_target_args"))),
         expect_file=Path(config.getoption("jara_expect"))
         if config.getoption("jara_expect")
         else None,
@@ -252,10 +253,12 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     # Before the first call, so that the trace holds them all.
     session.config.hook.pytest_jara_run_started(config=session.config, run=run)
     try:
+        _refuse_without_terminal(run)
         _open(run)
         session.config.hook.pytest_jara_target_known(config=session.config, run=run)
         _confirm_motion(run)
         _StopOnSignal.install(run)
+        session.config.hook.pytest_jara_target_ready(config=session.config, run=run)
     except (TargetError, _ArmSetupError) as exc:
         # No case can run: collection keeps none, and the end of the session
         # writes the report of what was done (pytest.exit would print more).
@@ -347,19 +350,28 @@ def _install_guard(run: Session) -> None:
             client.guard = run.guard
 
 
-def _confirm_motion(run: Session) -> None:
-    """Before the first motion of an arm that is not the bundled reference:
-    ask, unless --yes; without a terminal to ask on, refuse to move it."""
+def _refuse_without_terminal(run: Session) -> None:
+    """No terminal to confirm motion on, and no --yes: refused before the
+    target is called (the arm could only be refused after it was read)."""
     import sys
 
     options = run.options
-    if options.bundled_reference or options.assume_yes or run.middle is None:
+    if options.bundled_reference or options.assume_yes or not options.middle_ref:
         return
     if not sys.stdin.isatty():
         raise _ArmSetupError(
             "the target is not the bundled reference and there is no terminal "
             "to confirm motion on: pass --yes to let the suite move the arm"
         )
+
+
+def _confirm_motion(run: Session) -> None:
+    """Before the first motion of an arm that is not the bundled reference:
+    ask, unless --yes; without a terminal to ask on, refuse to move it."""
+    options = run.options
+    if options.bundled_reference or options.assume_yes or run.middle is None:
+        return
+    _refuse_without_terminal(run)
 
     console.line("The suite is about to move the arm under test, inside:")
     for text in describe_limits(run.guard.limits):
@@ -655,6 +667,16 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     if run is None or run.common is None:
         return
     run.recorder.case_id = case_id_of(item)
+    items = item.session.items
+    item.config.hook.pytest_jara_case_started(
+        config=item.config,
+        run=run,
+        case_id=case_id_of(item),
+        nodeid=item.nodeid,
+        rule_ids=case_rules(item),
+        number=items.index(item) + 1 if item in items else 0,
+        total=len(items),
+    )
     item.stash[START_KEY] = time.monotonic()
     marked = item.get_closest_marker("invalid_motion") is not None
     if run.guard is not None:

@@ -176,7 +176,8 @@ def test_broken_servant_fails_the_right_rule(
     assert done.returncode == 1, done.stdout + done.stderr
     report = report_of(tmp_path)
     assert verdicts(report)[failing] == "fail"
-    assert f"rerun: jara-conform run --common {common_ior}" in done.stdout
+    rerun = f"rerun: jara-conform run --target-file {tmp_path / 'target.txt'} "
+    assert rerun in done.stdout
     assert "Traceback" not in done.stdout + done.stderr
 
 
