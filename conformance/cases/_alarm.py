@@ -2,33 +2,37 @@
 rules need one (COMMON.ALARM.*, MID.MOVE.2, ...).
 
 The alarm itself is provoked by ``conformance.suite.arm_state``; this decides
-whether the suite provokes it or a person is asked to, and stops the case as
-``not_applicable`` when neither can.
+whether the suite provokes it or the emergency stop is pressed, and stops the
+case as ``not_applicable`` when neither can, or as ``skipped`` ("needs
+--operator") when the profile says a person must act and the run has none.
 """
 
 from __future__ import annotations
 
-from conformance.suite import console
+from conformance.suite.results import OPERATOR, OptInMissing
 
 
 def need_alarm(arm, judge, rule_id: str, session_) -> None:
-    """Bring the arm into an alarm, or stop the case as not applicable, saying why.
+    """Bring the arm into an alarm, or stop the case, saying why.
 
     The suite provokes a Cartesian soft-limit alarm itself; where the profile
-    says a person must act, or the arm allows no such alarm, the operator is
-    asked to press the emergency stop (only with --operator).
+    says a person must act, or the arm allows no such alarm, the emergency
+    stop is pressed instead (``arm.emergency_stop``: the person at the arm
+    with --operator, or the bundled reference's simulated stop).
     """
-    operator = session_.options.operator
+    operator = arm.emergency_stop is not None
     if session_.profile.needs_operator(rule_id):
         if not operator:
-            judge.not_applicable(
-                rule_id, "the profile says an operator must act: run with --operator"
+            raise OptInMissing(
+                rule_id,
+                OPERATOR,
+                "the profile says a person must press the emergency stop for it",
             )
-        attempt = arm.operator_alarm(console.ask)
+        attempt = arm.press_emergency_stop()
     else:
         attempt = arm.provoke_alarm()
         if attempt.outcome != "alarm" and operator:
-            attempt = arm.operator_alarm(console.ask)
+            attempt = arm.press_emergency_stop()
     if attempt.outcome != "alarm":
         judge.not_applicable(
             rule_id,

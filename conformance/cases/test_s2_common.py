@@ -48,7 +48,7 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
     VALUE_ERR,
 )
-from conformance.suite import console
+from conformance.suite.results import OPERATOR, OptInMissing
 
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
 
@@ -636,13 +636,18 @@ def _clear_once_released(arm, common):
 
 @pytest.mark.rules("COMMON.ALARM.1", "STATE.ALARM")
 def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
-    """A cause that persists (an e-stop held pressed) keeps its alarm."""
+    """A cause that persists (an e-stop held pressed) keeps its alarm.
+
+    The stop is pressed by the person at the arm (--operator) or, against the
+    bundled reference, by the run itself (its simulated stop); without either
+    the case is left out, and COMMON.ALARM.1 with it (skipped, "needs
+    --operator")."""
     rule = "COMMON.ALARM.1"
-    if not session_.options.operator:
-        judge.not_applicable(
-            rule, "needs a person to hold an emergency stop pressed (--operator)"
+    if arm.emergency_stop is None:
+        raise OptInMissing(
+            rule, OPERATOR, "a person must hold the arm's emergency stop pressed"
         )
-    attempt = arm.operator_alarm(console.ask)
+    attempt = arm.press_emergency_stop()
     if attempt.outcome != "alarm":
         judge.not_applicable(rule, f"no alarm: {attempt.detail}")
     reply = common.call("clearAlarms")
@@ -663,7 +668,7 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
         "bit 0x04 = 1",
         f"state 0x{state:08x}",
     )
-    arm.operator_release(console.ask)
+    arm.release_emergency_stop()
     judge.expect_code(
         rule,
         _clear_once_released(arm, common),

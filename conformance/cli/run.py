@@ -322,6 +322,8 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
         out.append("--jara-package")
     if getattr(args, "bundled_reference", False):
         out.append("--jara-bundled-reference")
+        # The run presses its simulated emergency stop (SIGUSR1/SIGUSR2).
+        out += ["--jara-reference-pid", str(args.reference_pid)]
     if getattr(args, "yes", False):
         out.append("--jara-yes")
     if getattr(args, "allow_invalid_motions", False):
@@ -384,6 +386,7 @@ def run_suite(args: argparse.Namespace) -> int:
             return EXIT_USAGE
         common, middle = reference.common_ref, reference.middle_ref
         args.bundled_reference = True
+        args.reference_pid = reference.process.pid
     else:
         # The reruns name the target by the file the run keeps, not by IORs.
         try:

@@ -220,7 +220,8 @@ def write_all(
         live.trace.close(report)
     for name, write in (
         (JUNIT_XML, lambda path: _junit(report, path)),
-        (REPORT_HTML, lambda path: _html(report, records, path)),
+        # Interrupted: at once, without the plots (matplotlib takes seconds).
+        (REPORT_HTML, lambda path: _html(report, records, path, not run.interrupted)),
     ):
         if shown:
             terminal.activity(f"writing {name}")
@@ -247,8 +248,9 @@ def _junit(report: dict, path: Path) -> Path:
     return write_junit(report, path)
 
 
-def _html(report: dict, records: list[dict], path: Path) -> Path:
+def _html(report: dict, records: list[dict], path: Path, plots: bool) -> Path:
     # lazy: the HTML writer imports matplotlib (seconds), only at a run's end
     from conformance.report.html import write_html
 
-    return write_html(report, records, path)
+    note = "" if plots else "no plots: the run was interrupted"
+    return write_html(report, records, path, note, plots)

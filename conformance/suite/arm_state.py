@@ -11,14 +11,22 @@ would otherwise judge an arm in an unknown state.
 
 It also knows how to provoke an alarm the way any Middle arm allows (spec
 COMMON.ALARM.*): a small Cartesian soft-limit box and an arc whose three points
-lie inside it but whose path bulges out of it.
+lie inside it but whose path bulges out of it; and, where the run has one, how
+to press an emergency stop (:class:`EmergencyStop`): a person at the arm
+(``--operator``, :class:`OperatorStop`) or, for the bundled reference the run
+started itself, its simulated stop, pressed and released by signals to its
+process (:class:`SignalledStop`).
 """
 
 from __future__ import annotations
 
 import math
+import os
+import signal
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from conformance.link.client import ArmClient, Reply
 from conformance.spec.tolerances import (
@@ -34,12 +42,88 @@ from conformance.spec.vocabulary import (
     OK,
     STATE_ALARM,
     STATE_MOVING,
+    STATUS_ERR,
 )
 from conformance.suite.checks import describe_reply
 
 
 class ArmStateError(Exception):
     """The arm could not be brought to a known state."""
+
+
+class EmergencyStop(Protocol):
+    """Someone or something that can press the arm's emergency stop."""
+
+    who: str  # for messages: "the operator", "the reference's simulated stop"
+
+    def press(self) -> bool:
+        """Press it (and keep it pressed); False when that cannot be done."""
+
+    def release(self) -> None:
+        """Release it again."""
+
+
+@dataclass
+class OperatorStop:
+    """A person at the arm (``--operator``), asked on the terminal."""
+
+    ask: Callable[[str], bool]  # prompt -> False when the person cannot
+    who: str = "the operator"
+
+    def press(self) -> bool:
+        return self.ask(
+            "OPERATOR: press the arm's emergency stop now and keep it pressed, "
+            "then press Enter (type 'no' and Enter if you cannot)"
+        )
+
+    def release(self) -> None:
+        self.ask("OPERATOR: release the emergency stop now, then press Enter")
+
+
+@dataclass
+class SignalledStop:
+    """The bundled reference's simulated emergency stop, through its own
+    public control (``jara-conform serve``: SIGUSR1 presses it, SIGUSR2
+    releases it), sent to the process the run started. The suite never
+    imports the reference; the effect is judged through CORBA like any other.
+    """
+
+    pid: int
+    who: str = "the bundled reference's simulated emergency stop"
+
+    @classmethod
+    def of_child(cls, pid: int) -> SignalledStop:
+        """Only a child of this process is ever signalled (a pid given by
+        mistake must not receive a SIGUSR1, which would end most programs)."""
+        try:
+            with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
+                # "pid (comm) state ppid ...": comm may hold spaces and ")".
+                ppid = int(stat.read().rpartition(")")[2].split()[1])
+        except (OSError, ValueError, IndexError) as exc:
+            raise ArmStateError(f"no reference process {pid}: {exc}") from exc
+        if ppid != os.getpid():
+            raise ArmStateError(
+                f"process {pid} is not a reference arm this run started"
+            )
+        return cls(pid)
+
+    def press(self) -> bool:
+        return self._send(signal.SIGUSR1)
+
+    def release(self) -> None:
+        self._send(signal.SIGUSR2)
+
+    def let_go(self) -> None:
+        """SIGTERM: the reference stops its motion and exits (serve's
+        contract); whoever started it still waits for it."""
+        self._send(signal.SIGTERM)
+
+    def _send(self, signum: int) -> bool:
+        try:
+            os.kill(self.pid, signum)
+        except ProcessLookupError:
+            return False  # gone: the calls that follow say so
+        return True
 
 
 @dataclass
@@ -98,8 +182,11 @@ class ArmState:
         self.timing = timing
         self.speed_ratio_percent = speed_ratio_percent
         self.baseline: Baseline | None = None
-        # True while the operator holds an emergency stop pressed for a case.
-        self.operator_engaged = False
+        # Who can press the emergency stop in this run (None: nobody, so the
+        # cases that need it are left out for want of --operator).
+        self.emergency_stop: EmergencyStop | None = None
+        # True while the emergency stop is held pressed for a case.
+        self.stop_pressed = False
         # How this arm lets the suite provoke an alarm: "arc", "ptp" (then
         # _alarm_axis), or the attempt that showed that nothing does.
         self._alarm_way: str | AlarmAttempt | None = None
@@ -335,32 +422,44 @@ class ArmState:
             self.reset()
 
     # -- provoking an alarm ---------------------------------------------------
-    def operator_alarm(self, ask) -> AlarmAttempt:
-        """Ask the person at the arm to press its emergency stop, and wait.
-
-        ``ask(prompt) -> bool`` shows the prompt and returns False when the
-        person cannot do it. The stop stays pressed until
-        :meth:`operator_release`.
-        """
-        if not ask(
-            "OPERATOR: press the arm's emergency stop now and keep it pressed, "
-            "then press Enter (type 'no' and Enter if you cannot)"
-        ):
-            return AlarmAttempt("impossible", "the operator could not press the stop")
-        self.operator_engaged = True
+    def press_emergency_stop(self) -> AlarmAttempt:
+        """Have the emergency stop pressed (:attr:`emergency_stop`), and wait
+        for its alarm. The stop stays pressed until
+        :meth:`release_emergency_stop`."""
+        stop = self.emergency_stop
+        if stop is None:
+            return AlarmAttempt(
+                "impossible", "nobody can press the emergency stop (--operator)"
+            )
+        if not stop.press():
+            return AlarmAttempt("impossible", f"{stop.who} could not press the stop")
+        self.stop_pressed = True
         self.wait_for(lambda s: bool(s & STATE_ALARM), self.timing.settle_s)
         alarms = list(self._value(self.common, "getActiveAlarm"))
         if alarms or self.state() & STATE_ALARM:
             return AlarmAttempt(
-                "alarm", "the operator pressed the emergency stop", alarms=alarms
+                "alarm", f"{stop.who} pressed the emergency stop", alarms=alarms
             )
         return AlarmAttempt("no_alarm", "the emergency stop raised no alarm")
 
-    def operator_release(self, ask) -> None:
-        """Ask the person to release the emergency stop pressed before."""
-        if self.operator_engaged:
-            ask("OPERATOR: release the emergency stop now, then press Enter")
-            self.operator_engaged = False
+    def release_emergency_stop(self, settle: bool = False) -> None:
+        """Release the emergency stop pressed before (nothing if none is).
+
+        With ``settle``, wait (up to the settle time) until the arm has seen
+        the release, that is until clearAlarms no longer answers STATUS_ERR
+        (the cause persists), so that the next reset finds the cause gone.
+        """
+        if not self.stop_pressed or self.emergency_stop is None:
+            return
+        self.emergency_stop.release()
+        self.stop_pressed = False
+        if not settle:
+            return
+        limit = time.monotonic() + self.timing.settle_s
+        while self._get(self.common, "clearAlarms").code == STATUS_ERR:
+            if time.monotonic() > limit:
+                return  # the reset that follows says what persists
+            time.sleep(self.timing.poll_interval_s)
 
     def provoke_alarm(self) -> AlarmAttempt:
         """Drive the arm into a Cartesian soft-limit alarm, if it allows it.

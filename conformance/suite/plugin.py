@@ -45,10 +45,21 @@ from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import LEVELS, Verdict
 from conformance.spec.vocabulary import BROKEN_LINK, NONCONFORMING_REPLIES
 from conformance.suite import console, hooks
-from conformance.suite.arm_state import ArmState, ArmStateError
+from conformance.suite.arm_state import (
+    ArmState,
+    ArmStateError,
+    OperatorStop,
+    SignalledStop,
+)
 from conformance.suite.checks import CaseError, CaseStop, Judge, describe_reply
 from conformance.suite.link_timing import measure_link
-from conformance.suite.results import rule_results, summary_of
+from conformance.suite.results import (
+    ALLOW_INVALID_MOTIONS,
+    INTERRUPTED_DURING_CASE,
+    needs_option,
+    rule_results,
+    summary_of,
+)
 from conformance.suite.session import CaseResult, RunOptions, Session
 
 NOT_APPLICABLE_PREFIX = "not_applicable: "
@@ -102,6 +113,14 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         "--jara-bundled-reference",
         action="store_true",
         help="the target is the bundled reference arm (set by jara-conform run)",
+    )
+    group.addoption(
+        "--jara-reference-pid",
+        type=int,
+        default=None,
+        help="the pid of the bundled reference this process started (with "
+        "--jara-bundled-reference): its simulated emergency stop is pressed "
+        "with SIGUSR1 and released with SIGUSR2 (set by jara-conform run)",
     )
     group.addoption(
         "--jara-yes", action="store_true", help="do not ask before the first motion"
@@ -255,6 +274,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     try:
         _refuse_without_terminal(run)
         _open(run)
+        _emergency_stop(run, session.config.getoption("jara_reference_pid"))
         session.config.hook.pytest_jara_target_known(config=session.config, run=run)
         _confirm_motion(run)
         _StopOnSignal.install(run)
@@ -270,6 +290,20 @@ def pytest_sessionstart(session: pytest.Session) -> None:
 
 class _ArmSetupError(Exception):
     pass
+
+
+def _emergency_stop(run: Session, reference_pid: int | None) -> None:
+    """Who presses the emergency stop for the cases that need one: the run
+    itself for the bundled reference it started (by the reference's signals),
+    else the person at the arm with --operator, else nobody (those cases are
+    then skipped: "needs --operator")."""
+    if run.options.bundled_reference and reference_pid is not None:
+        try:
+            run.arm.emergency_stop = SignalledStop.of_child(reference_pid)
+        except ArmStateError as exc:
+            raise _ArmSetupError(f"--jara-reference-pid: {exc}") from exc
+    elif run.options.operator:
+        run.arm.emergency_stop = OperatorStop(console.ask)
 
 
 def _open(run: Session) -> None:
@@ -321,9 +355,18 @@ def _open(run: Session) -> None:
 
 # -- safety on a real arm (conformance/link/envelope.py) ----------------------------
 
-INVALID_MOTION_REASON = (
-    "needs --allow-invalid-motions against an arm that is not the bundled reference"
-)
+
+def invalid_motion_reason(item: pytest.Item) -> str:
+    """Why a case marked ``invalid_motion`` is left out (``skipped``, and its
+    rule with it: see conformance/suite/results.py)."""
+    mark = item.get_closest_marker("invalid_motion")
+    what = "invalid motion arguments"
+    if mark is not None and mark.args:
+        what = mark.args[0]
+    return needs_option(
+        ALLOW_INVALID_MOTIONS,
+        f"the case sends {what}, which a faulty arm might act on",
+    )
 
 
 def _install_guard(run: Session) -> None:
@@ -620,7 +663,7 @@ def arm(request: pytest.FixtureRequest):
     yield run.arm
     if run.target_dead or run.interrupted:
         return  # gone, or stopped where it is: nothing is moved back
-    run.arm.operator_release(console.ask)
+    run.arm.release_emergency_stop(settle=True)
     # Put the arm back now, so that the case's time includes its own cleanup
     # and the arm is never left moving; a failure here shows in the next
     # case's setup, which tries again.
@@ -682,7 +725,9 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
     if run.guard is not None:
         run.guard.begin_case(case_id_of(item), marked and invalid_motion_allowed(run))
     if marked and not invalid_motion_allowed(run):
-        pytest.skip(NOT_APPLICABLE_PREFIX + INVALID_MOTION_REASON)
+        if run.middle is None and "middle" in getattr(item, "fixturenames", ()):
+            return  # the middle fixture makes it not applicable: nothing moves
+        pytest.skip(invalid_motion_reason(item))
 
 
 START_KEY = pytest.StashKey[float]()
@@ -792,10 +837,7 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
     if run.interrupted:
         # Whatever the case saw once the arm was stopped under it is no
         # verdict on the arm.
-        outcomes = {
-            r: (Verdict.ERROR, "the run was interrupted during this case")
-            for r in outcomes
-        }
+        outcomes = {r: (Verdict.SKIPPED, INTERRUPTED_DURING_CASE) for r in outcomes}
     ops = sorted(
         {rec.op for rec in run.recorder.of_case(case_id) if hasattr(rec, "op")}
     )
@@ -892,6 +934,8 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if session.shouldfail or interrupted:
         run.completed = False
         run.abort_reason = run.abort_reason or "the run was interrupted"
+    if interrupted:
+        run.interrupted = True  # also without a watcher (a Common-only target)
     if interrupted and not run.target_dead:
         # Stop at once; put the settings back but never move the arm back.
 
@@ -908,6 +952,12 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
                 err=True,
             )
         run.recorder.case_id = None
+        # The bundled reference is no longer needed: it shuts down while the
+        # reports are written (jara-conform run then waits for it), so that
+        # the run ends within the README's 2 s of the Ctrl-C.
+        reference = getattr(run.arm, "emergency_stop", None)
+        if isinstance(reference, SignalledStop):
+            reference.let_go()
     elif not run.target_dead:
         run.recorder.case_id = "run:finish"
         try:

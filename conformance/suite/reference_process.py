@@ -1,17 +1,29 @@
 """Start the bundled reference arm as a separate process, and stop it by pid.
 
 ``jara-conform run`` with no target tests the reference like any other arm:
-through the addresses it prints, never by importing it.
+through the addresses it prints, never by importing it; the run also presses
+its simulated emergency stop, through the reference's own control (SIGUSR1 and
+SIGUSR2 to its pid, see ``conformance.suite.arm_state.SignalledStop``).
+
+The reference runs in a session of its own, so that Ctrl-C (SIGINT to the
+terminal's process group) reaches the suite alone: the suite sends stop, puts
+the arm's settings back and writes the report while the reference still
+answers, and only then stops it (:meth:`ReferenceArm.stop`). On Linux it also
+gets SIGTERM from the kernel if the thread that started it dies without
+stopping it (killed, or a hang-up), so it never outlives the run.
 """
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import os
 import signal
 import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,8 +42,12 @@ class ReferenceArm:
     middle_ref: str | None
     log_path: Path
 
+    @property
+    def pid(self) -> int:
+        return self.process.pid
+
     def stop(self) -> None:
-        """SIGTERM, then SIGKILL if it does not exit in time."""
+        """SIGTERM, then SIGKILL if it does not exit in time; reaped."""
         if self.process.poll() is not None:
             return
         self.process.send_signal(signal.SIGTERM)
@@ -51,6 +67,29 @@ def parse_target_lines(text: str) -> tuple[str | None, str | None]:
         elif key.strip() == "middle":
             middle = value.strip()
     return common, middle
+
+
+PR_SET_PDEATHSIG = 1  # <linux/prctl.h>
+
+
+def _die_with_parent() -> Callable[[], None] | None:
+    """A ``preexec_fn`` that asks Linux to send the child SIGTERM when the
+    thread that started it dies; None elsewhere. The libc function is looked
+    up here, before the fork: the child only calls it."""
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(ctypes.util.find_library("c"), use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    parent = os.getpid()
+
+    def preexec() -> None:
+        prctl(PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before prctl took hold
+            os.kill(os.getpid(), signal.SIGTERM)
+
+    return preexec
 
 
 def start_reference(
@@ -73,9 +112,18 @@ def start_reference(
         str(out_file),
         *extra_args,
     ]
+    # A session of its own: Ctrl-C (SIGINT to the terminal's process group)
+    # reaches the suite only, which stops the arm, puts its settings back,
+    # writes the report and then stops the reference (ReferenceArm.stop).
     process = subprocess.Popen(
-        cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL
+        cmd,
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+        start_new_session=True,
+        preexec_fn=_die_with_parent(),  # noqa: PLW1509 - prctl only, no locks
     )
+    started = ReferenceArm(process, "", None, log_path)
     limit = time.monotonic() + START_TIMEOUT_S
     try:
         while True:
@@ -97,6 +145,11 @@ def start_reference(
                     f"the reference arm was not ready after {START_TIMEOUT_S:.0f} s"
                 )
             time.sleep(0.05)
+    except BaseException:
+        # Ctrl-C while it starts (it is in a session of its own: the signal
+        # did not reach it) or not ready: never left running.
+        started.stop()
+        raise
     finally:
         if out_file.exists():
             os.unlink(out_file)

@@ -1,10 +1,28 @@
 """Turn the cases' results into one verdict per rule of the catalogue.
 
 Every rule of the spec gets exactly one verdict: the worst of its cases; or
-``skipped`` when it was deselected or no case exists for it yet; or
+``skipped`` when it was deselected, no case exists for it yet, or the run was
+interrupted before any of its cases ("not reached: interrupted"); or
 ``not_applicable`` when the target lacks what the rule is about (no Middle
 object given); or ``error`` when its cases could not run because the run was
 aborted.
+
+Opt-in cases. A case that the run left out because an option was not given
+(``--allow-invalid-motions`` for the cases marked ``invalid_motion``,
+``--operator`` for those that need an emergency stop pressed) is ``skipped``
+with a message that starts ``needs OPTION:`` (:func:`needs_option`). Such a case
+is the rule's only evidence of its kind (no other case sends invalid
+arguments, or holds a stop pressed), and it could only have made the rule
+worse. So a rule with such a case is:
+
+- ``fail`` or ``error`` when its other cases found that (nothing left out can
+  make it better);
+- ``not_applicable`` when its other cases found that the rule does not apply
+  to this arm (the case left out would have found the same: no gripper, an
+  optional operation);
+- otherwise ``skipped``, its reason the left-out case's ``needs OPTION: ...``,
+  even when its other cases passed. The run is then not certifiable, and the
+  summary says in one line how many rules need which option.
 """
 
 from __future__ import annotations
@@ -13,10 +31,48 @@ from dataclasses import dataclass, field
 
 from conformance.spec.rules import base_rule_id
 from conformance.spec.verdicts import Summary, Verdict, summarise, worst
+from conformance.suite.checks import CaseStop
 from conformance.suite.session import Session
 
 NO_CASE_YET = "no case yet"
 DESELECTED = "deselected"
+NOT_REACHED_INTERRUPTED = "not reached: interrupted"
+INTERRUPTED_DURING_CASE = (
+    "not judged: the run was interrupted during this case (the arm was stopped)"
+)
+
+# The options a case may need that a run can leave out (see the docstring).
+ALLOW_INVALID_MOTIONS = "--allow-invalid-motions"
+OPERATOR = "--operator"
+OPT_IN_OPTIONS = (ALLOW_INVALID_MOTIONS, OPERATOR)
+# What a left-out case's rule could still be: the findings nothing left out
+# can better, and "does not apply to this arm".
+_STANDS = (Verdict.FAIL, Verdict.ERROR, Verdict.NOT_APPLICABLE)
+
+
+def needs_option(option: str, why: str) -> str:
+    """The message of a case left out for want of ``option``."""
+    if option not in OPT_IN_OPTIONS:
+        raise ValueError(f"{option!r} is not an opt-in option ({OPT_IN_OPTIONS})")
+    return f"needs {option}: {why}"
+
+
+def option_needed(verdict: Verdict, message: str) -> str | None:
+    """The option a case was left out for want of, or None."""
+    if verdict is not Verdict.SKIPPED:
+        return None
+    for option in OPT_IN_OPTIONS:
+        if message.startswith(f"needs {option}: "):
+            return option
+    return None
+
+
+class OptInMissing(CaseStop):
+    """Raised by a case that cannot go on without an option the run lacks:
+    the case is ``skipped``, saying which option it needs and why."""
+
+    def __init__(self, rule_id: str, option: str, why: str) -> None:
+        super().__init__(rule_id, Verdict.SKIPPED, needs_option(option, why))
 
 
 @dataclass
@@ -35,6 +91,9 @@ class RuleResult:
     verdict: Verdict
     cases: list[CaseVerdict] = field(default_factory=list)
     reason: str = ""
+    # The options whose absence left out a case this rule needed (then the
+    # verdict is skipped, see the module docstring).
+    needs: tuple[str, ...] = ()
 
 
 def rule_results(session: Session) -> list[RuleResult]:
@@ -70,17 +129,54 @@ def rule_results(session: Session) -> list[RuleResult]:
                     "only the Common interface is tested",
                 )
             )
+        elif not cases and session.interrupted:
+            # The person stopped the run: no verdict on the arm, and no error.
+            table.append(
+                RuleResult(rule.id, Verdict.SKIPPED, cases, NOT_REACHED_INTERRUPTED)
+            )
         elif not cases:
             reason = session.abort_reason or "its cases did not run"
             verdict = Verdict.SKIPPED if session.completed else Verdict.ERROR
             table.append(RuleResult(rule.id, verdict, cases, reason))
         else:
-            table.append(RuleResult(rule.id, worst(c.verdict for c in cases), cases))
+            table.append(_judged(rule.id, cases))
     return table
 
 
+def _judged(rule_id: str, cases: list[CaseVerdict]) -> RuleResult:
+    """The worst of the rule's cases, capped at skipped by a case left out for
+    want of an opt-in (the module docstring says when)."""
+    left_out = [c for c in cases if option_needed(c.verdict, c.message)]
+    judged = worst(c.verdict for c in cases if c not in left_out)
+    if not left_out or judged in _STANDS:
+        return RuleResult(rule_id, worst(c.verdict for c in cases), cases)
+    needs = tuple(
+        dict.fromkeys(option_needed(c.verdict, c.message) or "" for c in left_out)
+    )
+    first = left_out[0]
+    reason = first.message.splitlines()[0] + f" (case {first.case_id} was left out"
+    if judged is not Verdict.SKIPPED:
+        reason += f"; the rule's other cases gave {judged.value}"
+    reason += ")"
+    return RuleResult(rule_id, Verdict.SKIPPED, cases, reason, needs)
+
+
+def _need_line(table: list[RuleResult]) -> str | None:
+    """One line: "4 rules need --allow-invalid-motions, 1 needs --operator"
+    (and what that means), or None when no rule waits for an opt-in."""
+    parts = []
+    for option in OPT_IN_OPTIONS:
+        n = sum(1 for r in table if option in r.needs)
+        if n:
+            noun = ("rule " if n == 1 else "rules ") if not parts else ""
+            parts.append(f"{n} {noun}{'needs' if n == 1 else 'need'} {option}")
+    if not parts:
+        return None
+    return ", ".join(parts) + " (their cases were left out: skipped, not judged)."
+
+
 def summary_of(session: Session, table: list[RuleResult]) -> Summary:
-    return summarise(
+    summary = summarise(
         {r.rule_id: r.verdict for r in table},
         completed=session.completed,
         level=session.options.level,
@@ -88,3 +184,9 @@ def summary_of(session: Session, table: list[RuleResult]) -> Summary:
         quick=session.options.quick,
         rules_without_case=[r.rule_id for r in table if r.reason == NO_CASE_YET],
     )
+    # A rule skipped for want of an opt-in is not judged: no certificate.
+    need = _need_line(table)
+    if need is not None:
+        summary.not_certifiable_because.append(need)
+        summary.certifiable = False
+    return summary

@@ -270,14 +270,21 @@ def test_without_a_terminal_or_yes_a_real_arm_is_not_moved(serve, tmp_path):
 def test_invalid_motion_cases_need_the_opt_in_against_a_real_arm(serve, tmp_path):
     arm = serve()
     rules = "RET.3,COMMON.SERVO.1"
-    done, report = run_suite(arm.out_file, tmp_path / "a", "--rules", rules, "--yes")
+    # COMMON.INFO.1 needs no opt-in: the run judges something (issue 17).
+    done, report = run_suite(
+        arm.out_file, tmp_path / "a", "--rules", f"{rules},COMMON.INFO.1", "--yes"
+    )
     assert done.returncode == 0, done.stdout + done.stderr
     servo_off_moving = next(
         c for c in cases_of(report, "COMMON.SERVO.1") if "stops_motion" in c["id"]
     )
-    assert servo_off_moving["verdict"] == "not_applicable"
-    assert "--allow-invalid-motions" in servo_off_moving["message"]
-    assert cases_of(report, "RET.3")[0]["verdict"] == "not_applicable"
+    # Issue 17: left out for want of the opt-in is skipped, naming it, and
+    # the rule with it (it was its only evidence of that kind).
+    assert servo_off_moving["verdict"] == "skipped"
+    assert servo_off_moving["message"].startswith("needs --allow-invalid-motions:")
+    assert cases_of(report, "RET.3")[0]["verdict"] == "skipped"
+    assert verdicts(report)["RET.3"] == "skipped"
+    assert verdicts(report)["COMMON.SERVO.1"] == "skipped"
     done, report = run_suite(
         arm.out_file,
         tmp_path / "b",
