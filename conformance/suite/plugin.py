@@ -285,7 +285,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         run.completed = False
         run.abort_reason = str(exc)
         run.common = None
-        console.line(f"jara-conform: {exc}", err=True)
+        console.line(f"jara-conform run: {exc}", err=True)
 
 
 class _ArmSetupError(Exception):

@@ -164,6 +164,7 @@ def assert_could_not_start(done, folder: Path) -> str:
     assert "Traceback" not in done.stdout + done.stderr
     errors = [line for line in done.stderr.splitlines() if line.strip()]
     assert len(errors) == 1, done.stderr
+    assert errors[0].startswith("jara-conform run: "), errors[0]
     shown = [line for line in done.stdout.splitlines() if line.strip()]
     assert shown == [f"report: {folder} (every rule error: the run did not start)"]
     report = report_of(folder)
