@@ -401,6 +401,9 @@ def run_suite(args: argparse.Namespace) -> int:
         target_args = ("--target-file", str(target_file))
         if getattr(args, "component", None) is not None:
             target_args = args.component.target_args
+    if reference is None:
+        # On a terminal only: a run that cannot start stays one line in a log.
+        terminal.activity("starting the run", plain=False)
     keep = _Keep()
     try:
         code = pytest.main(

@@ -71,9 +71,11 @@ class _Progress:
     def __init__(self) -> None:
         self.lock = threading.RLock()
         self.activity: str | None = None
+        self.plain = True  # also heartbeat lines in a pipe (else a terminal only)
         self.since = 0.0
         self.last_output = time.monotonic()
         self.drawn = 0  # characters of the progress line now on the terminal
+        self.shown = ""  # and its text
         self.thread: threading.Thread | None = None
         console.on_output(self._suite_line)
 
@@ -83,9 +85,10 @@ class _Progress:
             self.clear()
             self.last_output = time.monotonic()
 
-    def begin(self, text: str) -> None:
+    def begin(self, text: str, plain: bool = True) -> None:
         with self.lock:
             self.activity = text
+            self.plain = plain
             self.since = time.monotonic()
             if self.thread is None or not self.thread.is_alive():
                 self.thread = threading.Thread(
@@ -128,11 +131,14 @@ class _Progress:
             width = _columns() - 1
             if len(text) > width:
                 text = text[: max(0, width - 3)] + "..."
+            if self.drawn and text == self.shown:
+                return  # the same line is already there
+            self.shown = text
             pad = max(0, self.drawn - len(text))
             out.write("\r" + text + " " * pad)
             out.flush()
             self.drawn = len(text) + pad
-        elif now - max(self.last_output, self.since) >= HEARTBEAT_S:
+        elif self.plain and now - max(self.last_output, self.since) >= HEARTBEAT_S:
             print(f"  ... {self.activity}: {elapsed:.0f} s", file=out, flush=True)
             self.last_output = now
 
@@ -157,9 +163,11 @@ def _columns() -> int:
 PROGRESS = _Progress()
 
 
-def activity(text: str) -> None:
-    """Something that may take a while begins: show that it is running."""
-    PROGRESS.begin(text)
+def activity(text: str, plain: bool = True) -> None:
+    """Something that may take a while begins: show that it is running (with
+    ``plain`` false only on a terminal, where the progress line is erased: a
+    pipe then gets no line for it)."""
+    PROGRESS.begin(text, plain)
 
 
 def activity_done() -> None:
