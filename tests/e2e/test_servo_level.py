@@ -205,8 +205,11 @@ def test_a_target_without_data_ports_makes_them_not_applicable(
     path = dict(line.split(": ", 1) for line in arm.out_file.read_text().splitlines())[
         "rtc"
     ]
-    code, report, output = _run(path, tmp_path, "--rules", "PORT.*")
+    # COMMON.INFO.1 beside the port rules: a run that judges no rule at all is
+    # never conformant, and this one is about the port rules' verdict.
+    code, report, output = _run(path, tmp_path, "--rules", "PORT.*,COMMON.INFO.1")
     assert code == 0, output
+    assert _verdicts(report, "COMMON.INFO.1") == {"COMMON.INFO.1": "pass"}, output
     verdicts = _verdicts(report)
     assert set(verdicts.values()) == {"not_applicable"}, verdicts
     cases = [c for r in report["rules"] if r["id"] == "PORT.FB.1" for c in r["cases"]]
