@@ -71,10 +71,10 @@ def _tol(session_) -> MotionTolerances:
     return MotionTolerances.for_session(session_)
 
 
-def _target(arm, session_, start=None) -> list[float]:
+def _target(arm, session_, start=None, full_step: bool = False) -> list[float]:
     envelope = session_.profile.envelope
     step = envelope.max_step_rad
-    if session_.options.quick:
+    if session_.options.quick and not full_step:
         step *= QUICK_STEP_FRACTION
     return arm.step_target(step, envelope_box=envelope.joint_box, start=start)
 
@@ -112,7 +112,12 @@ def _start_and_halt(
     Returns (target, the halting reply). The sampler runs throughout.
     """
     start = arm.baseline.start_joint[: arm.axis_num]
-    target = _target(arm, session_)
+    # The whole step even under --quick: the halt must reach the arm well short
+    # of its target. Half a step left 0.12-0.16 rad at the halt, which a
+    # conformant arm covers while a loaded host delays the halting call, and
+    # the arm was then accused of reaching a target it was never stopped short
+    # of (MID.FLOW.1/3 "came within 0 of it").
+    target = _target(arm, session_, full_step=True)
     judge.expect_code(
         rule, middle.call("movePTPJointAbs", target), OK, f"movePTPJointAbs({target})"
     )
