@@ -1,7 +1,8 @@
 """The two CORBA servants of the reference arm: check arguments, ask the engine.
 
 Each operation turns CORBA values into plain Python, checks the *shape* of its
-arguments (lengths, finiteness, orthonormal rotations, ratio and sign ranges),
+arguments (lengths, finiteness, orthonormal rotations, ratio and sign ranges,
+the magnitudes a computation with them could overflow or underflow on),
 then calls the engine, which judges everything that depends on state or
 settings. An operation never raises: a refusal of an argument becomes a
 ``RETURN_ID`` with the code and a comment saying what was wrong, and any
@@ -30,6 +31,15 @@ log = logging.getLogger(__name__)
 # A rotation part counts as orthonormal when RᵀR = I and det R = 1 within this.
 ORTHONORMAL_TOLERANCE = 1e-6
 MAX_RATIO_PERCENT = 100
+# No translation of a frame or a Cartesian target lies farther than this on
+# any axis (m): far beyond any workspace, and far below where products of
+# such values overflow. Refused before anything is computed with it.
+MAX_TRANSLATION_M = 1e6
+# Positive settings a motion divides by or scales with: a maximum speed below
+# this (rad/s or m/s, the axis's unit) or an acceleration time above this (s)
+# would plan a motion whose limits underflow to zero. Both are refused.
+MIN_MAX_SPEED_RAD_OR_M_PER_S = 1e-6
+MAX_ACCEL_TIME_S = 1e6
 
 _SEVERITY = {
     "FAULT": JARA_ARM.FAULT,
@@ -143,6 +153,26 @@ def _positive(value: Any, what: str, unit: str) -> float:
     return number
 
 
+def _max_speed(value: Any, what: str, unit: str) -> float:
+    number = _positive(value, what, unit)
+    if number < MIN_MAX_SPEED_RAD_OR_M_PER_S:
+        raise _value_error(
+            f"{what} is {number!r} {unit}; a maximum speed must be at least "
+            f"{MIN_MAX_SPEED_RAD_OR_M_PER_S:g} {unit}"
+        )
+    return number
+
+
+def _accel_time(value: Any, what: str) -> float:
+    number = _positive(value, what, "s")
+    if number > MAX_ACCEL_TIME_S:
+        raise _value_error(
+            f"{what} is {number!r} s; an acceleration time must be at most "
+            f"{MAX_ACCEL_TIME_S:g} s"
+        )
+    return number
+
+
 def _ratio(value: Any, what: str) -> int:
     ratio = int(value)
     if ratio > MAX_RATIO_PERCENT:
@@ -160,6 +190,20 @@ def _hg_matrix(matrix: Any, what: str) -> np.ndarray:
         [_finite(v, f"{what}[{r}][{c}]") for c, v in enumerate(row)]
         for r, row in enumerate(matrix)
     ]
+    # An orthonormal rotation has no entry beyond 1 in magnitude: a larger one
+    # is refused before RᵀR or det R are formed (they would overflow).
+    for r, row in enumerate(rows):
+        for c, v in enumerate(row[:3]):
+            if abs(v) > 1.0 + ORTHONORMAL_TOLERANCE:
+                raise _value_error(
+                    f"{what}: the rotation part is not orthonormal ({what}[{r}][{c}] "
+                    f"= {v!r}; no entry of a rotation exceeds 1 in magnitude)"
+                )
+        if abs(row[3]) > MAX_TRANSLATION_M:
+            raise _value_error(
+                f"{what}[{r}][3] = {row[3]!r} m; a translation must lie within "
+                f"±{MAX_TRANSLATION_M:g} m"
+            )
     transform = np.eye(4)
     transform[:3, :] = rows
     rotation = transform[:3, :3]
@@ -415,22 +459,22 @@ class MiddleServant(JARA_ARM__POA.ManipulatorCommonInterface_Middle):
 
     @_operation()
     def setAccelTimeCartesian(self, aclTime: float) -> Any:
-        t_s = _positive(aclTime, "aclTime", "s")
+        t_s = _accel_time(aclTime, "aclTime")
         return _ret(self._engine.set_accel_time_cartesian(t_s))
 
     @_operation()
     def setAccelTimeJoint(self, aclTime: float) -> Any:
-        t_s = _positive(aclTime, "aclTime", "s")
+        t_s = _accel_time(aclTime, "aclTime")
         return _ret(self._engine.set_accel_time_joint(t_s))
 
     @_operation()
     def setMinAccelTimeCartesian(self, aclTime: float) -> Any:
-        t_s = _positive(aclTime, "aclTime", "s")
+        t_s = _accel_time(aclTime, "aclTime")
         return _ret(self._engine.set_min_accel_time_cartesian(t_s))
 
     @_operation()
     def setMinAccelTimeJoint(self, aclTime: float) -> Any:
-        t_s = _positive(aclTime, "aclTime", "s")
+        t_s = _accel_time(aclTime, "aclTime")
         return _ret(self._engine.set_min_accel_time_joint(t_s))
 
     @_operation()
@@ -444,16 +488,15 @@ class MiddleServant(JARA_ARM__POA.ManipulatorCommonInterface_Middle):
 
     @_operation()
     def setMaxSpeedCartesian(self, speed: Any) -> Any:
-        translation = _positive(speed.translation, "speed.translation", "m/s")
-        rotation = _positive(speed.rotation, "speed.rotation", "rad/s")
+        translation = _max_speed(speed.translation, "speed.translation", "m/s")
+        rotation = _max_speed(speed.rotation, "speed.rotation", "rad/s")
         return _ret(self._engine.set_max_speed_cartesian(translation, rotation))
 
     @_operation()
     def setMaxSpeedJoint(self, speed: Sequence[float]) -> Any:
         speeds = _sequence(speed, self._shape.axis_num, "speed", "rad/s or m/s")
         for i, value in enumerate(speeds):
-            if value <= 0.0:
-                raise _value_error(f"speed[J{i + 1}] is {value!r}; it must be > 0")
+            _max_speed(value, f"speed[J{i + 1}]", "rad/s or m/s")
         return _ret(self._engine.set_max_speed_joint(speeds))
 
     @_operation()
