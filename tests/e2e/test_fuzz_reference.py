@@ -7,7 +7,9 @@ singular matrices, ratios past 100, in arbitrary order. After every call:
 the process is alive, the reply is a RETURN_ID with a defined code (spec 1.1),
 and the arm's state is consistent (getState answers with defined bits only,
 the feedback has one finite value per axis, and the alarm list is empty
-exactly when bit 0x04 is 0).
+exactly when bit 0x04 is 0), and the process has written nothing to its
+stderr (no numpy RuntimeWarning, no internal error's traceback: an argument
+is refused before anything is computed with it, issue 19 item 4).
 """
 
 from __future__ import annotations
@@ -132,8 +134,22 @@ def _check_consistent(arm, axis_values: int, what: str) -> None:
     )
 
 
-def test_any_operation_with_any_arguments_in_any_order(serve):
+def _check_quiet(arm, written_before: int, what: str) -> int:
+    """Nothing was added to the reference's stderr since ``written_before``
+    characters (it warns and logs only when something went wrong inside it);
+    returns how many it holds now."""
+    text = arm.stderr()
+    added = text[written_before:]
+    assert not added, f"the arm wrote to its stderr after {what}:\n{added[-2000:]}"
+    return len(text)
+
+
+def test_any_operation_with_any_arguments_in_any_order(serve, monkeypatch):
+    # Every RuntimeWarning printed, not only its first at each line, so that
+    # a shrunk example shows its warning again.
+    monkeypatch.setenv("PYTHONWARNINGS", "always::RuntimeWarning")
     arm = serve()
+    _check_quiet(arm, 0, "starting")
     info = arm.common.getManipInfo()[1]
     axis_values = info.axisNum + (1 if info.isGripper else 0)
 
@@ -145,6 +161,7 @@ def test_any_operation_with_any_arguments_in_any_order(serve):
     )
     @given(sequence=calls())
     def drive(sequence) -> None:
+        written = len(arm.stderr())
         for interface, op, args in sequence:
             target = arm.common if interface == "common" else arm.middle
             what = f"{op}{tuple(args) if len(repr(args)) < 300 else '(…)'}"
@@ -153,6 +170,7 @@ def test_any_operation_with_any_arguments_in_any_order(serve):
                 f"{what} answered {code}, not a code of spec 1.1"
             )
             _check_consistent(arm, axis_values, what)
+            written = _check_quiet(arm, written, what)
         # Leave the arm able to move for the next sequence.
         arm.middle.stop()
         arm.common.clearAlarms()
