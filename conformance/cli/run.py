@@ -260,6 +260,10 @@ def _base_args() -> list[str]:
         "-p",
         "no:terminal",
         "--capture=no",
+        # The cases judge through their own Judge, never pytest's assertion
+        # introspection: rewriting every module of the suite (about a hundred,
+        # the plugin's whole distribution) cost a second or two of start-up.
+        "--assert=plain",
         "-c",
         os.devnull,
         "--rootdir",

@@ -49,6 +49,7 @@ BASE_CALL_DEADLINE_S = 3.0
 MIN_CALL_DEADLINE_S = 1.0
 
 _OPERATIONS = {"common": COMMON_OPERATIONS, "middle": MIDDLE_OPERATIONS}
+_OPERATION_SETS = {name: frozenset(ops) for name, ops in _OPERATIONS.items()}
 
 # CORBA system exceptions the spec names, by their IDL name.
 _EXCEPTION_CLASSES = {
@@ -80,7 +81,7 @@ class NoValueError(LookupError):
     """``Reply.value`` was read where the reply has no single out-parameter."""
 
 
-@dataclass
+@dataclass(slots=True)
 class Reply:
     """What one call gave back.
 
@@ -172,13 +173,25 @@ def _signature(interface: str, op: str) -> tuple[tuple[CORBA.TypeCode, ...], int
     return tuple(tcInternal.createTypeCode(d) for d in ins), len(outs) - 1
 
 
-@dataclass(frozen=True)
-class _Outcome:
-    code: int | None
-    comment: str | None
-    outs: tuple
-    reply_class: ReplyClass
-    exception: str | None
+# What the ORB gave back, read: (code, comment, outs, reply class, exception).
+_Outcome = tuple[int | None, str | None, tuple, ReplyClass, str | None]
+
+
+def _read(n_outs: int, result: Any) -> _Outcome:
+    """Split omniORB's result into the RETURN_ID and the out-parameters."""
+    if n_outs:
+        if type(result) is tuple and len(result) == n_outs + 1:
+            ret, outs = result[0], result[1:]
+        else:
+            ret, outs = None, ()
+    else:
+        ret, outs = result, ()
+    code = getattr(ret, "id", None)
+    comment = getattr(ret, "comment", None)
+    if type(code) is not int or not isinstance(comment, str):
+        message = safe_text(f"the reply is not a RETURN_ID: {result!r}"[:500])
+        return None, None, (), ReplyClass.INVALID, message
+    return code, comment, outs, classify_code(code), None
 
 
 class ArmClient:
@@ -197,6 +210,12 @@ class ArmClient:
         client_orb()  # argument checks marshal locally: the ORB must exist
         self.obj = obj
         self.interface = interface
+        self._operations = _OPERATION_SETS[interface]
+        # op -> (in-argument TypeCodes, number of out-parameters), as used.
+        self._signatures: dict[str, tuple[tuple[CORBA.TypeCode, ...], int]] = {}
+        # The operations without in-arguments already called once: their bound
+        # method and number of out-parameters (the short path of call()).
+        self._getters: dict[str, tuple[Callable[..., Any], int]] = {}
         self.recorder = recorder
         self._deadline_s = 0.0
         self.deadline_s = deadline_s
@@ -229,83 +248,89 @@ class ArmClient:
 
     def call(self, op: str, *args: Any) -> Reply:
         """Call ``op`` on the arm and return what happened; never raises for
-        anything the arm does (see the module docstring)."""
-        if self.guard is not None and self.guard.interrupting:
+        anything the arm does (see the module docstring).
+
+        Only what a call needs is on its path: the arguments checked, the
+        envelope, the deadline, the reply classified and a record of plain
+        values; whatever a subscriber makes of the record (JSON text, the
+        trace) is made off it, by the subscriber's own thread. The path is
+        written for the common call (a getter, once seen) to run few steps.
+        """
+        guard = self.guard
+        if guard is not None and guard.interrupting:
             # Ctrl-C or SIGTERM: the case ends here, at a call, never inside
             # one (an ORB up-call would swallow the interruption).
-            raise KeyboardInterrupt(self.guard.interrupting)
-        args = self._prepare(op, args)
+            raise KeyboardInterrupt(guard.interrupting)
+        known = None if args else self._getters.get(op)
+        if known is None:
+            args = self._prepare(op, args)
+            method, n_outs = self._method(op)
+        else:
+            args = []
+            method, n_outs = known
         # The envelope: raises EnvelopeRefusal (nothing sent) for a command
         # that would leave it.
-        ticket = self.guard.before(op, args) if self.guard is not None else None
-        seq = self.recorder.next_seq()
+        ticket = guard.before(op, args) if guard is not None else None
+        recorder = self.recorder
+        seq = recorder.next_seq()
         wall_start = time.time()
         t_start = time.monotonic()
         try:
-            result = getattr(self.obj, op)(*args)
+            result = method(*args)
         except Exception as exc:  # noqa: BLE001 - every failure is a reply
             t_end = time.monotonic()
-            outcome = _Outcome(
-                None, None, (), classify_exception(exc), describe_exception(exc)
-            )
+            code, comment, outs = None, None, ()
+            reply_class = classify_exception(exc)
+            exception: str | None = describe_exception(exc)
         else:
             t_end = time.monotonic()
-            outcome = self._read(op, result)
+            code, comment, outs, reply_class, exception = _read(n_outs, result)
         record = CallRecord(
-            seq=seq,
-            interface=self.interface,
-            op=op,
-            args=to_jsonable(args),
-            code=outcome.code,
-            comment=None if outcome.comment is None else safe_text(outcome.comment),
-            outs=to_jsonable(list(outcome.outs)),
-            reply_class=outcome.reply_class,
-            exception=outcome.exception,
-            t_start=t_start,
-            t_end=t_end,
-            wall_start=wall_start,
-            case_id=self.recorder.case_id,
+            seq,
+            self.interface,
+            op,
+            to_jsonable(args) if args else [],
+            code,
+            None if comment is None else safe_text(comment),
+            to_jsonable(outs),
+            reply_class,
+            exception,
+            t_start,
+            t_end,
+            wall_start,
+            recorder.case_id,
         )
-        self.recorder.emit(record)
-        if self.guard is not None:
-            self.guard.after(ticket, op, record, outcome.outs)
-        return Reply(
-            code=outcome.code,
-            comment=outcome.comment or "",
-            outs=outcome.outs,
-            reply_class=outcome.reply_class,
-            exception=outcome.exception,
-            record=record,
-        )
+        recorder.emit(record)
+        if guard is not None:
+            guard.after(ticket, op, record, outs)
+        return Reply(code, comment or "", outs, reply_class, exception, record)
 
-    def _read(self, op: str, result: Any) -> _Outcome:
-        """Split omniORB's result into the RETURN_ID and the out-parameters."""
-        _ins, n_outs = _signature(self.interface, op)
-        if n_outs:
-            ok_shape = isinstance(result, tuple) and len(result) == n_outs + 1
-            ret, outs = (result[0], tuple(result[1:])) if ok_shape else (None, ())
-        else:
-            ok_shape, ret, outs = True, result, ()
-        if (
-            not ok_shape
-            or not isinstance(getattr(ret, "id", None), int)
-            or not isinstance(getattr(ret, "comment", None), str)
-        ):
-            message = safe_text(f"the reply is not a RETURN_ID: {result!r}"[:500])
-            return _Outcome(None, None, (), ReplyClass.INVALID, message)
-        return _Outcome(ret.id, ret.comment, outs, classify_code(ret.id), None)
+    def _method(self, op: str) -> tuple[Callable[..., Any], int]:
+        """The object's bound method for ``op`` and its number of out-parameters
+        (after :meth:`_prepare` checked the call); a call without arguments is
+        remembered, so that it skips the checks next time."""
+        method = getattr(self.obj, op)
+        n_outs = self._signatures[op][1]
+        if not self._signatures[op][0]:
+            self._getters[op] = (method, n_outs)
+        return method, n_outs
 
     def _prepare(self, op: str, args: tuple) -> list:
-        if op not in self.operations:
+        if op not in self._operations:
             raise ClientUsageError(
                 f"{op!r} is not an operation of the {self.interface.capitalize()} "
                 f"interface"
             )
-        types, _n_outs = _signature(self.interface, op)
+        signature = self._signatures.get(op)
+        if signature is None:
+            signature = self._signatures[op] = _signature(self.interface, op)
+        types = signature[0]
         if len(args) != len(types):
             raise ClientUsageError(
                 f"{op} takes {len(types)} argument(s), {len(args)} given"
             )
+        if not args:
+            return []
         plain = [_plain(a) for a in args]
         for i, (tc, value) in enumerate(zip(types, plain, strict=True)):
             try:

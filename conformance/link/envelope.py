@@ -76,6 +76,26 @@ ARC_CHECK_POINTS = 64
 
 # The flow commands that change the current motion (and servoOFF, which ends it).
 FLOW_COMMANDS = (*FLOW_OPERATIONS, "servoOFF")
+# The operations EnvelopeGuard.before decides on (every other one is let
+# through untouched, without taking the lock), and the getters whose replies
+# EnvelopeGuard.after learns from.
+_DECIDED_OPERATIONS = frozenset(
+    (
+        *MOTION_OPERATIONS,
+        "goHome",
+        "resume",
+        *GRIPPER_OPERATIONS,
+        *FLOW_COMMANDS,
+        *SPEED_RATIO_SETTERS,
+        "setMaxSpeedJoint",
+        "setMaxSpeedCartesian",
+        "setHome",
+        *FRAME_OPERATIONS,
+    )
+)
+_WATCHED_GETTERS = frozenset(
+    ("getState", "getFeedbackPosJoint", "getFeedbackPosCartesian")
+)
 
 Box = list[tuple[float, float]]
 
@@ -338,6 +358,8 @@ class EnvelopeGuard:
     @property
     def interrupting(self) -> str | None:
         """Why calls are refused now (the run was interrupted), or None."""
+        if self._halted is None:
+            return None
         if self._cleaning_up or threading.get_ident() == self._halting_thread:
             return None  # the run's way out, or the thread sending the stop
         return self._halted
@@ -353,6 +375,8 @@ class EnvelopeGuard:
     # -- before a call -------------------------------------------------------
     def before(self, op: str, args: Sequence[Any]) -> _Ticket | None:
         """Raise :class:`EnvelopeRefusal` unless ``op(*args)`` may be sent."""
+        if op not in _DECIDED_OPERATIONS:
+            return None  # a getter: nothing to decide, no lock on its path
         with self._lock:
             ticket = self._decide(op, list(args))
             # Only a motion ends a rest: a stop, pause or servo off leaves a
@@ -727,6 +751,8 @@ class EnvelopeGuard:
     def after(self, ticket: _Ticket | None, op: str, record, outs: tuple = ()) -> None:
         """Settle what the call did: ``record`` is its CallRecord, ``outs`` the
         out-parameters as omniORB gave them."""
+        if ticket is None and op not in _WATCHED_GETTERS:
+            return
         with self._lock:
             code = record.code
             accepted = code == 0

@@ -8,6 +8,7 @@ live progress). Records hold JSON-able values only (:func:`to_jsonable`).
 
 from __future__ import annotations
 
+import itertools
 import math
 import sys
 import threading
@@ -19,7 +20,7 @@ from typing import Any
 from conformance.spec.vocabulary import ReplyClass
 
 
-@dataclass
+@dataclass(slots=True)
 class CallRecord:
     """One call: what was sent, what came back, and when (monotonic clock)."""
 
@@ -107,40 +108,48 @@ class Recorder:
 
     def __init__(self) -> None:
         self._lock = threading.RLock()
-        self._seq = 0
-        self._subscribers: list[Callable[[Record], None]] = []
+        self._seq = itertools.count(1)
+        self._subscribers: tuple[Callable[[Record], None], ...] = ()
         self.records: list[Record] = []
         self._of_case: dict[str, list[Record]] = {}
         self.case_id: str | None = None
 
     def subscribe(self, fn: Callable[[Record], None]) -> None:
         with self._lock:
-            self._subscribers.append(fn)
+            self._subscribers = (*self._subscribers, fn)
 
     def next_seq(self) -> int:
-        with self._lock:
-            self._seq += 1
-            return self._seq
+        # A count's next() is one atomic step under the interpreter lock.
+        return next(self._seq)
 
     def emit(self, record: Record) -> None:
         # One lock around keep-and-deliver, so every subscriber sees the same
-        # order as ``records``; re-entrant, so a subscriber may emit.
+        # order as ``records``; re-entrant, so a subscriber may emit. This is
+        # on the path of every call: a subscriber only queues (see
+        # conformance.report.mcap_trace), and the subscribers are a tuple,
+        # replaced when they change.
         with self._lock:
             self.records.append(record)
-            case_id = getattr(record, "case_id", None)
+            case_id = record.case_id
             if case_id is not None:
-                self._of_case.setdefault(case_id, []).append(record)
-            for fn in list(self._subscribers):
+                of_case = self._of_case.get(case_id)
+                if of_case is None:
+                    of_case = self._of_case[case_id] = []
+                of_case.append(record)
+            for fn in self._subscribers:
                 try:
                     fn(record)
                 except Exception as exc:  # noqa: BLE001 - any writer bug
-                    self._subscribers.remove(fn)
-                    name = getattr(fn, "__qualname__", repr(fn))
-                    print(
-                        f"jara-conformance: record subscriber {name} failed and "
-                        f"was dropped: {type(exc).__name__}: {exc}",
-                        file=sys.stderr,
-                    )
+                    self._drop(fn, exc)
+
+    def _drop(self, fn: Callable[[Record], None], exc: Exception) -> None:
+        self._subscribers = tuple(f for f in self._subscribers if f is not fn)
+        name = getattr(fn, "__qualname__", repr(fn))
+        print(
+            f"jara-conformance: record subscriber {name} failed and "
+            f"was dropped: {type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
 
     def of_case(self, case_id: str) -> list[Record]:
         """The records of one case, in order (kept by case: no scan of the run)."""
@@ -160,6 +169,8 @@ def safe_text(value: str | bytes) -> str:
     """Text that encodes as UTF-8 whatever it held (lone surrogates, bytes)."""
     if isinstance(value, (bytes, bytearray)):
         return bytes(value).decode("utf-8", errors="backslashreplace")
+    if value.isascii():
+        return value  # the common case, at the cost of one scan
     return value.encode("utf-8", errors="backslashreplace").decode("utf-8")
 
 
@@ -181,6 +192,14 @@ def to_jsonable(value: Any) -> Any:
     and infinities the strings "NaN", "Infinity", "-Infinity", text safe
     UTF-8. Anything else becomes its repr, so a record never fails to write.
     """
+    # The plain types first, by exact type (the path of every call).
+    kind = type(value)
+    if kind is int or kind is bool or value is None:
+        return value
+    if kind is float:
+        return value if math.isfinite(value) else _float(value)
+    if kind is list or kind is tuple:
+        return [to_jsonable(v) for v in value]
     if value is None or isinstance(value, bool):
         return value
     if isinstance(value, Enum):

@@ -19,7 +19,9 @@ from importlib import resources
 import jinja2
 
 from conformance.report.expectations import ExpectationResult
+from conformance.report.figure_worker import figure_key
 from conformance.report.json_report import write_text_atomic
+from conformance.report.panels import rule_panels
 from conformance.report.sections import section_title
 from conformance.spec.profile import DEFAULT_CMD_CYCLE_UNIT
 from conformance.spec.verdicts import ORDER, Verdict, worst
@@ -31,7 +33,7 @@ from conformance.spec.vocabulary import (
 )
 
 # Figures cost ~0.1-0.3 s each: every case that did not pass gets its own,
-# passing motion cases share what is left of this budget.
+# passing cases share what is left of this budget (FigureBudget).
 MAX_FIGURES = 24
 MAX_CALLS_SHOWN = 80  # per failure: the last calls of the case
 ARG_TEXT_CHARS = 160
@@ -175,13 +177,15 @@ def _figures(
     by_case: dict[str, list[dict]],
     records: list[dict],
     manip_info: dict | None,
+    drawn: dict | None = None,
 ) -> dict[str, object]:
     """Each case's picture, by case id: every case that did not pass gets one
     with the panels of the rules it did not pass (a flat state series too);
-    passing cases that moved the arm share what is left of MAX_FIGURES."""
-    # lazy: plots imports matplotlib (seconds), only once report.html is written
-    from conformance.report.plots import case_figure, series_of
-
+    passing cases share what is left of MAX_FIGURES, those that moved the arm
+    first, each group in the order the cases ran. ``drawn`` holds figures
+    drawn while the run went (:mod:`conformance.report.figure_worker`), by
+    :func:`~conformance.report.figure_worker.figure_key`; what it lacks is
+    drawn here."""
     first_index = {}
     for i, rec in enumerate(records):
         first_index.setdefault(rec.get("case_id"), i)
@@ -193,7 +197,7 @@ def _figures(
         key=lambda c: (
             c.verdict not in NOT_PASSED,
             not moving.intersection(c.operations),
-            c.case_id,
+            first_index.get(c.case_id, len(records)),
         ),
     )
     figures: dict[str, object] = {}
@@ -203,13 +207,57 @@ def _figures(
         own = by_case.get(case.case_id, [])
         if not own:
             continue
-        context = records[: first_index.get(case.case_id, 0)]
         unpassed = [r for r, (v, _msg) in case.rules.items() if v in NOT_PASSED]
-        series = series_of(own, context, manip_info)
-        figure = case_figure(case.case_id, series, unpassed)
+        key = figure_key(case.case_id, unpassed)
+        if drawn is not None and key in drawn:
+            figure = drawn[key]
+        else:
+            # Not drawn while the run went (the worker fell behind or died):
+            # lazy: plots imports matplotlib (a second), only for such a figure
+            from conformance.report.plots import case_figure, series_of
+
+            context = records[: first_index.get(case.case_id, 0)]
+            series = series_of(own, context, manip_info)
+            figure = case_figure(case.case_id, series, unpassed)
         if figure is not None:
             figures[case.case_id] = figure
     return figures
+
+
+class FigureBudget:
+    """Which cases will get a picture, decided case by case as they end, so
+    that their figures can be drawn while the run goes.
+
+    It keeps the rule of :func:`_figures` from the side of a run that does not
+    know the cases still to come: every case that did not pass; the passing
+    ones that moved the arm while the budget, less the cases not passed so
+    far, has room (in the order they ran, they are the ones :func:`_figures`
+    takes); and the passing ones that did not while nothing else has filled
+    it (they are taken only where too few cases moved the arm). What it did
+    not foresee, :func:`_figures` draws itself.
+    """
+
+    def __init__(self) -> None:
+        self.unpassed = 0
+        self.moving = 0
+        self.still = 0
+
+    def wants(self, verdict: str, operations, empty: int = 0) -> bool:
+        """Whether the case that just ended gets a figure; ``empty`` is how
+        many of those asked for so far turned out to have nothing to draw
+        (they take no room)."""
+        if verdict in NOT_PASSED:
+            self.unpassed += 1
+            return True
+        if set(MOTION_OPERATIONS).intersection(operations):
+            if self.unpassed + self.moving - empty >= MAX_FIGURES:
+                return False
+            self.moving += 1
+            return True
+        if self.unpassed + self.moving + self.still - empty >= MAX_FIGURES:
+            return False
+        self.still += 1
+        return True
 
 
 def _badge(report: dict) -> tuple[str, str]:
@@ -231,19 +279,16 @@ def _badge(report: dict) -> tuple[str, str]:
 
 
 def render_html(
-    report: dict, records: list[dict], trace_note: str = "", plots: bool = True
+    report: dict,
+    records: list[dict],
+    trace_note: str = "",
+    plots: bool = True,
+    drawn: dict | None = None,
 ) -> str:
     """The page's text. ``trace_note`` says when the trace was incomplete.
     Without ``plots`` (an interrupted run, which must end at once) no figure
     is drawn and matplotlib is not loaded; each failure card says so."""
-    if plots:
-        # lazy: plots imports matplotlib (seconds), only once report.html is written
-        from conformance.report.plots import rule_panels
-    else:
-
-        def rule_panels(rule_id: str) -> None:
-            return None  # left out: the template says why
-
+    panels_of = rule_panels if plots else (lambda rule_id: None)  # template: why
     cases = _cases(report)
     by_case: dict[str, list[dict]] = defaultdict(list)
     for rec in records:
@@ -252,7 +297,7 @@ def render_html(
     for rule in report["rules"]:
         sections.setdefault(rule.get("section", ""), []).append(rule)
     info = report["target"].get("manip_info") or {}
-    figures = _figures(cases, by_case, records, info) if plots else {}
+    figures = _figures(cases, by_case, records, info, drawn) if plots else {}
     failures = []
     for rule in report["rules"]:
         for case in rule.get("cases", []):
@@ -268,7 +313,7 @@ def render_html(
                     "calls": rows,
                     "omitted": omitted,
                     "figure": figures.get(case["id"]),
-                    "panels": rule_panels(rule["id"]),
+                    "panels": panels_of(rule["id"]),
                 }
             )
     failing_ids = {f["case"]["id"] for f in failures}
@@ -306,7 +351,12 @@ def render_html(
 
 
 def write_html(
-    report: dict, records: list[dict], path, trace_note: str = "", plots: bool = True
+    report: dict,
+    records: list[dict],
+    path,
+    trace_note: str = "",
+    plots: bool = True,
+    drawn: dict | None = None,
 ):
-    write_text_atomic(path, render_html(report, records, trace_note, plots))
+    write_text_atomic(path, render_html(report, records, trace_note, plots, drawn))
     return path

@@ -54,6 +54,7 @@ def build(
                     "duration_s": case.duration_s,
                     "operations": case.operations,
                     **({"notes": case.notes} if case.notes else {}),
+                    **({"phases_s": case.phases_s} if case.phases_s else {}),
                 }
                 for case in result.cases
             ],

@@ -23,6 +23,7 @@ from pathlib import Path
 import pytest
 
 from conformance import __version__
+from conformance.link.records import CallRecord
 from conformance.report import JUNIT_XML, REPORT_HTML, REPORT_JSON, TRACE_MCAP, terminal
 from conformance.report.expectations import (
     Expectation,
@@ -32,10 +33,13 @@ from conformance.report.expectations import (
     load_expectations,
     terminal_lines,
 )
+from conformance.report.figure_worker import FigureJob, FigureWorker
+from conformance.report.html import NOT_PASSED, FigureBudget, write_html
 from conformance.report.json_report import build, write_json
 from conformance.report.mcap_trace import TraceWriter
+from conformance.report.panels import SETTINGS_OPERATIONS
 from conformance.report.rerun import RULE_PLACEHOLDER, rerun_command
-from conformance.spec.verdicts import Summary
+from conformance.spec.verdicts import Summary, worst
 from conformance.suite import console
 from conformance.suite.results import RuleResult
 from conformance.suite.session import CaseResult, Session
@@ -55,6 +59,13 @@ class LiveReports:
     numbers: dict[str, tuple[int, int]] = field(default_factory=dict)
     # What could not be written, and why (``jara-conform run`` exits 2 with it).
     write_errors: list[str] = field(default_factory=list)
+    # The figures of report.html, drawn while the run goes (None: no report
+    # directory), which cases get one, and the settings calls seen so far
+    # (the context a figure needs) up to record number ``scanned``.
+    figures: FigureWorker | None = None
+    budget: FigureBudget = field(default_factory=FigureBudget)
+    settings: list[dict] = field(default_factory=list)
+    scanned: int = 0
 
 
 LIVE_KEY = pytest.StashKey[LiveReports]()
@@ -92,6 +103,7 @@ def pytest_jara_run_started(config: pytest.Config, run: Session) -> None:
         return
     live.trace = writer
     run.recorder.subscribe(writer)
+    live.figures = FigureWorker()
 
 
 def pytest_jara_target_known(config: pytest.Config, run: Session) -> None:
@@ -132,9 +144,47 @@ def pytest_jara_case_finished(
 ) -> None:
     number, total = config.stash[LIVE_KEY].numbers.get(result.nodeid, (0, 0))
     terminal.case_line(result, number, total)
-    trace = config.stash[LIVE_KEY].trace
-    if trace is not None:
-        trace.add_case(case_entry(result), time.time())
+    live = config.stash[LIVE_KEY]
+    if live.trace is not None:
+        live.trace.add_case(case_entry(result), time.time())
+    if live.figures is not None:
+        _draw_while_running(live, run, result)
+
+
+def _draw_while_running(live: LiveReports, run: Session, result: CaseResult) -> None:
+    """Hand the case to the figure worker if report.html will show it."""
+    records = run.recorder.records
+    new, live.scanned = records[live.scanned :], len(records)
+    context = None
+    for record in new:
+        if context is None and record.case_id == result.case_id:
+            context = list(live.settings)
+        if (
+            isinstance(record, CallRecord)
+            and record.code == 0
+            and record.op in SETTINGS_OPERATIONS
+        ):
+            live.settings.append(record.to_json())
+    if not result.outcomes:
+        return
+    verdict = worst(v for v, _msg in result.outcomes.values()).value
+    if not live.budget.wants(verdict, result.operations, live.figures.empty):
+        return
+    own = [record.to_json() for record in run.recorder.of_case(result.case_id)]
+    if not own:
+        return
+    unpassed = tuple(
+        rule for rule, (v, _msg) in result.outcomes.items() if v.value in NOT_PASSED
+    )
+    live.figures.submit(
+        FigureJob(
+            result.case_id,
+            own,
+            live.settings if context is None else context,
+            run.manip_info,
+            unpassed,
+        )
+    )
 
 
 def pytest_jara_run_finished(
@@ -218,10 +268,18 @@ def write_all(
     records = [record.to_json() for record in run.recorder.records]
     if live.trace is not None:
         live.trace.close(report)
+    drawn = None
+    if live.figures is not None:
+        # Interrupted: no plots at all (the run must end at once).
+        drawn = live.figures.finish() if not run.interrupted else None
+        live.figures.stop()
     for name, write in (
         (JUNIT_XML, lambda path: _junit(report, path)),
         # Interrupted: at once, without the plots (matplotlib takes seconds).
-        (REPORT_HTML, lambda path: _html(report, records, path, not run.interrupted)),
+        (
+            REPORT_HTML,
+            lambda path: _html(report, records, path, not run.interrupted, drawn),
+        ),
     ):
         if shown:
             terminal.activity(f"writing {name}")
@@ -248,9 +306,16 @@ def _junit(report: dict, path: Path) -> Path:
     return write_junit(report, path)
 
 
-def _html(report: dict, records: list[dict], path: Path, plots: bool) -> Path:
-    # lazy: the HTML writer imports matplotlib (seconds), only at a run's end
-    from conformance.report.html import write_html
-
+def _html(
+    report: dict, records: list[dict], path: Path, plots: bool, drawn: dict | None
+) -> Path:
     note = "" if plots else "no plots: the run was interrupted"
-    return write_html(report, records, path, note, plots)
+    return write_html(report, records, path, note, plots, drawn)
+
+
+def pytest_unconfigure(config: pytest.Config) -> None:
+    """The figure worker never outlives the run (a run that could not start,
+    an internal error)."""
+    live = live_reports(config)
+    if live is not None and live.figures is not None:
+        live.figures.stop()

@@ -16,10 +16,11 @@ Metadata records hold the run's options (``jara.run``), the arm's ManipInfo
 (``jara.target``) and, at the end, the summary (``jara.summary``); the final
 ``report.json`` is attached, so a finished trace rebuilds every report alone.
 
-Chunks are flushed when a case ends and at least every
-:data:`FLUSH_INTERVAL_S`, so a run that is killed leaves a file whose records
-up to the last flush are readable (:func:`read_trace` reads such a file to its
-last whole record; it has no summary section).
+A record only joins a queue on the path of the call that made it: it is
+encoded and written by the writer's own thread, at least every
+:data:`FLUSH_INTERVAL_S` and when a case ends, so a run that is killed leaves
+a file whose records up to the last flush are readable (:func:`read_trace`
+reads such a file to its last whole record; it has no summary section).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from __future__ import annotations
 import json
 import struct
 import threading
+import time
+from collections import deque
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -42,6 +45,7 @@ from conformance.spec.vocabulary import STATE_BITS
 
 PROFILE = "jara-conformance"
 FLUSH_INTERVAL_S = 0.5  # the most a killed run can lose of its trace
+DRAIN_BATCH_RECORDS = 32  # records encoded per hold of the interpreter lock
 CHUNK_SIZE_BYTES = 256 * 1024
 NS_PER_S = 1_000_000_000
 
@@ -247,7 +251,9 @@ class TraceWriter:
             )
         self._dirty = False
         self._closed = False
-        self._last_case: str | None = None
+        # Records not yet written: appended by the calls' threads (a deque's
+        # append and popleft are atomic), drained under _lock.
+        self._pending: deque[Record] = deque()
         self.add_metadata("jara.run", run_metadata)
         self._stop = threading.Event()
         self._flusher = threading.Thread(
@@ -257,26 +263,33 @@ class TraceWriter:
 
     # -- writing -----------------------------------------------------------
     def __call__(self, record: Record) -> None:
-        if isinstance(record, CallRecord):
-            data = record.to_json()
-            data.pop("type", None)
-            self._message(CALL_TOPIC, data, record.wall_start, record.seq)
-            case_id = record.case_id
-        elif isinstance(record, SampleRecord):
-            data = sample_message(record.to_json())
-            self._message(SAMPLE_TOPICS[record.kind], data, record.wall, 0)
-            case_id = record.case_id
-        else:
-            return
-        if case_id != self._last_case:
-            # A case ended (or the run moved on): make its records durable.
-            self._last_case = case_id
-            self.flush()
+        """Queue ``record`` (the call's path: nothing is encoded here)."""
+        self._pending.append(record)
+
+    def _drain(self, most: int | None = None) -> None:
+        """Encode and write the queued records (at most ``most``), in order.
+        Under ``_lock``."""
+        pending = self._pending
+        count = len(pending) if most is None else min(most, len(pending))
+        for _ in range(count):
+            record = pending.popleft()
+            if isinstance(record, CallRecord):
+                data = record.to_json()
+                data.pop("type", None)
+                self._message(CALL_TOPIC, data, record.wall_start, record.seq)
+            elif isinstance(record, SampleRecord):
+                data = sample_message(record.to_json())
+                self._message(SAMPLE_TOPICS[record.kind], data, record.wall, 0)
 
     def add_case(self, case: dict[str, Any], wall: float) -> None:
-        """A case's result (``outcomes`` rule -> verdict and message)."""
-        self._message(CASE_TOPIC, case, wall, 0)
-        self.flush()
+        """A case's result (``outcomes`` rule -> verdict and message), after
+        the records queued before it; the file is flushed with it."""
+        with self._lock:
+            if self._closed:
+                return
+            self._drain()
+            self._message(CASE_TOPIC, case, wall, 0)
+            self._flush_locked()
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """Metadata values are text: anything else is written as JSON."""
@@ -287,32 +300,45 @@ class TraceWriter:
         with self._lock:
             if self._closed:
                 return
+            self._drain()
             self._writer.add_metadata(name, text)
             self._writer.flush()
 
     def _message(self, topic: str, data: dict, wall: float, seq: int) -> None:
+        """One message into the open chunk. Under ``_lock``."""
         payload = json.dumps(data, ensure_ascii=False, allow_nan=False).encode()
+        self._writer.add_message(
+            channel_id=self._channels[topic],
+            log_time=_ns(wall),
+            publish_time=_ns(wall),
+            data=payload,
+            sequence=seq,
+        )
+        self._dirty = True
+
+    def flush(self) -> None:
+        """Write every queued record and make the file readable up to it."""
         with self._lock:
             if self._closed:
                 return
-            self._writer.add_message(
-                channel_id=self._channels[topic],
-                log_time=_ns(wall),
-                publish_time=_ns(wall),
-                data=payload,
-                sequence=seq,
-            )
-            self._dirty = True
+            self._drain()
+            self._flush_locked()
 
-    def flush(self) -> None:
-        with self._lock:
-            if self._closed or not self._dirty:
-                return
+    def _flush_locked(self) -> None:
+        if self._dirty:
             self._writer.flush()
             self._dirty = False
 
     def _flush_regularly(self) -> None:
         while not self._stop.wait(FLUSH_INTERVAL_S):
+            # In batches, giving up the interpreter lock between them: the
+            # run's calls and its sampler never wait long behind the encoding.
+            while len(self._pending) > DRAIN_BATCH_RECORDS:
+                with self._lock:
+                    if self._closed:
+                        return
+                    self._drain(DRAIN_BATCH_RECORDS)
+                time.sleep(0)
             self.flush()
 
     def close(self, report: dict[str, Any] | None = None) -> None:
@@ -326,6 +352,7 @@ class TraceWriter:
         with self._lock:
             if self._closed:
                 return
+            self._drain()
             if report is not None:
                 data = json.dumps(report, indent=2, ensure_ascii=False).encode()
                 self._writer.add_attachment(

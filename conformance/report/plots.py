@@ -37,6 +37,18 @@ import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 from conformance.report.mcap_trace import carpos_translation  # noqa: E402
+from conformance.report.panels import (  # noqa: E402
+    CARTESIAN,
+    GRIPPER,
+    JOINT,
+    PANEL_ORDER,
+    PORT,
+    SETTINGS_OPERATIONS,
+    SPEED,
+    STATE,
+    Plot,
+    rule_panels,
+)
 from conformance.spec.vocabulary import (  # noqa: E402
     GRIPPER_CLOSED_PERCENT,
     GRIPPER_OPERATIONS,
@@ -63,64 +75,6 @@ TOP_MARGIN_IN = 0.3
 BOTTOM_MARGIN_IN = 0.5
 PANEL_GAP_IN = 0.8  # between stacked panels: a title and the time labels
 TIME_LABEL = "time since the case began (s)"
-
-# The panels, in the order they are stacked; those against time share it.
-JOINT, SPEED, GRIPPER, STATE, PORT, CARTESIAN = (
-    "joint",
-    "speed",
-    "gripper",
-    "state",
-    "port",
-    "cartesian",
-)
-PANEL_ORDER = (JOINT, SPEED, GRIPPER, STATE, PORT, CARTESIAN)
-
-# Where each rule's evidence is seen, by rule id or by a prefix ending in ".";
-# the longest match wins. () for rules judged on replies alone (return codes,
-# values read back): their evidence is the table of calls, not a picture.
-RULE_PANELS: dict[str, tuple[str, ...]] = {
-    "RET.": (),
-    "STATE.": (STATE,),
-    "STATE.MOVING": (STATE, JOINT),
-    "COMMON.ALARM.": (STATE,),
-    "COMMON.ALARM.3": (STATE, JOINT),
-    "COMMON.FB.": (JOINT,),
-    "COMMON.FB.2": (JOINT, STATE),
-    "COMMON.INFO.": (),
-    "COMMON.LIMIT.": (),
-    "COMMON.LIMIT.4": (JOINT,),
-    "COMMON.LIMIT.5": (STATE, JOINT),
-    "COMMON.SERVO.": (STATE,),
-    "COMMON.SERVO.1": (STATE, JOINT),
-    "COMMON.SERVO.3": (STATE, JOINT),
-    "MID.PTP.J.": (JOINT,),
-    "MID.PTP.C.": (CARTESIAN, JOINT),
-    "MID.LIN.": (CARTESIAN,),
-    "MID.CIRC.": (CARTESIAN,),
-    "MID.AXES.": (CARTESIAN,),
-    "MID.AXES.7": (CARTESIAN, JOINT),
-    "MID.HOME.": (),
-    "MID.HOME.3": (JOINT,),
-    "MID.GRIP.": (GRIPPER,),
-    "MID.MOVE.": (JOINT,),
-    "MID.MOVE.1": (STATE, JOINT),
-    "MID.MOVE.2": (STATE, JOINT),
-    "MID.MOVE.3": (STATE,),
-    "MID.MOVE.4": (STATE, JOINT),
-    "MID.MOVE.6": (CARTESIAN,),
-    "MID.MOVE.7": (JOINT, CARTESIAN),
-    "MID.FLOW.": (STATE, JOINT),
-    "MID.SPEED.": (),
-    "MID.SPEED.2": (SPEED, JOINT),
-    "MID.SPEED.3": (SPEED, JOINT),
-    "MID.SPEED.4": (CARTESIAN,),
-    "MID.ACCEL.": (),
-    "MID.ACCEL.3": (SPEED, JOINT),
-    "MID.LIMIT.": (),
-    "MID.FRAME.": (CARTESIAN,),
-    "MID.FB.": (CARTESIAN,),
-    "PORT.": (PORT,),
-}
 
 _CARTESIAN_PATH_OPS = (
     "moveLinearCartesianAbs",
@@ -156,16 +110,6 @@ _PANEL_TITLES = {
     PORT: "data ports: command against feedback",
     CARTESIAN: "Cartesian path",
 }
-
-
-@dataclass
-class Plot:
-    """A case's picture: ``svg`` ("" when nothing could be drawn) and, for
-    each panel a rule asked for that the case's records cannot show, why."""
-
-    title: str
-    svg: str
-    notes: list[str] = field(default_factory=list)
 
 
 @dataclass
@@ -211,7 +155,11 @@ def _latest_settings(context: list[dict]) -> tuple[list[float] | None, float | N
     """Max joint speeds and speed ratio in force, from the calls before."""
     max_speed, ratio = None, None
     for rec in context:
-        if rec.get("type") != "call" or rec.get("code") != 0:
+        if (
+            rec.get("type") != "call"
+            or rec.get("code") != 0
+            or rec["op"] not in SETTINGS_OPERATIONS
+        ):
             continue
         if rec["op"] == "getMaxSpeedJoint" and rec.get("outs"):
             max_speed = _numbers(rec["outs"][0]) or max_speed
@@ -451,17 +399,6 @@ def windowed_speed(t: list[float], q: list[list[float]]) -> tuple[np.ndarray, ..
 
 
 # -- which panels ----------------------------------------------------------------
-
-
-def rule_panels(rule_id: str) -> tuple[str, ...]:
-    """The panels that show ``rule_id``'s evidence (the longest match in
-    ``RULE_PANELS``); () for a rule judged on replies alone or not listed."""
-    best, length = (), -1
-    for key, panels in RULE_PANELS.items():
-        matches = rule_id == key or (key.endswith(".") and rule_id.startswith(key))
-        if matches and len(key) > length:
-            best, length = panels, len(key)
-    return best
 
 
 def _axis_count(s: CaseSeries) -> int:

@@ -732,6 +732,22 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
 
 START_KEY = pytest.StashKey[float]()
 PHASES_KEY = pytest.StashKey[dict]()
+# When each of pytest's phases began (monotonic s), for CaseResult.phases_s.
+PHASE_START_KEY = pytest.StashKey[dict]()
+
+
+@pytest.hookimpl(tryfirst=True)
+def pytest_runtest_call(item: pytest.Item) -> None:
+    item.stash.setdefault(PHASE_START_KEY, {})["call"] = time.monotonic()
+
+
+def _phases_s(item: pytest.Item, end: float) -> dict[str, float]:
+    starts = dict(item.stash.get(PHASE_START_KEY, {}))
+    if START_KEY in item.stash:
+        starts["setup"] = item.stash[START_KEY]
+    order = sorted((t, name) for name, t in starts.items())
+    ends = [t for t, _name in order[1:]] + [end]
+    return {name: e - t for (t, name), e in zip(order, ends, strict=True)}
 
 
 @pytest.hookimpl(hookwrapper=True)
@@ -832,7 +848,13 @@ def _from_exception(rules, outcomes, excinfo, phase: str):
     return {r: (Verdict.ERROR, text) for r in rules}
 
 
-def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
+def _add_result(
+    run: Session,
+    item: pytest.Item,
+    outcomes,
+    duration_s: float,
+    phases_s: dict[str, float] | None = None,
+):
     case_id = case_id_of(item)
     if run.interrupted:
         # Whatever the case saw once the arm was stopped under it is no
@@ -850,6 +872,7 @@ def _add_result(run: Session, item: pytest.Item, outcomes, duration_s: float):
         duration_s=duration_s,
         operations=ops,
         notes=list(judge.notes) if judge is not None else [],
+        phases_s=phases_s or {},
     )
     run.results.append(result)
     item.config.hook.pytest_jara_case_finished(
@@ -896,13 +919,15 @@ def _judge_every_reply(run: Session, item: pytest.Item) -> None:
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_teardown(item: pytest.Item, nextitem):
+    item.stash.setdefault(PHASE_START_KEY, {})["teardown"] = time.monotonic()
     yield
     run = _session(item.config)
     if run is None or run.common is None:
         return
-    start = item.stash.get(START_KEY, time.monotonic())
+    end = time.monotonic()
+    start = item.stash.get(START_KEY, end)
     outcomes = _verdicts_of(item)
-    _add_result(run, item, outcomes, time.monotonic() - start)
+    _add_result(run, item, outcomes, end - start, _phases_s(item, end))
     _judge_every_reply(run, item)
     case_id = case_id_of(item)
     if run.link_broken(case_id) and not _target_alive(run):

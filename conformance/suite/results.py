@@ -83,6 +83,7 @@ class CaseVerdict:
     duration_s: float
     operations: list[str]
     notes: list[str] = field(default_factory=list)  # what the case reported
+    phases_s: dict[str, float] = field(default_factory=dict)  # see CaseResult
 
 
 @dataclass
@@ -109,6 +110,7 @@ def rule_results(session: Session) -> list[RuleResult]:
                     round(result.duration_s, 4),
                     list(result.operations),
                     [n for n in result.notes if n.startswith(f"{rule_id}:")],
+                    {k: round(v, 4) for k, v in result.phases_s.items()},
                 )
             )
     has_middle = session.options.middle_ref is not None

@@ -83,6 +83,9 @@ class CaseResult:
     duration_s: float
     operations: list[str]
     notes: list[str] = field(default_factory=list)
+    # Seconds in each of pytest's phases: "setup" (the known-state reset),
+    # "call" (the case) and "teardown" (the arm put back).
+    phases_s: dict[str, float] = field(default_factory=dict)
 
 
 @dataclass

@@ -29,9 +29,7 @@ from __future__ import annotations
 
 import functools
 import os
-import pickle
 import signal
-import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -41,20 +39,13 @@ from typing import Any, BinaryIO
 import jara_idl
 
 from conformance import __version__
+from conformance.link.helper_pipe import lowest_priority, read_frames
 from conformance.link.records import CallRecord, safe_text, to_jsonable
 from conformance.spec.vocabulary import ReplyClass, classify_code
 
-FRAME_HEADER = struct.Struct("<I")
-PICKLE_PROTOCOL = 5
 READY_LINE = b"ready\n"
 UNRECORDED = "unrecorded"  # the tag of a call the proxy could not capture
 EXIT_BROKEN = 2
-# The judge runs at the lowest priority (SCHED_IDLE, else this niceness): when
-# an application calls flat out and the judge falls behind, the processes a
-# call passes through (the application, the proxy, the arm) get the processor
-# first, and the judge catches up in the gaps (the proxy's feed bounds how far
-# behind it may be).
-JUDGE_NICENESS = 19
 
 
 @dataclass
@@ -76,25 +67,6 @@ class Captured:
     t_end: float
     wall_start: float
     in_flight: tuple[str, ...]
-
-
-def frame(value: Any) -> bytes:
-    """One frame of the feed: length, then the pickle of ``value``."""
-    blob = pickle.dumps(value, protocol=PICKLE_PROTOCOL)
-    return FRAME_HEADER.pack(len(blob)) + blob
-
-
-def read_frames(stream: BinaryIO):
-    """The values of the frames on ``stream``, until its end (or a cut frame)."""
-    while True:
-        header = stream.read(FRAME_HEADER.size)
-        if len(header) < FRAME_HEADER.size:
-            return
-        (size,) = FRAME_HEADER.unpack(header)
-        blob = stream.read(size)
-        if len(blob) < size:
-            return
-        yield pickle.loads(blob)
 
 
 @functools.cache
@@ -282,25 +254,11 @@ def serve_feed(stream: BinaryIO, ready: BinaryIO | None, say: Any = print_line) 
     return judge.finish(bool(end.get("completed")), end.get("abort_reason"))
 
 
-def _lowest_priority() -> None:
-    """SCHED_IDLE where the system has it: any process that wakes takes the
-    processor from the judge at once; else the highest niceness."""
-    try:
-        os.sched_setscheduler(0, os.SCHED_IDLE, os.sched_param(0))
-        return
-    except (AttributeError, OSError):
-        pass
-    try:
-        os.nice(JUDGE_NICENESS)
-    except OSError:
-        pass  # judged at the proxy's own priority
-
-
 def main() -> int:
     """``python -m conformance.traffic.judge_process READY_FD``: the proxy's child."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
-    _lowest_priority()
+    lowest_priority()
     jara_idl.load()  # the stubs' classes, before any call is unpickled
     ready = os.fdopen(int(sys.argv[1]), "wb") if len(sys.argv) > 1 else None
     try:

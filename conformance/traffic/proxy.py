@@ -45,6 +45,7 @@ import jara_idl
 import jara_idl.ior
 
 from conformance.link.client import classify_exception, describe_exception
+from conformance.link.helper_pipe import frame
 from conformance.link.orb import FALLBACK_CALL_TIMEOUT_S
 from conformance.link.records import to_jsonable
 from conformance.link.target import TargetError, open_target, read_reference
@@ -55,7 +56,7 @@ from conformance.spec.profile import (
     load_profile,
 )
 from conformance.spec.vocabulary import COMMON_OPERATIONS, MIDDLE_OPERATIONS
-from conformance.traffic.judge_process import READY_LINE, UNRECORDED, frame
+from conformance.traffic.judge_process import READY_LINE, UNRECORDED
 from conformance.traffic.judge_process import print_line as _say
 
 COMMON_KEY = "JARA_ARM_Common"

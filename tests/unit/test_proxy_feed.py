@@ -21,13 +21,9 @@ import jara_idl
 import pytest
 from conftest import TIMEOUT_SCALE
 
+from conformance.link.helper_pipe import FRAME_HEADER, frame, read_frames
 from conformance.traffic import proxy
-from conformance.traffic.judge_process import (
-    FRAME_HEADER,
-    UNRECORDED,
-    frame,
-    read_frames,
-)
+from conformance.traffic.judge_process import UNRECORDED
 from conformance.traffic.proxy import Forwarder, JudgeFeed
 
 J, _ = jara_idl.load()

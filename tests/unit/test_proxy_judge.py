@@ -15,6 +15,7 @@ import pytest
 
 import conformance.report.plots  # noqa: F401 - the judge's lazy imports, at collection
 import conformance.report.verifier_report  # noqa: F401 - so that each test's time is its own
+from conformance.link.helper_pipe import frame
 from conformance.link.records import to_jsonable
 from conformance.report.mcap_trace import read_trace
 from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
@@ -23,7 +24,6 @@ from conformance.traffic.judge_process import (
     READY_LINE,
     UNRECORDED,
     Captured,
-    frame,
     serve_feed,
 )
 

@@ -245,6 +245,21 @@ def test_trace_is_readable_while_written_when_cut_and_when_closed(tmp_path):
     assert [c["case_id"] for c in done.cases] == ["case0"]
 
 
+def test_the_trace_queues_records_and_writes_them_before_the_case_they_belong_to(
+    tmp_path,
+):
+    path = tmp_path / "trace.mcap"
+    writer = TraceWriter(path, {"seed": 1})
+    for i in range(100):
+        writer(_call(i, "case0"))
+    writer(SampleRecord(time.monotonic(), time.time(), "state", 3, "case0"))
+    writer.add_case({"case_id": "case0", "outcomes": {}}, time.time())
+    live = read_trace(path)  # the case's end made everything durable
+    assert len(live.calls) == 100 and len(live.samples) == 1
+    assert [c["case_id"] for c in live.cases] == ["case0"]
+    writer.close()
+
+
 # -- compare -------------------------------------------------------------------
 
 
@@ -348,6 +363,7 @@ def test_verify_package_on_a_file_that_is_no_package(tmp_path, capsys):
 
 # -- issue 17: plots chosen by the rule, the header's units, re-tarred packages -
 
+from conformance.report import panels as report_panels  # noqa: E402
 from conformance.report import plots as report_plots  # noqa: E402
 from conformance.report.package import member_name, read_archive  # noqa: E402
 from conformance.spec.rules import load_catalogue  # noqa: E402
@@ -376,7 +392,7 @@ def _joint_series(axes: int = 3, gripper_axis: int | None = None):
 
 
 def test_the_panel_is_chosen_by_the_rule():
-    panels = report_plots.rule_panels
+    panels = report_panels.rule_panels
     assert panels("STATE.SERVO") == ("state",)
     assert panels("STATE.RESERVED") == ("state",)
     assert panels("COMMON.SERVO.2") == ("state",)
@@ -387,7 +403,7 @@ def test_the_panel_is_chosen_by_the_rule():
     assert panels("PORT.CMD.1") == ("port",)
     assert panels("RET.1") == ()  # judged on the replies: the calls are its evidence
     # Every rule of the spec has its entry: a new rule is given its panel.
-    table = report_plots.RULE_PANELS
+    table = report_panels.RULE_PANELS
     for rule_id in load_catalogue().ids():
         assert any(
             rule_id == key or (key.endswith(".") and rule_id.startswith(key))
