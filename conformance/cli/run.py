@@ -340,6 +340,13 @@ def _pytest_args(args, common: str, middle: str | None, target_args, seed: int):
     return out
 
 
+def _import_for_the_run() -> None:
+    """What pytest imports first thing (its Hypothesis plugin: about half a
+    second), imported while the bundled reference starts."""
+    # lazy: only to overlap the reference's start-up; pytest imports it anyway
+    import hypothesis  # noqa: F401
+
+
 def run_suite(args: argparse.Namespace) -> int:
 
     if getattr(args, "dry_run", False):
@@ -383,7 +390,9 @@ def run_suite(args: argparse.Namespace) -> int:
         # A sign of life until the run's own progress takes over.
         terminal.activity("starting the bundled reference arm and the run")
         try:
-            reference = start_reference(args.reference_model, report_dir, serve_args)
+            reference = start_reference(
+                args.reference_model, report_dir, serve_args, _import_for_the_run
+            )
         except ReferenceError_ as exc:
             terminal.activity_done()
             console.line(f"jara-conform run: {exc}", err=True)

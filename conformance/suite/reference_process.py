@@ -93,8 +93,17 @@ def _die_with_parent() -> Callable[[], None] | None:
 
 
 def start_reference(
-    model: str, log_dir: Path, extra_args: tuple[str, ...] = ()
+    model: str,
+    log_dir: Path,
+    extra_args: tuple[str, ...] = (),
+    while_starting: Callable[[], object] | None = None,
 ) -> ReferenceArm:
+    """Start the bundled reference arm and wait until it is ready.
+
+    ``while_starting`` is called once the process is started and before the
+    wait: work the caller needs anyway (its imports) overlaps the arm's own
+    start-up.
+    """
     log_dir.mkdir(parents=True, exist_ok=True)
     log_path = log_dir / "reference-arm.log"
     out_dir = Path(tempfile.mkdtemp(prefix="jara-ref-"))
@@ -126,6 +135,8 @@ def start_reference(
     started = ReferenceArm(process, "", None, log_path)
     limit = time.monotonic() + START_TIMEOUT_S
     try:
+        if while_starting is not None:
+            while_starting()
         while True:
             if out_file.exists():
                 common, middle = parse_target_lines(out_file.read_text())

@@ -355,9 +355,10 @@ def watch_motion(
     """Sample the arm around ``command()`` until it is at rest again.
 
     Sampling starts a few samples before the command (so the trace holds the
-    start) and ends once the arm rests, plus a tail of the state lag (so the
-    trace also shows the bit after the end). A refused command is sampled
-    only for the state lag, enough to show that nothing moved.
+    start) and ends once the arm rests, plus a tail: where the moving bit is
+    sampled, the rest was confirmed with it clear, and the tail is as many
+    state samples again (the bit stays clear); else the state lag. A refused
+    command is sampled for the state lag, enough to show that nothing moved.
     """
     sampler = Sampler.for_session(
         session_, joints=joints, cartesian=cartesian, state=state
@@ -370,10 +371,19 @@ def watch_motion(
         )
         reply = command()
         sent = reply.record.t_end
-        if reply.code == OK:
-            sampler.wait_rest(timeout_s, since=sent + timing.state_lag_s)
+        rested = reply.code == OK and sampler.wait_rest(
+            timeout_s, since=sent + timing.state_lag_s
+        )
         tail_end = time.monotonic() + timing.state_lag_s
-        sampler.wait_for(lambda tr: time.monotonic() >= tail_end, timing.settle_s)
+        if rested and "state" in sampler.kinds:
+            seen = len(sampler.trace.states)
+            sampler.wait_for(
+                lambda tr: len(tr.states) >= seen + REST_CONFIRM_SAMPLES
+                or time.monotonic() >= tail_end,
+                timing.settle_s,
+            )
+        else:
+            sampler.wait_for(lambda tr: time.monotonic() >= tail_end, timing.settle_s)
     return reply, sampler.trace
 
 
