@@ -23,7 +23,7 @@ import numpy as np
 from conformance.spec.tolerances import PROGRESS_TOLERANCE, SYNC_MIN_DISPLACEMENT_RAD
 from conformance.spec.vocabulary import STATE_MOVING
 from conformance.suite.checks import Judge
-from conformance.suite.estimators import Estimate, motion_window, windowed_fits
+from conformance.suite.estimators import Estimate, motion_window, speed_reached
 from conformance.suite.geometry import (
     circle_through,
     pose_error,
@@ -339,28 +339,22 @@ def cruise_not_before(
 ) -> Finding:
     """The motion takes at least ``accel_time_s`` from its departure to reach
     ``reach_fraction`` of its peak speed (the acceleration time is honoured;
-    meaningful for a motion that cruises)."""
-    window = tol.fit_window_s
-    t, q = trace.timely().joint_array(axes)
-    fits = windowed_fits(t, q, window)
-    moved = motion_window(trace, axes, tol.departure)
-    if not fits or moved.departed is None:
+    meaningful for a motion that cruises). What the measurement allows is
+    derived beside the estimator: :meth:`SpeedReached.least_conformant_s`."""
+    reached = speed_reached(trace, axes, tol, reach_fraction, accel_time_s)
+    if reached is None:
         return Finding(False, what, "a sampled motion", "no motion to fit")
-    speeds = np.array([float(np.max(np.abs(f.rate))) for f in fits])
-    peak = float(np.max(speeds))
-    first = next(
-        f.t_mid for f, s in zip(fits, speeds, strict=True) if s >= reach_fraction * peak
-    )
-    # A fit's middle lags the speed it shows by up to half a window.
-    took = first + window / 2.0 - moved.departed
-    needed = reach_fraction * accel_time_s - 2.0 * tol.time_s - window / 2.0
+    needed = reached.least_conformant_s(accel_time_s)
+    took = reached.took_s
     return Finding(
         took >= needed,
         what,
         f"{reach_fraction:.0%} of the peak speed no sooner than "
         f"{accel_time_s:.3g} s × {reach_fraction:.2g} after departure (less "
-        f"{2.0 * tol.time_s + window / 2.0:.3g} s of measurement)",
-        f"reached after {took:.3g} s (peak {peak:.4g})",
+        f"{reached.allowance_s(accel_time_s):.3g} s of measurement: the "
+        "departure threshold's lag, the sampling at departure, the fits' speed "
+        "uncertainty and the timestamps')",
+        f"reached after {took:.3g} s (peak {reached.peak:.4g})",
         took,
     )
 

@@ -4,6 +4,7 @@ on synthetic traces whose truth is known (a trapezoid, a line, an arc)."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -15,10 +16,13 @@ from conformance.link.records import Recorder, SampleRecord
 from conformance.spec.tolerances import Timing
 from conformance.spec.vocabulary import STATE_MOVING, ReplyClass
 from conformance.suite.estimators import (
+    SpeedReached,
     fastest_ptp_duration_s,
     motion_window,
     peak_accel_joint,
     peak_speed_joint,
+    reach_window_s,
+    speed_reached,
 )
 from conformance.suite.geometry import circle_through, pose_error
 from conformance.suite.link_timing import LinkStats, MotionTolerances
@@ -52,11 +56,16 @@ V_MAX = 0.5  # rad/s
 ACCEL_TIME_S = 0.1
 
 
-def trapezoid(distance: float, t: np.ndarray, v: float = V_MAX) -> np.ndarray:
+def trapezoid(
+    distance: float,
+    t: np.ndarray,
+    v: float = V_MAX,
+    accel_time_s: float = ACCEL_TIME_S,
+) -> np.ndarray:
     """Position along a trapezoid of ``distance`` at ``v`` reached in
-    ACCEL_TIME_S, started at t = 0."""
-    a = v / ACCEL_TIME_S
-    t_acc = ACCEL_TIME_S
+    ``accel_time_s``, started at t = 0."""
+    a = v / accel_time_s
+    t_acc = accel_time_s
     d_acc = 0.5 * a * t_acc**2
     t_cruise = (distance - 2 * d_acc) / v
     total = 2 * t_acc + t_cruise
@@ -183,6 +192,90 @@ def test_fastest_ptp_duration():
         2 * math.sqrt(0.01 / 5.0)
     )
     assert fastest_ptp_duration_s([0.0, 0.3], [0.5, 1.0], 0.1) == pytest.approx(0.4)
+
+
+# -- time to cruise: the allowance follows the estimator ---------------------------
+
+# Acceleration times a conformant arm may be set to (s), and cruise speeds
+# (rad/s): a heavy arm's slow ramp is the hard case for the departure
+# detector, whose lag grows as √(threshold × accel time / speed).
+CRUISE_ACCEL_TIMES_S = (0.05, 0.2, 2.0, 11.0)
+CRUISE_SPEEDS_RAD_S = (V_MAX, 0.03)
+# The motions cruise for this share of their acceleration time.
+CRUISE_SHARE = 0.5
+# A conformant ramp passes by at least this (s): a few samples, not luck.
+CRUISE_MIN_MARGIN_S = 3 * CYCLE_S
+
+
+def cruising_trace(accel_time_s: float, v: float, reach_in_s: float) -> Trace:
+    """One axis on a trapezoid at ``v`` that reaches it in ``reach_in_s`` and
+    cruises for CRUISE_SHARE × ``accel_time_s``, sampled every cycle with
+    jitter."""
+    distance = v * (reach_in_s + CRUISE_SHARE * accel_time_s)
+    t = times(2 * reach_in_s + CRUISE_SHARE * accel_time_s, jitter_s=1e-4)
+    q = trapezoid(distance, t, v, accel_time_s=reach_in_s)
+    return joint_trace(t, q[:, None])
+
+
+@pytest.mark.parametrize("accel_time_s", CRUISE_ACCEL_TIMES_S)
+@pytest.mark.parametrize("v", CRUISE_SPEEDS_RAD_S)
+def test_an_exact_ramp_reaches_cruise_in_time_with_margin(accel_time_s, v):
+    """The old fixed allowance (two time uncertainties and half a window,
+    14 ms here) accused the exact ramps of 11 s at 0.5 rad/s and of 2 s and
+    11 s at 0.03 rad/s: the departure detector alone lags them by 30, 52
+    and 121 ms."""
+    trace = cruising_trace(accel_time_s, v, accel_time_s)
+    finding = cruise_not_before(trace, 1, accel_time_s, TOL, "ramp")
+    assert finding.ok, f"{finding.expected}; {finding.actual}"
+    reached = speed_reached(trace, 1, TOL, 0.95, accel_time_s)
+    margin = reached.took_s - reached.least_conformant_s(accel_time_s)
+    assert margin >= CRUISE_MIN_MARGIN_S
+    lag_s = math.sqrt(2 * TOL.departure * accel_time_s / v)
+    assert reached.allowance_s(accel_time_s) >= lag_s
+
+
+@pytest.mark.parametrize("accel_time_s", CRUISE_ACCEL_TIMES_S[1:])
+@pytest.mark.parametrize("v", CRUISE_SPEEDS_RAD_S)
+def test_a_ramp_shorter_than_the_accel_time_is_caught(accel_time_s, v):
+    """No allowance wider than the estimator explains: the ramp in half the
+    time (the accel_time_ignored fault) is caught at every acceleration
+    time the window resolves, and one in 0.8 of it from 2 s on."""
+    for share in (0.5, 0.8) if accel_time_s >= 2.0 else (0.5,):
+        trace = cruising_trace(accel_time_s, v, share * accel_time_s)
+        assert not cruise_not_before(trace, 1, accel_time_s, TOL, "ramp").ok, share
+
+
+def test_the_reach_window_balances_its_span_against_the_jitter():
+    jitter_s = TOL.rate_relative_uncertainty(1.0) / 2
+    assert reach_window_s(TOL, 0.95, 0.05) == TOL.fit_window_s
+    wide = reach_window_s(TOL, 0.95, 11.0)
+    assert wide == pytest.approx(math.sqrt(16 / 3 * 0.95 * jitter_s * 11.0))
+    # At that span the two costs of the window are equal (the sum's minimum).
+    assert 3 * wide / 4 == pytest.approx(4 * 0.95 * jitter_s * 11.0 / wide)
+
+
+def test_least_conformant_time_term_by_term():
+    reached = SpeedReached(
+        fraction=0.95,
+        departed=1.004,
+        still_until=1.002,
+        reached=5.0,
+        peak=0.1,
+        peak_high=0.102,
+        reached_speed_low=0.093,
+        threshold=2e-5,
+        time_s=0.003,
+        departure_time_s=0.004,
+        window_s=0.1,
+    )
+    a = 0.102 / 4.0
+    expected = (0.093 - math.sqrt(2 * a * 2e-5)) / a - 0.002 - 0.004 - 0.003
+    assert reached.least_conformant_s(4.0) == pytest.approx(expected)
+    assert reached.allowance_s(4.0) == pytest.approx(0.95 * 4.0 - expected)
+    assert reached.took_s == pytest.approx(3.996)
+    # No bound on the peak speed: nothing can be judged, nothing is accused.
+    unbounded = dataclasses.replace(reached, peak_high=math.inf)
+    assert unbounded.least_conformant_s(4.0) == -math.inf
 
 
 # -- state bits and order ---------------------------------------------------------
