@@ -353,12 +353,12 @@ def _baseline_min_accel(arm, kind: str) -> float | None:
     )
 
 
-def _restore_accel_time(arm, middle, kind: str) -> None:
+def _restore_accel_time(arm, middle, kind: str, accel_s: float = 0.0) -> None:
     """setAccelTime* has no getter: put the minimum back, the fastest the arm
     declares (the reference's default; a case that set another value knows no
-    better one)."""
+    better one). A motion cut short stops within ``accel_s``, the time set."""
     middle.call("stop")
-    arm.wait_at_rest()
+    arm.wait_at_rest(arm.timing.settle_s + accel_s)
     minimum = _baseline_min_accel(arm, kind)
     if minimum is not None:
         middle.call(f"setMinAccelTime{kind}", minimum)
@@ -509,15 +509,22 @@ def _step_rad(session_) -> float:
     return step * QUICK_STEP_FRACTION if session_.options.quick else step
 
 
-def _accel_window_s(tol: MotionTolerances, accel_s: float) -> float:
-    return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * accel_s)
+def _accel_window_s(
+    tol: MotionTolerances, accel_s: float, trace: Trace, axes: int | None
+) -> float:
+    """ACCEL_WINDOW_FRACTION of the acceleration phase: the acceleration
+    time, or half the motion when that is shorter (a triangular profile, whose
+    phases a window of the acceleration time would straddle or outlast)."""
+    phase_s = min(accel_s, _duration(trace, axes, tol) / 2.0)
+    return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * phase_s)
 
 
 def _cruising_ratio(arm, target, vmax, accel_s: float) -> int:
     """The highest ratio (up to the reset's) at which a move to ``target``
     cruises: every axis that moves needs longer than the acceleration time at
     that speed, or "cruise no sooner than the acceleration time" means nothing
-    (a short, triangular profile never cruises)."""
+    (a short, triangular profile never cruises). At least 1 %, which a long
+    acceleration time may leave too fast to cruise (see :func:`_cruised`)."""
     start = np.asarray(arm.baseline.start_joint[: arm.axis_num])
     travel = np.abs(np.asarray(target) - start)
     moving = travel > 1e-9
@@ -525,6 +532,15 @@ def _cruising_ratio(arm, target, vmax, accel_s: float) -> int:
         return arm.speed_ratio_percent
     fits = travel[moving] / (vmax[moving] * accel_s * CRUISE_MARGIN)
     return max(1, min(arm.speed_ratio_percent, int(100 * float(fits.min()))))
+
+
+def _cruised(trace: Trace, axes: int, tol: MotionTolerances, accel_s: float) -> bool:
+    """The motion lasted as long as a trapezoid that cruises for
+    CRUISE_MARGIN - 1 of its acceleration time: a profile that honours
+    ``accel_s`` and lasts that long cannot be a triangle that accelerates
+    at the limit, whose time to its peak says nothing of the acceleration
+    time."""
+    return _duration(trace, axes, tol) >= (1.0 + CRUISE_MARGIN) * accel_s
 
 
 def _ratio_fraction(arm) -> float:
@@ -537,15 +553,25 @@ def _lower_ratio(arm) -> int:
 
 
 def _watched(
-    judge, rule, session_, command, what: str, cartesian: bool = True
+    judge,
+    rule,
+    session_,
+    command,
+    what: str,
+    cartesian: bool = True,
+    timeout_s: float | None = None,
 ) -> Trace:
-    reply, trace = watch_motion(session_, command, cartesian=cartesian)
+    reply, trace = watch_motion(
+        session_, command, cartesian=cartesian, timeout_s=timeout_s
+    )
     judge.expect_code(rule, reply, OK, what)
     require_trace(judge, rule, trace)
     return trace
 
 
-def _joint_move(judge, rule, session_, middle, target) -> Trace:
+def _joint_move(
+    judge, rule, session_, middle, target, timeout_s: float | None = None
+) -> Trace:
     return _watched(
         judge,
         rule,
@@ -553,7 +579,19 @@ def _joint_move(judge, rule, session_, middle, target) -> Trace:
         lambda: middle.call("movePTPJointAbs", list(target)),
         f"movePTPJointAbs({list(target)})",
         cartesian=False,  # denser joint samples
+        timeout_s=timeout_s,
     )
+
+
+def _require_arrival(judge, rule, trace: Trace, axes: int, tol, waited_s: float):
+    """Stop the case as an ``error`` if the motion had not ended when the
+    sampling did: a cut trace shows no peak speed and no end to judge."""
+    if motion_window(trace, axes, tol.departure).arrived is None:
+        judge.error(
+            rule,
+            f"the motion had not ended after {waited_s:.1f} s of sampling "
+            "(the fastest profile within the limits plus the settling time)",
+        )
 
 
 def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
@@ -777,30 +815,45 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
         judge.expect_code(
             rule, middle.call("setSpeedJoint", ratio), OK, f"setSpeedJoint({ratio})"
         )
-        trace = _joint_move(judge, rule, session_, middle, target)
+        start = arm.baseline.start_joint[:n]
+        delta = [t - s for t, s in zip(target, start, strict=True)]
+        waited_s = session_.timing.settle_s + fastest_ptp_duration_s(
+            delta, vmax * ratio / 100.0, accel_s
+        )
+        trace = _joint_move(judge, rule, session_, middle, target, waited_s)
+        _require_arrival(judge, rule, trace, n, tol, waited_s)
         limit = vmax * (ratio / 100.0) / accel_s
-        judge_finding(
-            judge,
-            rule,
-            accel_within(
-                peak_accel_joint(trace, n, tol, _accel_window_s(tol, accel_s)),
-                limit,
-                ACCEL_MARGIN,
-                f"peak joint accelerations with accel time {accel_s:.3g} s",
-                "rad/s²",
-            ),
+        window_s = _accel_window_s(tol, accel_s, trace, n)
+        peak = accel_within(
+            peak_accel_joint(trace, n, tol, window_s),
+            limit,
+            ACCEL_MARGIN,
+            f"peak joint accelerations with accel time {accel_s:.3g} s",
+            "rad/s²",
         )
-        finding = cruise_not_before(
-            trace,
-            n,
-            accel_s,
-            tol,
-            "time from departure to cruise after a refused setAccelTimeJoint",
-        )
-        judge_finding(judge, "MID.ACCEL.2", finding)
-        judge_finding(judge, rule, finding)
+        judge_finding(judge, rule, peak)
+        if _cruised(trace, n, tol, accel_s):
+            finding = cruise_not_before(
+                trace,
+                n,
+                accel_s,
+                tol,
+                "time from departure to cruise after a refused setAccelTimeJoint",
+            )
+            judge_finding(judge, "MID.ACCEL.2", finding)
+            judge_finding(judge, rule, finding)
+        else:
+            # The refused value in force would have doubled the acceleration
+            # at least: the peak shows it when no cruise does.
+            judge_finding(judge, "MID.ACCEL.2", peak)
+            judge.passed(
+                rule,
+                f"the step did not cruise at {ratio} % with accel time "
+                f"{accel_s:.3g} s: the time to cruise was not judged, the peak "
+                "acceleration was",
+            )
     finally:
-        _restore_accel_time(arm, middle, "Joint")
+        _restore_accel_time(arm, middle, "Joint", accel_s)
 
 
 @pytest.mark.rules("MID.ACCEL.3")
@@ -827,7 +880,9 @@ def test_tool_acceleration_time_is_honoured(
             judge,
             rule,
             accel_within(
-                peak_accel_cartesian(trace, tol, _accel_window_s(tol, accel_s)),
+                peak_accel_cartesian(
+                    trace, tol, _accel_window_s(tol, accel_s, trace, None)
+                ),
                 vmax * _ratio_fraction(arm) / accel_s,
                 ACCEL_MARGIN,
                 f"peak tool acceleration with accel time {accel_s:.3g} s",
@@ -835,7 +890,7 @@ def test_tool_acceleration_time_is_honoured(
             ),
         )
     finally:
-        _restore_accel_time(arm, middle, "Cartesian")
+        _restore_accel_time(arm, middle, "Cartesian", accel_s)
 
 
 # -- MID.LIMIT.1: the Cartesian soft-limit box ------------------------------------
