@@ -515,7 +515,9 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
 
         # -- after every step ----------------------------------------------------
         def settle_bits(self, what: str) -> None:
-            time.sleep(timing.state_lag_s)  # a bit may lag its event
+            # A bit may lag its event by the arm's lag; the model is judged
+            # by states, not by time, and later steps read the bits again.
+            time.sleep(timing.arm_lag_s)
             bits = read_state()
             rule_id = _bits_rule(self.model, bits)
             before = self.model.describe()
@@ -625,7 +627,7 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
                 time.sleep(timing.poll_interval_s)
             last = arm.joints()
             while time.monotonic() < limit:
-                time.sleep(timing.state_lag_s)
+                time.sleep(timing.arm_lag_s)
                 now = arm.joints()
                 if max_abs_diff(now, last) <= session_.profile.feedback_noise:
                     break

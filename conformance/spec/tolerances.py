@@ -14,6 +14,10 @@ from dataclasses import dataclass
 SETTLE_MOTION_LIMIT_S = 10.0
 # How many command cycles a state bit may lag behind the event it reports.
 STATE_LAG_CYCLES = 5
+# What the suite adds to that lag where it judges a bit against its own clock
+# (s, before --timeout-scale): the host's scheduling and the motion estimators'
+# own lag (issue 19 is to derive it from the measurement).
+STATE_LAG_HOST_MARGIN_S = 0.05
 # Polling faster than this only loads the link; slower misses short events.
 MIN_POLL_INTERVAL_S = 0.001
 # Distance within which the arm counts as at a pose it was sent to (rad or m).
@@ -76,9 +80,21 @@ class Timing:
         return max(self.cmd_cycle_s, MIN_POLL_INTERVAL_S)
 
     @property
+    def arm_lag_s(self) -> float:
+        """How long the arm may take, on its own clock, to show an event in its
+        state bits: STATE_LAG_CYCLES cycles. A reading sent at least this long
+        after the reply to a command shows the command's effect (the link only
+        delays the reading further), so the suite waits this long, not
+        ``state_lag_s``, before a reading it judges by a model of states
+        rather than by time (the stateful case)."""
+        return STATE_LAG_CYCLES * self.cmd_cycle_s * self.scale
+
+    @property
     def state_lag_s(self) -> float:
-        """How long after an event its state bit must show it."""
-        return STATE_LAG_CYCLES * self.cmd_cycle_s * self.scale + 0.05 * self.scale
+        """How long after an event its state bit must show it, as the suite
+        measures it on its own clock (the arm's lag, and a margin for the host:
+        scheduling and the estimators' own lag)."""
+        return self.arm_lag_s + STATE_LAG_HOST_MARGIN_S * self.scale
 
     @property
     def settle_s(self) -> float:
