@@ -1,8 +1,10 @@
 """Every reference model passes every rule that applies to it (spec 3).
 
-The default tier runs the quick suite against six_axis; every other model
-(and six_axis without its gripper, and with its own URDF given) runs the whole
-strict suite under ``@pytest.mark.slow``. Each run is one ``jara-conform run``
+The default tier's run of six_axis is tests/e2e/test_suite_run.py's whole
+run (and the quality tier's quick run of the reference); here, under
+``@pytest.mark.slow``, the quick suite against six_axis, and every other model
+(and six_axis without its gripper, and with its own URDF given) the whole
+strict suite. Each run is one ``jara-conform run``
 subprocess, which starts and stops its own reference arm.
 """
 
@@ -99,6 +101,7 @@ def assert_passes_what_applies(done, report, axis_num: int) -> None:
         assert rules["MID.AXES.7"]["verdict"] == "not_applicable"
 
 
+@pytest.mark.slow
 def test_quick_suite_passes_on_six_axis(tmp_path):
     done, report = run_suite(tmp_path, "--quick")
     assert_passes_what_applies(done, report, 6)

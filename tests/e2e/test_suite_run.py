@@ -66,6 +66,25 @@ def test_reference_passes_every_rule_of_sections_1_and_2(reference_run):
             assert found[rule.id] == "pass", (rule.id, report["rules"])
 
 
+def test_reference_is_driven_into_every_motion_rule_of_section_3(reference_run):
+    """The whole run passes section 3 too: every rule that applies to a
+    six-axis arm passes, the seven-axis rule does not apply (the default
+    tier's one run of the motion rules; the other models are the slow tier's,
+    tests/e2e/test_reference_models.py)."""
+    _, report = reference_run
+    section_3 = {
+        rule["id"]: rule["verdict"]
+        for rule in report["rules"]
+        if rule["section"].startswith("3")
+    }
+    assert section_3 and all(
+        v in ("pass", "not_applicable") for v in section_3.values()
+    ), section_3
+    for rule_id in ("MID.PTP.J.1", "MID.LIN.2", "MID.CIRC.1", "MID.AXES.6", "MID.FB.1"):
+        assert section_3[rule_id] == "pass", rule_id
+    assert section_3["MID.AXES.7"] == "not_applicable"
+
+
 def test_report_lists_every_spec_rule_once(reference_run):
     _, report = reference_run
     ids = [rule["id"] for rule in report["rules"]]
