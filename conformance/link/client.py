@@ -14,6 +14,13 @@ A call is made in four steps, always the same:
 
 The arm's behaviour never raises out of :meth:`ArmClient.call`: a CORBA
 exception, a timeout or a malformed reply is a :class:`Reply` like any other.
+
+An operation that hangs is met once (issue 16, item 3): once it has outlived
+its deadline :data:`CALLS_PAST_DEADLINE` times, it is not called again in the
+run. Each later call of it returns at once a TIMEOUT reply whose exception
+says so (``not called: getHome never answered (3.0 s) earlier in the run``),
+recorded like any call, so that a hanging getter costs the run seconds, not a
+deadline per case.
 The motion envelope (the profile's safety bounds) belongs between steps 1
 and 2, so that no case can send a motion outside it.
 """
@@ -47,6 +54,12 @@ from conformance.spec.vocabulary import (
 BASE_CALL_DEADLINE_S = 3.0
 # However small the scale, a call gets at least this long (s).
 MIN_CALL_DEADLINE_S = 1.0
+# How many calls of one operation may outlive their deadline before it is no
+# longer called in the run: the first, and once more (a loaded host may delay
+# one reply; an operation that hangs twice hangs).
+CALLS_PAST_DEADLINE = 2
+# The exception text of a call not made because its operation hung before.
+NOT_CALLED_PREFIX = "not called: "
 
 _OPERATIONS = {"common": COMMON_OPERATIONS, "middle": MIDDLE_OPERATIONS}
 _OPERATION_SETS = {name: frozenset(ops) for name, ops in _OPERATIONS.items()}
@@ -177,6 +190,18 @@ def _signature(interface: str, op: str) -> tuple[tuple[CORBA.TypeCode, ...], int
 _Outcome = tuple[int | None, str | None, tuple, ReplyClass, str | None]
 
 
+_monotonic = time.monotonic
+_wall_clock = time.time
+
+
+def _json_outs(outs: tuple) -> list:
+    """The out-parameters as JSON values; a single integer (getState, the
+    commonest call) without a walk."""
+    if len(outs) == 1 and type(outs[0]) is int:
+        return [outs[0]]
+    return to_jsonable(outs)
+
+
 def _read(n_outs: int, result: Any) -> _Outcome:
     """Split omniORB's result into the RETURN_ID and the out-parameters."""
     if n_outs:
@@ -216,6 +241,11 @@ class ArmClient:
         # The operations without in-arguments already called once: their bound
         # method and number of out-parameters (the short path of call()).
         self._getters: dict[str, tuple[Callable[..., Any], int]] = {}
+        # op -> how many of its calls outlived their deadline so far.
+        self._timeouts: dict[str, int] = {}
+        # op -> the exception text of its calls from now on: those it has
+        # hung in (CALLS_PAST_DEADLINE), which are no longer made.
+        self._hung: dict[str, str] = {}
         self.recorder = recorder
         self._deadline_s = 0.0
         self.deadline_s = deadline_s
@@ -238,6 +268,10 @@ class ArmClient:
     @property
     def operations(self) -> tuple[str, ...]:
         return _OPERATIONS[self.interface]
+
+    def hung(self, op: str) -> str | None:
+        """Why ``op`` is no longer called (it hung before), or None."""
+        return self._hung.get(op)
 
     def __getattr__(self, op: str) -> Callable[..., Reply]:
         if op.startswith("_") or op not in _OPERATIONS.get(
@@ -268,22 +302,27 @@ class ArmClient:
         else:
             args = []
             method, n_outs = known
+        not_sent = self._hung.get(op)
+        if not_sent is not None:
+            return self._not_called(op, args, not_sent)
         # The envelope: raises EnvelopeRefusal (nothing sent) for a command
         # that would leave it.
         ticket = guard.before(op, args) if guard is not None else None
         recorder = self.recorder
         seq = recorder.next_seq()
-        wall_start = time.time()
-        t_start = time.monotonic()
+        wall_start = _wall_clock()
+        t_start = _monotonic()
         try:
             result = method(*args)
         except Exception as exc:  # noqa: BLE001 - every failure is a reply
-            t_end = time.monotonic()
+            t_end = _monotonic()
             code, comment, outs = None, None, ()
             reply_class = classify_exception(exc)
             exception: str | None = describe_exception(exc)
+            if reply_class is ReplyClass.TIMEOUT:
+                self._past_deadline(op, t_end - t_start)
         else:
-            t_end = time.monotonic()
+            t_end = _monotonic()
             code, comment, outs, reply_class, exception = _read(n_outs, result)
         record = CallRecord(
             seq,
@@ -291,8 +330,8 @@ class ArmClient:
             op,
             to_jsonable(args) if args else [],
             code,
-            None if comment is None else safe_text(comment),
-            to_jsonable(outs),
+            comment if comment is None or comment.isascii() else safe_text(comment),
+            _json_outs(outs),
             reply_class,
             exception,
             t_start,
@@ -304,6 +343,40 @@ class ArmClient:
         if guard is not None:
             guard.after(ticket, op, record, outs)
         return Reply(code, comment or "", outs, reply_class, exception, record)
+
+    def _past_deadline(self, op: str, waited_s: float) -> None:
+        """Count a call of ``op`` that outlived its deadline; the last one
+        allowed makes ``op`` one that is no longer called."""
+        count = self._timeouts[op] = self._timeouts.get(op, 0) + 1
+        if count >= CALLS_PAST_DEADLINE:
+            self._hung[op] = (
+                f"{NOT_CALLED_PREFIX}{op} never answered ({waited_s:.1f} s) "
+                "earlier in the run"
+            )
+
+    def _not_called(self, op: str, args: list, why: str) -> Reply:
+        """The reply of a call of a hung operation, which is not sent: a
+        TIMEOUT that says why, recorded like a call (nothing reaches the arm,
+        so the envelope is not consulted)."""
+        recorder = self.recorder
+        now = time.monotonic()
+        record = CallRecord(
+            recorder.next_seq(),
+            self.interface,
+            op,
+            to_jsonable(args) if args else [],
+            None,
+            None,
+            [],
+            ReplyClass.TIMEOUT,
+            why,
+            now,
+            now,
+            time.time(),
+            recorder.case_id,
+        )
+        recorder.emit(record)
+        return Reply(None, "", (), ReplyClass.TIMEOUT, why, record)
 
     def _method(self, op: str) -> tuple[Callable[..., Any], int]:
         """The object's bound method for ``op`` and its number of out-parameters

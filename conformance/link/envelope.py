@@ -872,7 +872,10 @@ class EnvelopeGuard:
             if self._end is not None and all(lo == hi for lo, hi in self._end):
                 self._reach = list(self._end)
                 if self._anchor is None:
-                    self._anchor = self._poses_at.get(self._pose_key())
+                    # (Every getState at rest comes here: no key to build when
+                    # no pose was ever read at rest.)
+                    if self._poses_at:
+                        self._anchor = self._poses_at.get(self._pose_key())
                     self._cart_end = self._anchor_end()
 
     def _pose_key(self) -> tuple | None:
