@@ -15,14 +15,15 @@ A call is made in four steps, always the same:
 The arm's behaviour never raises out of :meth:`ArmClient.call`: a CORBA
 exception, a timeout or a malformed reply is a :class:`Reply` like any other.
 
+The motion envelope (the profile's safety bounds) belongs between steps 1
+and 2, so that no case can send a motion outside it.
+
 An operation that hangs is met once (issue 16, item 3): once it has outlived
 its deadline :data:`CALLS_PAST_DEADLINE` times, it is not called again in the
 run. Each later call of it returns at once a TIMEOUT reply whose exception
 says so (``not called: getHome never answered (3.0 s) earlier in the run``),
 recorded like any call, so that a hanging getter costs the run seconds, not a
 deadline per case.
-The motion envelope (the profile's safety bounds) belongs between steps 1
-and 2, so that no case can send a motion outside it.
 """
 
 from __future__ import annotations
