@@ -7,7 +7,12 @@ offset. Before every case (and every Hypothesis example) :meth:`ArmState.reset`
 stops any motion, clears alarms, switches the servo on, sets the speed ratio,
 restores every baseline setting that differs, and brings the arm back to where
 it started. A reset that cannot be made is an ``error`` of the case: the case
-would otherwise judge an arm in an unknown state.
+would otherwise judge an arm in an unknown state. An operation that never
+answers costs the reset only what its own call costs (the client stops calling
+it, see conformance/link/client.py) and stops it only where the reset cannot do
+without it: an optional getter of the baseline is then left unread, and
+``stop``, ``clearAlarms`` and ``getActiveAlarm`` are judged by the state bits
+the arm shows instead.
 
 It also knows how to provoke an alarm the way any Middle arm allows (spec
 COMMON.ALARM.*): a small Cartesian soft-limit box and an arc whose three points
@@ -43,6 +48,7 @@ from conformance.spec.vocabulary import (
     STATE_ALARM,
     STATE_MOVING,
     STATUS_ERR,
+    ReplyClass,
 )
 from conformance.suite.checks import describe_reply
 
@@ -139,6 +145,50 @@ class Baseline:
     base_offset: list[list[float]] | None = None
 
 
+@dataclass(frozen=True)
+class AxesGuess:
+    """What the suite takes the arm's axes to be when getManipInfo cannot say:
+    ``axis_num`` arm axes, and a gripper axis after them in the feedback."""
+
+    axis_num: int
+    is_gripper: bool
+    source: str  # for the run's note: where the count was taken from
+
+
+def guess_axes(
+    feedback_len: int, soft_limit_len: int, profile_axes: int | None
+) -> AxesGuess | str:
+    """The arm's axes from what else it shows, or why they cannot be known.
+
+    The profile's joint box (one range per arm axis) decides when it is given;
+    else getFeedbackPosJoint's length does, getSoftLimitJoint's (one range per
+    arm axis, the gripper excluded) telling a gripper axis apart: the same
+    length is no gripper, one less is a gripper. Any other combination leaves
+    the count unknown.
+    """
+    if profile_axes is not None:
+        if feedback_len in (profile_axes, profile_axes + 1):
+            return AxesGuess(
+                profile_axes,
+                feedback_len == profile_axes + 1,
+                "the profile's joint box and getFeedbackPosJoint's length",
+            )
+        return (
+            f"the profile's joint box has {profile_axes} axes but "
+            f"getFeedbackPosJoint gives {feedback_len} values"
+        )
+    if soft_limit_len >= 1 and feedback_len in (soft_limit_len, soft_limit_len + 1):
+        return AxesGuess(
+            soft_limit_len,
+            feedback_len == soft_limit_len + 1,
+            "getFeedbackPosJoint's length (and getSoftLimitJoint's)",
+        )
+    return (
+        f"getFeedbackPosJoint gives {feedback_len} values and getSoftLimitJoint "
+        f"{soft_limit_len} ranges: the axis count is not known"
+    )
+
+
 def limits_of(limit_seq) -> list[tuple[float, float]]:
     return [(float(v.lower), float(v.upper)) for v in limit_seq]
 
@@ -182,6 +232,10 @@ class ArmState:
         self.timing = timing
         self.speed_ratio_percent = speed_ratio_percent
         self.baseline: Baseline | None = None
+        # Where getManipInfo could not be read: the axes taken from elsewhere
+        # (then axis_num is theirs), or why the cases that need them are blocked.
+        self.axes_guess: AxesGuess | None = None
+        self.manip_info_blocked = ""
         # Who can press the emergency stop in this run (None: nobody, so the
         # cases that need it are left out for want of --operator).
         self.emergency_stop: EmergencyStop | None = None
@@ -196,6 +250,16 @@ class ArmState:
     def _get(self, client: ArmClient, op: str, *args) -> Reply:
         reply = client.call(op, *args)
         if reply.reply_class in BROKEN_LINK:
+            raise ArmStateError(f"{op}: {describe_reply(reply)}")
+        return reply
+
+    def _tolerant(self, client: ArmClient, op: str, *args) -> Reply:
+        """A call whose effect the reset then reads from the state bits: one
+        that outlives its deadline (or hung before) is no reason to stop here;
+        the state the arm shows decides (and a target that is gone fails the
+        getState that follows)."""
+        reply = client.call(op, *args)
+        if reply.reply_class in BROKEN_LINK and reply.reply_class != ReplyClass.TIMEOUT:
             raise ArmStateError(f"{op}: {describe_reply(reply)}")
         return reply
 
@@ -237,8 +301,10 @@ class ArmState:
         return base
 
     def _optional(self, client: ArmClient, op: str, convert):
-        """A getter's value, or None when the arm does not answer it with OK."""
-        reply = self._get(client, op)
+        """A getter's value, or None when the arm does not answer it with OK
+        (nor at all: a getter that outlives its deadline is left unread, and
+        the setting it reads is then not restored)."""
+        reply = self._tolerant(client, op)
         if reply.code != OK:
             return None
         value = reply.outs[0] if len(reply.outs) == 1 else reply.outs
@@ -317,12 +383,12 @@ class ArmState:
         assert base is not None, "read_baseline() first"
         c, m = self.common, self.middle
         if m is not None:
-            self._get(m, "stop")
+            self._tolerant(m, "stop")
             self.wait_at_rest()
-        self._get(c, "clearAlarms")
+        self._tolerant(c, "clearAlarms")
         # Judge "cleared" by what the arm shows; a getActiveAlarm that does not
         # answer is for the alarm cases to judge, not a reason to stop here.
-        alarms = self._get(c, "getActiveAlarm")
+        alarms = self._tolerant(c, "getActiveAlarm")
         listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
         if listed or self.state() & STATE_ALARM:
             names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)

@@ -48,8 +48,10 @@ from conformance.suite import console, hooks
 from conformance.suite.arm_state import (
     ArmState,
     ArmStateError,
+    AxesGuess,
     OperatorStop,
     SignalledStop,
+    guess_axes,
 )
 from conformance.suite.checks import CaseError, CaseStop, Judge, describe_reply
 from conformance.suite.link_timing import measure_link
@@ -318,39 +320,86 @@ def _open(run: Session) -> None:
     if target.middle is not None:
         run.middle = ArmClient(target.middle, "middle", run.recorder, run.deadline_s)
     reply = run.common.call("getManipInfo")
-    if reply.code != 0:
-        raise _ArmSetupError(
-            f"getManipInfo answered {describe_reply(reply)}: the suite needs "
-            "the arm's axis count and command cycle to go on"
-        )
-    info = reply.value
-    run.manip_info = {
-        "manufactur": str(info.manufactur),
-        "type": str(info.type),
-        "axisNum": int(info.axisNum),
-        "cmdCycle": int(info.cmdCycle),
-        "isGripper": bool(info.isGripper),
-    }
-    cycle_s = max(1, int(info.cmdCycle)) * run.profile.cmd_cycle_unit_s
+    info, unreadable = _read_manip_info(reply)
+    run.manip_info = info
+    cycle_ms = info["cmdCycle"] if info is not None else None
+    cycle_s = (
+        max(1, cycle_ms) * run.profile.cmd_cycle_unit_s
+        if cycle_ms is not None
+        else STAND_IN_CMD_CYCLE_S
+    )
     run.timing = Timing(cmd_cycle_s=cycle_s, scale=options.timeout_scale)
     run.arm = ArmState(
         jara,
         run.common,
         run.middle,
-        int(info.axisNum),
+        info["axisNum"] if info is not None else 0,
         run.timing,
         speed_ratio_percent=run.profile.envelope.speed_ratio_cap_percent,
         optional_operations=run.optional_operations(),
     )
     try:
-        run.arm.read_baseline()
+        base = run.arm.read_baseline()
     except ArmStateError as exc:
         raise _ArmSetupError(f"could not read the arm's settings: {exc}") from exc
+    if info is None:
+        _guess_manip_info(run, base, unreadable)
     run.jara = jara
     _open_data_ports(run)
     _measure_link(run)
     _install_guard(run)
     run.recorder.case_id = None
+
+
+# The command cycle (s) the run's timing assumes when getManipInfo cannot say:
+# long for a controller, so that what rests on it is judged leniently.
+STAND_IN_CMD_CYCLE_S = 0.02
+
+
+def _read_manip_info(reply) -> tuple[dict | None, str]:
+    """The run's ManipInfo from getManipInfo's reply, or None and why it
+    cannot be used (not OK, a malformed reply: RET.1 and COMMON.INFO.1 judge
+    the reply itself; the run goes on without it)."""
+    if reply.code != 0:
+        return None, f"getManipInfo answered {describe_reply(reply)}"
+    try:
+        info = reply.value
+        return {
+            "manufactur": str(info.manufactur),
+            "type": str(info.type),
+            "axisNum": int(info.axisNum),
+            "cmdCycle": int(info.cmdCycle),
+            "isGripper": bool(info.isGripper),
+        }, ""
+    except (AttributeError, TypeError, ValueError, LookupError) as exc:
+        return None, f"getManipInfo answered a malformed ManipInfo ({exc})"
+
+
+def _guess_manip_info(run: Session, base, unreadable: str) -> None:
+    """Without a ManipInfo: the axes from the profile or the feedback's
+    length (else the cases that need them are blocked, see the
+    ``manip_info`` fixture), the timing on STAND_IN_CMD_CYCLE_S; said once."""
+    box = run.profile.envelope.joint_box
+    guess = guess_axes(
+        len(base.start_joint),
+        len(base.soft_limit_joint),
+        len(box) if box is not None else None,
+    )
+    if isinstance(guess, AxesGuess):
+        run.arm.axis_num = guess.axis_num
+        run.arm.axes_guess = guess
+        axes = (
+            f"{guess.axis_num} axes{' and a gripper' if guess.is_gripper else ''} "
+            f"taken from {guess.source}"
+        )
+    else:
+        run.arm.manip_info_blocked = f"blocked: {unreadable}; {guess}"
+        axes = f"the cases that need the axis count are blocked ({guess})"
+    console.line(
+        f"jara-conform: warning: {unreadable}: {axes}; timing assumes a "
+        f"{STAND_IN_CMD_CYCLE_S * 1000:.0f} ms command cycle",
+        err=True,
+    )
 
 
 # -- safety on a real arm (conformance/link/envelope.py) ----------------------------
@@ -633,7 +682,22 @@ def middle(request: pytest.FixtureRequest):
 
 @pytest.fixture
 def manip_info(request: pytest.FixtureRequest) -> dict:
-    return dict(_live(request).manip_info or {})
+    """The arm's ManipInfo as read at the start; where getManipInfo could
+    not be read, the axes the run took from elsewhere (the strings empty,
+    cmdCycle None), or the case is blocked."""
+    run = _live(request)
+    if run.manip_info is not None:
+        return dict(run.manip_info)
+    guess = run.arm.axes_guess
+    if guess is None:
+        raise _SetupBroken(run.arm.manip_info_blocked)
+    return {
+        "manufactur": "",
+        "type": "",
+        "axisNum": guess.axis_num,
+        "cmdCycle": None,
+        "isGripper": guess.is_gripper,
+    }
 
 
 @pytest.fixture
