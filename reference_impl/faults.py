@@ -148,6 +148,18 @@ class _NeverAnswersCommon(CommonServant):
         return super().getActiveAlarm()
 
 
+class _HomeNeverAnswersMiddle(MiddleServant):
+    def getHome(self) -> Any:
+        self._engine.hold(NEVER_ANSWER_S)  # type: ignore[attr-defined]
+        return super().getHome()
+
+
+class _WrongShapeInfoCommon(CommonServant):
+    def getManipInfo(self) -> Any:
+        # The RETURN_ID alone, without the ManipInfo (as _WrongShapeMiddle).
+        return super().getManipInfo()[0]
+
+
 class _WrongShapeMiddle(MiddleServant):
     def getHome(self) -> Any:
         # The RETURN_ID alone, without the out-parameter: the servant-side ORB
@@ -729,6 +741,24 @@ FAULTS: tuple[Fault, ...] = (
         answers=False,
         engine=_ReleasableEngine,
         common=_NeverAnswersCommon,
+    ),
+    Fault(
+        "home_never_answers",
+        ("MID.HOME.1",),
+        "getHome never answers (it sleeps far past any deadline), though the "
+        "run reads it at its start for the baseline; every other operation "
+        "answers",
+        answers=False,
+        engine=_ReleasableEngine,
+        middle=_HomeNeverAnswersMiddle,
+    ),
+    Fault(
+        "malformed_manip_info",
+        ("RET.1", "COMMON.INFO.1"),
+        "getManipInfo returns the RETURN_ID without its ManipInfo, so the ORB "
+        "answers with a system exception (BAD_PARAM); the suite must take the "
+        "axis count from elsewhere and go on",
+        common=_WrongShapeInfoCommon,
     ),
     Fault(
         "wrong_reply_shape",
