@@ -14,6 +14,7 @@ caller started is the pid of the arm itself, so it can be stopped by it.
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import sys
@@ -694,6 +695,18 @@ def _subparser(
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The ``jara-conform`` command (``argv``: its arguments, default the
+    process's own)."""
+    code = _dispatch(argv)
+    if argv is None:
+        # The command line itself: the process ends now. Its objects (a run's
+        # records, hundreds of thousands) need no final garbage collection,
+        # which took about a second at exit after a run.
+        gc.freeze()
+    return code
+
+
+def _dispatch(argv: list[str] | None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list and args_list[0] == "serve":
         os.execv(

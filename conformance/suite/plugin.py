@@ -1057,6 +1057,11 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
                 err=True,
             )
         run.recorder.case_id = None
+        # Nothing more is asked of a bundled reference: it shuts down while
+        # the reports are written (jara-conform run waits for it after).
+        reference = getattr(run.arm, "emergency_stop", None)
+        if isinstance(reference, SignalledStop):
+            reference.let_go()
     _finish(session.config, run)
 
 
