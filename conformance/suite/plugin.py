@@ -15,6 +15,7 @@ end writes the reports and prints the terminal summary.
 
 from __future__ import annotations
 
+import gc
 import random
 import re
 import shlex
@@ -993,6 +994,10 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem):
     outcomes = _verdicts_of(item)
     _add_result(run, item, outcomes, end - start, _phases_s(item, end))
     _judge_every_reply(run, item)
+    # The run keeps every record to its end: out of the garbage collector's
+    # way, so that its full collections stay short (they grew to a tenth of a
+    # second each, pauses in the middle of the next case's sampling).
+    gc.freeze()
     case_id = case_id_of(item)
     if run.link_broken(case_id) and not _target_alive(run):
         run.target_dead = True
