@@ -754,7 +754,7 @@ FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "malformed_manip_info",
-        ("RET.1", "COMMON.INFO.1"),
+        ("RET.1", "COMMON.INFO.1", "COMMON.ALARM.3"),
         "getManipInfo returns the RETURN_ID without its ManipInfo, so the ORB "
         "answers with a system exception (BAD_PARAM); the suite must take the "
         "axis count from elsewhere and go on",

@@ -21,7 +21,7 @@ from typing import Any
 import pytest
 from conftest import REPO_ROOT, TIMEOUT_SCALE
 
-from conformance.link.client import deadline_s
+from conformance.link.client import CALLS_PAST_DEADLINE, NOT_CALLED_PREFIX, deadline_s
 from conformance.report.mcap_trace import read_trace
 
 # A run of a few rules with --quick: seconds; this bounds a hung one.
@@ -31,6 +31,8 @@ CALL_DEADLINE_S = deadline_s(TIMEOUT_SCALE)
 # How soon after a death or a signal the run must have ended: a probe or two
 # at the call deadline, the reports, and the interpreter's exit.
 END_WITHIN_S = 4 * CALL_DEADLINE_S + 10.0 * TIMEOUT_SCALE
+# What a run of a handful of rules does besides waiting on deadlines (s).
+RUN_WORK_S = 30.0 * TIMEOUT_SCALE
 REPORT_FILES = ("report.json", "junit.xml", "report.html", "trace.mcap")
 STATE_MOVING = 0x02
 
@@ -138,14 +140,26 @@ def assert_reports_complete(folder: Path) -> None:
 # -- a call that never answers, a target that dies ------------------------------
 
 
+def _sent_and_not_sent(folder: Path, op: str) -> tuple[list[dict], list[dict]]:
+    """The calls of ``op`` in the run's trace: those made, those not made
+    because ``op`` hung before (issue 16, item 3)."""
+    calls = [c for c in read_trace(folder / "trace.mcap").calls if c["op"] == op]
+    not_sent = [
+        c for c in calls if (c["exception"] or "").startswith(NOT_CALLED_PREFIX)
+    ]
+    return [c for c in calls if c not in not_sent], not_sent
+
+
 def test_a_call_that_never_answers_is_an_error_and_the_run_goes_on(serve, tmp_path):
     arm = serve("--fault", "never_answers")
     start = time.monotonic()
+    # Every case of these rules resets the arm, and the reset reads
+    # getActiveAlarm: a deadline per case before issue 16 item 3.
     done, report = run_suite(
         arm.out_file,
         tmp_path,
         "--rules",
-        "COMMON.ALARM.2,COMMON.INFO.1",
+        "COMMON.ALARM.*,STATE.ALARM,COMMON.INFO.1,COMMON.SERVO.*",
         "--quick",
         "--yes",
     )
@@ -159,9 +173,71 @@ def test_a_call_that_never_answers_is_an_error_and_the_run_goes_on(serve, tmp_pa
             # The case ends within its few calls' deadlines, not at the
             # servant's hour-long sleep.
             assert case["duration_s"] < 4 * CALL_DEADLINE_S + 5.0, case
-    # A rule whose case never calls the hanging getter is still judged.
-    assert verdicts(report)["COMMON.INFO.1"] == "pass", done.stdout
+    # The hanging getter is met once: made at most CALLS_PAST_DEADLINE
+    # times in the whole run, then answered at once without being sent.
+    sent, not_sent = _sent_and_not_sent(tmp_path, "getActiveAlarm")
+    assert len(sent) <= CALLS_PAST_DEADLINE, [c["case_id"] for c in sent]
+    assert not_sent and all(c["duration_s"] == 0.0 for c in not_sent)
+    assert "getActiveAlarm never answered" in not_sent[0]["exception"]
+    # Before, every case's reset waited a deadline on it; now at most the
+    # cases that made those calls last that long, the others end at once.
+    errors = {
+        c["id"]: c
+        for r in report["rules"]
+        for c in r["cases"]
+        if c["verdict"] == "error"
+    }
+    slow = [i for i, c in errors.items() if c["duration_s"] >= CALL_DEADLINE_S]
+    assert len(errors) > CALLS_PAST_DEADLINE and len(slow) <= CALLS_PAST_DEADLINE
+    # Rules whose cases never call the hanging getter are still judged.
+    found = verdicts(report)
+    assert found["COMMON.INFO.1"] == "pass", done.stdout
+    assert found["COMMON.SERVO.3"] == "pass", done.stdout
     assert time.monotonic() - start < RUN_TIMEOUT_S
+    assert "Traceback" not in done.stdout + done.stderr
+
+
+def test_a_getter_of_the_baseline_that_never_answers_costs_seconds(serve, tmp_path):
+    """getHome hanging aborted the run (exit 2) when the baseline was read;
+    now it is read at most CALLS_PAST_DEADLINE times and the run goes on."""
+    arm = serve("--fault", "home_never_answers")
+    done, report = run_suite(
+        arm.out_file,
+        tmp_path,
+        "--rules",
+        "MID.HOME.*,COMMON.INFO.1",
+        "--quick",
+        "--yes",
+    )
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert report["summary"]["completed"] is True, done.stdout
+    found = verdicts(report)
+    assert found["MID.HOME.1"] == "error" and found["COMMON.INFO.1"] == "pass"
+    sent, not_sent = _sent_and_not_sent(tmp_path, "getHome")
+    assert len(sent) <= CALLS_PAST_DEADLINE and not_sent, sent
+    assert report["duration_s"] < CALLS_PAST_DEADLINE * CALL_DEADLINE_S + RUN_WORK_S
+
+
+def test_a_malformed_manip_info_fails_ret1_and_the_run_goes_on(serve, tmp_path):
+    """getManipInfo's reply without its ManipInfo aborted the run (exit 2);
+    now RET.1 and COMMON.INFO.1 judge it, the axes are taken from the
+    feedback, and the cases that need them run."""
+    arm = serve("--fault", "malformed_manip_info")
+    done, report = run_suite(
+        arm.out_file,
+        tmp_path,
+        "--rules",
+        "RET.1,COMMON.INFO.1,COMMON.FB.1,COMMON.LIMIT.1",
+        "--quick",
+        "--yes",
+    )
+    assert done.returncode == 1, done.stdout + done.stderr
+    found = verdicts(report)
+    assert found["RET.1"] == "fail" and found["COMMON.INFO.1"] == "fail", found
+    # One value per axis (and the gripper's): judged with the axes inferred.
+    assert found["COMMON.FB.1"] == "pass" and found["COMMON.LIMIT.1"] == "pass"
+    assert report["target"]["manip_info"] is None
+    assert "taken from getFeedbackPosJoint's length" in done.stderr
     assert "Traceback" not in done.stdout + done.stderr
 
 
