@@ -150,21 +150,24 @@ def _sent_and_not_sent(folder: Path, op: str) -> tuple[list[dict], list[dict]]:
     return [c for c in calls if c not in not_sent], not_sent
 
 
+def run_fault(serve, report_dir: Path, fault: str, rules: str):
+    """A quick run of ``rules`` against the variant ``fault``, which must
+    complete and find the arm not conformant (exit 1)."""
+    arm = serve("--fault", fault)
+    done, report = run_suite(
+        arm.out_file, report_dir, "--rules", rules, "--quick", "--yes"
+    )
+    assert done.returncode == 1, done.stdout + done.stderr
+    assert report["summary"]["completed"] is True, done.stdout
+    return done, report
+
+
 def test_a_call_that_never_answers_is_an_error_and_the_run_goes_on(serve, tmp_path):
-    arm = serve("--fault", "never_answers")
     start = time.monotonic()
     # Every case of these rules resets the arm, and the reset reads
     # getActiveAlarm: a deadline per case before issue 16 item 3.
-    done, report = run_suite(
-        arm.out_file,
-        tmp_path,
-        "--rules",
-        "COMMON.ALARM.*,STATE.ALARM,COMMON.INFO.1,COMMON.SERVO.*",
-        "--quick",
-        "--yes",
-    )
-    assert report["summary"]["completed"] is True, done.stdout
-    assert done.returncode == 1, done.stdout + done.stderr
+    rules = "COMMON.ALARM.*,STATE.ALARM,COMMON.INFO.1,COMMON.SERVO.*"
+    done, report = run_fault(serve, tmp_path, "never_answers", rules)
     alarm_cases = cases_of(report, "COMMON.ALARM.2")
     assert any(c["verdict"] == "error" for c in alarm_cases), alarm_cases
     for case in alarm_cases:
@@ -200,17 +203,9 @@ def test_a_call_that_never_answers_is_an_error_and_the_run_goes_on(serve, tmp_pa
 def test_a_getter_of_the_baseline_that_never_answers_costs_seconds(serve, tmp_path):
     """getHome hanging aborted the run (exit 2) when the baseline was read;
     now it is read at most CALLS_PAST_DEADLINE times and the run goes on."""
-    arm = serve("--fault", "home_never_answers")
-    done, report = run_suite(
-        arm.out_file,
-        tmp_path,
-        "--rules",
-        "MID.HOME.*,COMMON.INFO.1",
-        "--quick",
-        "--yes",
+    done, report = run_fault(
+        serve, tmp_path, "home_never_answers", "MID.HOME.*,COMMON.INFO.1"
     )
-    assert done.returncode == 1, done.stdout + done.stderr
-    assert report["summary"]["completed"] is True, done.stdout
     found = verdicts(report)
     assert found["MID.HOME.1"] == "error" and found["COMMON.INFO.1"] == "pass"
     sent, not_sent = _sent_and_not_sent(tmp_path, "getHome")
@@ -222,16 +217,8 @@ def test_a_malformed_manip_info_fails_ret1_and_the_run_goes_on(serve, tmp_path):
     """getManipInfo's reply without its ManipInfo aborted the run (exit 2);
     now RET.1 and COMMON.INFO.1 judge it, the axes are taken from the
     feedback, and the cases that need them run."""
-    arm = serve("--fault", "malformed_manip_info")
-    done, report = run_suite(
-        arm.out_file,
-        tmp_path,
-        "--rules",
-        "RET.1,COMMON.INFO.1,COMMON.FB.1,COMMON.LIMIT.1",
-        "--quick",
-        "--yes",
-    )
-    assert done.returncode == 1, done.stdout + done.stderr
+    rules = "RET.1,COMMON.INFO.1,COMMON.FB.1,COMMON.LIMIT.1"
+    done, report = run_fault(serve, tmp_path, "malformed_manip_info", rules)
     found = verdicts(report)
     assert found["RET.1"] == "fail" and found["COMMON.INFO.1"] == "fail", found
     # One value per axis (and the gripper's): judged with the axes inferred.
