@@ -381,6 +381,12 @@ class ArmState:
         """Bring the arm to the known state every case starts from."""
         base = self.baseline
         assert base is not None, "read_baseline() first"
+        if not self.axis_num:
+            # Neither getManipInfo nor anything else gave the axis count: no
+            # case can be given a pose or a target.
+            raise ArmStateError(
+                self.manip_info_blocked or "blocked: the arm's axis count is unknown"
+            )
         c, m = self.common, self.middle
         if m is not None:
             self._tolerant(m, "stop")
@@ -483,9 +489,14 @@ class ArmState:
         self.wait_at_rest()
 
     def finish(self) -> None:
-        """At the end of a run: at rest, baseline settings back."""
-        if self.baseline is not None:
+        """At the end of a run: at rest, baseline settings back (only the
+        settings where the axis count is unknown)."""
+        if self.baseline is None:
+            return
+        if self.axis_num:
             self.reset()
+        else:
+            self.restore_settings()
 
     # -- provoking an alarm ---------------------------------------------------
     def press_emergency_stop(self) -> AlarmAttempt:

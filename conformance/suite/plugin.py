@@ -343,7 +343,9 @@ def _open(run: Session) -> None:
         base = run.arm.read_baseline()
     except ArmStateError as exc:
         raise _ArmSetupError(f"could not read the arm's settings: {exc}") from exc
-    if info is None:
+    if info is not None and info["axisNum"] < 1:
+        unreadable = f"getManipInfo answered axisNum {info['axisNum']}"
+    if unreadable:
         _guess_manip_info(run, base, unreadable)
     run.jara = jara
     _open_data_ports(run)
@@ -377,9 +379,10 @@ def _read_manip_info(reply) -> tuple[dict | None, str]:
 
 
 def _guess_manip_info(run: Session, base, unreadable: str) -> None:
-    """Without a ManipInfo: the axes from the profile or the feedback's
-    length (else the cases that need them are blocked, see the
-    ``manip_info`` fixture), the timing on STAND_IN_CMD_CYCLE_S; said once."""
+    """Without a usable ManipInfo: the axes from the profile or the
+    feedback's length (else the cases that need them are blocked, see the
+    ``manip_info`` fixture and ArmState.reset), the timing on
+    STAND_IN_CMD_CYCLE_S if it was not read at all; said once."""
     box = run.profile.envelope.joint_box
     guess = guess_axes(
         len(base.start_joint),
@@ -396,11 +399,9 @@ def _guess_manip_info(run: Session, base, unreadable: str) -> None:
     else:
         run.arm.manip_info_blocked = f"blocked: {unreadable}; {guess}"
         axes = f"the cases that need the axis count are blocked ({guess})"
-    console.line(
-        f"jara-conform: warning: {unreadable}: {axes}; timing assumes a "
-        f"{STAND_IN_CMD_CYCLE_S * 1000:.0f} ms command cycle",
-        err=True,
-    )
+    if run.manip_info is None:
+        axes += f"; timing assumes a {STAND_IN_CMD_CYCLE_S * 1000:.0f} ms command cycle"
+    console.line(f"jara-conform: warning: {unreadable}: {axes}", err=True)
 
 
 # -- safety on a real arm (conformance/link/envelope.py) ----------------------------
@@ -684,21 +685,16 @@ def middle(request: pytest.FixtureRequest):
 @pytest.fixture
 def manip_info(request: pytest.FixtureRequest) -> dict:
     """The arm's ManipInfo as read at the start; where getManipInfo could
-    not be read, the axes the run took from elsewhere (the strings empty,
-    cmdCycle None), or the case is blocked."""
+    not be read (or gave no axis count), the axes the run took from elsewhere
+    (the strings empty and cmdCycle None if unread), or the case is blocked."""
     run = _live(request)
-    if run.manip_info is not None:
-        return dict(run.manip_info)
-    guess = run.arm.axes_guess
+    info, guess = run.manip_info, run.arm.axes_guess
     if guess is None:
-        raise _SetupBroken(run.arm.manip_info_blocked)
-    return {
-        "manufactur": "",
-        "type": "",
-        "axisNum": guess.axis_num,
-        "cmdCycle": None,
-        "isGripper": guess.is_gripper,
-    }
+        if info is None or info["axisNum"] < 1:
+            raise _SetupBroken(run.arm.manip_info_blocked)
+        return dict(info)
+    known = dict(info or {"manufactur": "", "type": "", "cmdCycle": None})
+    return known | {"axisNum": guess.axis_num, "isGripper": guess.is_gripper}
 
 
 @pytest.fixture

@@ -7,6 +7,8 @@ tolerance and the run's reading of ManipInfo are checked in milliseconds.
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import jara_idl
 import omniORB
 import pytest
@@ -20,8 +22,13 @@ from conformance.link.client import (
 from conformance.link.records import Recorder
 from conformance.spec.tolerances import Timing
 from conformance.spec.vocabulary import NONCONFORMING_REPLIES, ReplyClass
-from conformance.suite.arm_state import ArmState, AxesGuess, guess_axes
-from conformance.suite.plugin import _read_manip_info
+from conformance.suite.arm_state import (
+    ArmState,
+    ArmStateError,
+    AxesGuess,
+    guess_axes,
+)
+from conformance.suite.plugin import _guess_manip_info, _read_manip_info
 
 JARA_ARM, _ = jara_idl.load()
 DEADLINE_S = 3.0
@@ -219,3 +226,42 @@ def test_the_axes_from_the_profile_or_the_feedback(
             expected.axis_num,
             expected.is_gripper,
         )
+
+
+def test_without_an_axis_count_the_cases_that_need_the_arm_are_blocked() -> None:
+    state = _arm_state(_HangingCommon())
+    state.axis_num = 0  # getManipInfo unreadable, nothing else told the count
+    state.manip_info_blocked = "blocked: getManipInfo answered NG (-1)"
+    state.read_baseline()
+    with pytest.raises(ArmStateError, match="blocked: getManipInfo answered NG"):
+        state.reset()
+    state.finish()  # the settings are still put back, nothing is moved
+
+
+@pytest.mark.parametrize(
+    ("feedback", "expected_axes", "blocked"),
+    [([0.0] * (AXES + 1), AXES, ""), ([0.0] * 2, 0, "blocked: getManipInfo")],
+)
+def test_the_run_takes_the_axes_from_the_feedback_or_blocks(
+    feedback: list[float], expected_axes: int, blocked: str, capsys
+) -> None:
+    state = _arm_state(_HangingCommon())
+    state.axis_num = 0
+    base = state.read_baseline()
+    base.start_joint = feedback
+    run = SimpleNamespace(
+        profile=SimpleNamespace(envelope=SimpleNamespace(joint_box=None)),
+        arm=state,
+        manip_info=None,
+    )
+    _guess_manip_info(run, base, "getManipInfo answered NG (-1)")
+    assert state.axis_num == expected_axes
+    assert state.manip_info_blocked.startswith(blocked)
+    warning = capsys.readouterr().err
+    assert "getManipInfo answered NG (-1)" in warning and "ms command cycle" in warning
+    if blocked:
+        with pytest.raises(ArmStateError, match="blocked: getManipInfo"):
+            state.reset()
+    else:
+        assert state.axes_guess.is_gripper
+        state.reset()
