@@ -29,6 +29,7 @@ import pytest
 from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
+    FULL_MOTION_QUEUE_ERR,
     OK,
     STATE_ALARM,
     STATE_MOVING,
@@ -37,6 +38,7 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
 )
 from conformance.suite.arm_state import AlarmAttempt, ArmStateError
+from conformance.suite.checks import describe_reply
 from conformance.suite.link_timing import MotionTolerances
 from conformance.suite.motion_checks import (
     judge_finding,
@@ -122,9 +124,7 @@ def _start_and_halt(
         rule, middle.call("movePTPJointAbs", target), OK, f"movePTPJointAbs({target})"
     )
     for extra in queue:
-        judge.expect_code(
-            rule, middle.call("movePTPJointAbs", extra), OK, "a queued movePTPJointAbs"
-        )
+        _queue(judge, rule, middle, extra, "a queued movePTPJointAbs")
     step = max_abs_diff(target, start)
     moved = sampler.wait_for(
         lambda tr: _departed(tr, start, HALT_AT_FRACTION * step, arm.axis_num),
@@ -276,6 +276,24 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
     _hold_still(judge, rule, common, arm, session_, "the paused arm")
 
 
+def _queue(judge, rule: str, middle, joints, what: str) -> None:
+    """Queue a motion behind the one the arm holds (running or halted).
+
+    FULL_MOTION_QUEUE_ERR is the spec's answer when no motion fits: an arm
+    whose queue holds only the motion it runs has no room for this case's
+    second one, so the case has nothing to judge (MID.MOVE.3 and STATE.BUFFER
+    judge the full queue itself); any other refusal fails the rule.
+    """
+    reply = middle.call("movePTPJointAbs", list(joints))
+    if reply.code == FULL_MOTION_QUEUE_ERR:
+        judge.not_applicable(
+            rule,
+            f"{what}: the arm's motion queue is full with the motion it holds "
+            f"({describe_reply(reply)}); this case needs room for one more",
+        )
+    judge.expect_code(rule, reply, OK, what)
+
+
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2")
 def test_motion_accepted_while_paused_waits_for_resume(
     arm, common, middle, judge, session_
@@ -290,12 +308,8 @@ def test_motion_accepted_while_paused_waits_for_resume(
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
-        judge.expect_code(
-            rule,
-            middle.call("movePTPJointAbs", start),
-            OK,
-            "movePTPJointAbs while paused (accepted and queued)",
-        )
+        what = "movePTPJointAbs while paused (accepted and queued)"
+        _queue(judge, rule, middle, start, what)
         _hold_still(judge, rule, common, arm, session_, "the paused arm after a move")
         state = state_of(judge, rule, common)
         judge.check(
