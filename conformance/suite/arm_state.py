@@ -269,6 +269,17 @@ class ArmState:
             raise ArmStateError(f"{op} answered {describe_reply(reply)}")
         return reply.outs[0] if len(reply.outs) == 1 else reply.outs
 
+    def _active_alarms(self) -> list:
+        """The alarms getActiveAlarm lists; none when it does not answer in
+        time (the state bit then decides, as in the reset: its own cases
+        judge getActiveAlarm)."""
+        reply = self._tolerant(self.common, "getActiveAlarm")
+        if reply.reply_class == ReplyClass.TIMEOUT:
+            return []
+        if reply.code != OK:
+            raise ArmStateError(f"getActiveAlarm answered {describe_reply(reply)}")
+        return list(reply.outs[0]) if reply.outs else []
+
     def read_baseline(self) -> Baseline:
         c, m = self.common, self.middle
         base = Baseline(
@@ -512,7 +523,7 @@ class ArmState:
             return AlarmAttempt("impossible", f"{stop.who} could not press the stop")
         self.stop_pressed = True
         self.wait_for(lambda s: bool(s & STATE_ALARM), self.timing.settle_s)
-        alarms = list(self._value(self.common, "getActiveAlarm"))
+        alarms = self._active_alarms()
         if alarms or self.state() & STATE_ALARM:
             return AlarmAttempt(
                 "alarm", f"{stop.who} pressed the emergency stop", alarms=alarms
@@ -595,7 +606,7 @@ class ArmState:
         deadline = self.timing.settle_s
         self.wait_for(lambda s: bool(s & STATE_ALARM) or not s & STATE_MOVING, deadline)
         state = self.wait_for(lambda s: not s & STATE_MOVING, deadline)
-        alarms = list(self._value(self.common, "getActiveAlarm"))
+        alarms = self._active_alarms()
         if state is not None and state & STATE_ALARM or alarms:
             return AlarmAttempt("alarm", f"{what} left the Cartesian box", move, alarms)
         return AlarmAttempt(

@@ -265,3 +265,11 @@ def test_the_run_takes_the_axes_from_the_feedback_or_blocks(
     else:
         assert state.axes_guess.is_gripper
         state.reset()
+
+
+def test_a_hanging_alarm_getter_leaves_the_alarm_to_the_state_bit() -> None:
+    """Provoking or awaiting an alarm reads getActiveAlarm; one that hangs is
+    no reason to call the attempt impossible (the stateful case then took a
+    raised alarm for none and accused STATE.MOVING)."""
+    state = _arm_state(_HangingCommon())
+    assert [state._active_alarms() for _ in range(3)] == [[], [], []]
