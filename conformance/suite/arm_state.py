@@ -254,10 +254,10 @@ class ArmState:
         return reply
 
     def _tolerant(self, client: ArmClient, op: str, *args) -> Reply:
-        """A call whose effect the reset then reads from the state bits: one
-        that outlives its deadline (or hung before) is no reason to stop here;
-        the state the arm shows decides (and a target that is gone fails the
-        getState that follows)."""
+        """A call the suite can do without, or whose effect it then reads
+        from the state bits: one that outlives its deadline (or hung before)
+        is no reason to stop; the state the arm shows decides (and a target
+        that is gone fails the getState that follows)."""
         reply = client.call(op, *args)
         if reply.reply_class in BROKEN_LINK and reply.reply_class != ReplyClass.TIMEOUT:
             raise ArmStateError(f"{op}: {describe_reply(reply)}")
