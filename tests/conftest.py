@@ -11,6 +11,7 @@ loaded machines.
 
 from __future__ import annotations
 
+import compileall
 import os
 import signal
 import subprocess
@@ -33,6 +34,25 @@ CLIENT_CALL_TIMEOUT_MS = int(10_000 * TIMEOUT_SCALE)
 OUT_FILE_POLL_S = 0.02
 
 JARA_ARM, JARA_ARM__POA = jara_idl.load()
+
+# The packages whose modules the tests' processes import: the suite, the
+# reference arm and the stubs' loader (pyproject.toml's packages).
+COMPILED_PACKAGES = ("conformance", "reference_impl", "idl")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    """Compile the project's own modules once for the whole session.
+
+    The tests start a few hundred processes of the suite and the reference
+    arm. Where Python is asked not to write bytecode (PYTHONDONTWRITEBYTECODE,
+    as on this project's CI machines), each of them compiled every module of
+    the project again from source: about two seconds a run. The bytecode goes
+    where Python looks for it, beside the sources (``__pycache__``, which git
+    ignores); installed packages have theirs already.
+    """
+    if sys.dont_write_bytecode:
+        for package in COMPILED_PACKAGES:
+            compileall.compile_dir(REPO_ROOT / package, quiet=1)
 
 
 def serve_command(*args: str) -> list[str]:
