@@ -378,8 +378,10 @@ def watch_motion(
         if rested and "state" in sampler.kinds:
             seen = len(sampler.trace.states)
             sampler.wait_for(
-                lambda tr: len(tr.states) >= seen + REST_CONFIRM_SAMPLES
-                or time.monotonic() >= tail_end,
+                lambda tr: (
+                    len(tr.states) >= seen + REST_CONFIRM_SAMPLES
+                    or time.monotonic() >= tail_end
+                ),
                 timing.settle_s,
             )
         else:
