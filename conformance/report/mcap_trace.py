@@ -18,9 +18,8 @@ Metadata records hold the run's options (``jara.run``), the arm's ManipInfo
 
 A record only joins a queue on the path of the call that made it: it is
 encoded and written by the writer's own thread, at least every
-:data:`FLUSH_INTERVAL_S` and as soon as a case ends (its result is queued
-behind its records), so a run that is killed leaves a file whose records up
-to the last flush are readable (:func:`read_trace`
+:data:`FLUSH_INTERVAL_S` and when a case ends, so a run that is killed leaves
+a file whose records up to the last flush are readable (:func:`read_trace`
 reads such a file to its last whole record; it has no summary section).
 """
 
@@ -220,14 +219,6 @@ def _ns(seconds: float) -> int:
     return max(0, int(seconds * NS_PER_S))
 
 
-@dataclass(frozen=True)
-class _CaseEnd:
-    """A case's result, queued behind the records of the case."""
-
-    case: dict[str, Any]
-    wall: float
-
-
 class TraceWriter:
     """Writes the records of one run into an MCAP file as they are emitted.
 
@@ -265,7 +256,6 @@ class TraceWriter:
         self._pending: deque[Record] = deque()
         self.add_metadata("jara.run", run_metadata)
         self._stop = threading.Event()
-        self._wake = threading.Event()  # a case ended: write it now
         self._flusher = threading.Thread(
             target=self._flush_regularly, name="trace-flush", daemon=True
         )
@@ -290,15 +280,16 @@ class TraceWriter:
             elif isinstance(record, SampleRecord):
                 data = sample_message(record.to_json())
                 self._message(SAMPLE_TOPICS[record.kind], data, record.wall, 0)
-            elif isinstance(record, _CaseEnd):
-                self._message(CASE_TOPIC, record.case, record.wall, 0)
 
     def add_case(self, case: dict[str, Any], wall: float) -> None:
         """A case's result (``outcomes`` rule -> verdict and message), after
-        the records queued before it. Queued like them: the writer's thread
-        writes it and flushes the file at once, while the next case begins."""
-        self._pending.append(_CaseEnd(case, wall))
-        self._wake.set()
+        the records queued before it; the file is flushed with it."""
+        with self._lock:
+            if self._closed:
+                return
+            self._drain()
+            self._message(CASE_TOPIC, case, wall, 0)
+            self._flush_locked()
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """Metadata values are text: anything else is written as JSON."""
@@ -339,9 +330,7 @@ class TraceWriter:
             self._dirty = False
 
     def _flush_regularly(self) -> None:
-        while not self._stop.is_set():
-            self._wake.wait(FLUSH_INTERVAL_S)
-            self._wake.clear()
+        while not self._stop.wait(FLUSH_INTERVAL_S):
             # In batches, giving up the interpreter lock between them: the
             # run's calls and its sampler never wait long behind the encoding.
             while len(self._pending) > DRAIN_BATCH_RECORDS:
@@ -355,7 +344,6 @@ class TraceWriter:
     def close(self, report: dict[str, Any] | None = None) -> None:
         """Write the summary and the footer; attach ``report`` as report.json."""
         self._stop.set()
-        self._wake.set()
         if report is not None:
             summary = dict(report.get("summary", {}))
             if "expectations" in report:

@@ -216,11 +216,6 @@ def test_windowed_speed_of_a_ramp():
 # -- the trace -----------------------------------------------------------------
 
 
-# How long a test waits for the trace writer's thread (s): only a failing
-# test waits so long.
-TRACE_WRITE_WAIT_S = 5.0
-
-
 def _call(seq: int, case_id: str) -> CallRecord:
     now = time.monotonic()
     return CallRecord(
@@ -259,11 +254,7 @@ def test_the_trace_queues_records_and_writes_them_before_the_case_they_belong_to
         writer(_call(i, "case0"))
     writer(SampleRecord(time.monotonic(), time.time(), "state", 3, "case0"))
     writer.add_case({"case_id": "case0", "outcomes": {}}, time.time())
-    # The case's end wakes the writer's thread, which writes it all at once.
-    limit = time.monotonic() + TRACE_WRITE_WAIT_S
-    while not read_trace(path).cases and time.monotonic() < limit:
-        time.sleep(0.01)
-    live = read_trace(path)
+    live = read_trace(path)  # the case's end made everything durable
     assert len(live.calls) == 100 and len(live.samples) == 1
     assert [c["case_id"] for c in live.cases] == ["case0"]
     writer.close()
