@@ -359,6 +359,39 @@ def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, sess
     )
 
 
+# Before every other case that provokes an alarm: an arm whose clearAlarms
+# clears nothing fails COMMON.ALARM.1 here, where it is judged, before the
+# alarm a case left behind blocks the known-state reset of the rest.
+@pytest.mark.rules("COMMON.ALARM.1", "STATE.ALARM")
+def test_clear_alarms_clears(arm, common, judge, session_):
+    judge.expect_code(
+        "COMMON.ALARM.1", common.call("clearAlarms"), OK, "clearAlarms with no alarm"
+    )
+    need_alarm(arm, judge, "COMMON.ALARM.1", session_)
+    judge.expect_code(
+        "COMMON.ALARM.1",
+        common.call("clearAlarms"),
+        OK,
+        "clearAlarms after a soft-limit alarm (its cause has passed)",
+    )
+    alarms = read(judge, "COMMON.ALARM.1", common, "getActiveAlarm")
+    state = state_of(judge, "STATE.ALARM", common)
+    judge.check(
+        "COMMON.ALARM.1",
+        len(alarms) == 0,
+        "getActiveAlarm after clearAlarms",
+        "an empty list",
+        f"{len(alarms)} alarms",
+    )
+    judge.check(
+        "STATE.ALARM",
+        not state & STATE_ALARM,
+        "getState after clearAlarms",
+        "bit 0x04 = 0",
+        f"state 0x{state:08x}",
+    )
+
+
 @pytest.mark.rules("COMMON.LIMIT.5")
 def test_soft_limits_refused_during_alarm(arm, common, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
@@ -585,36 +618,6 @@ def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
         "getActiveAlarm after the arm stopped at its Cartesian soft limit",
         "alarm 0x00000005 listed",
         f"codes {[hex(c) for c in codes]}",
-    )
-
-
-@pytest.mark.rules("COMMON.ALARM.1", "STATE.ALARM")
-def test_clear_alarms_clears(arm, common, judge, session_):
-    judge.expect_code(
-        "COMMON.ALARM.1", common.call("clearAlarms"), OK, "clearAlarms with no alarm"
-    )
-    need_alarm(arm, judge, "COMMON.ALARM.1", session_)
-    judge.expect_code(
-        "COMMON.ALARM.1",
-        common.call("clearAlarms"),
-        OK,
-        "clearAlarms after a soft-limit alarm (its cause has passed)",
-    )
-    alarms = read(judge, "COMMON.ALARM.1", common, "getActiveAlarm")
-    state = state_of(judge, "STATE.ALARM", common)
-    judge.check(
-        "COMMON.ALARM.1",
-        len(alarms) == 0,
-        "getActiveAlarm after clearAlarms",
-        "an empty list",
-        f"{len(alarms)} alarms",
-    )
-    judge.check(
-        "STATE.ALARM",
-        not state & STATE_ALARM,
-        "getState after clearAlarms",
-        "bit 0x04 = 0",
-        f"state 0x{state:08x}",
     )
 
 
