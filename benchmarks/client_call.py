@@ -3,13 +3,14 @@
     python benchmarks/client_call.py [--calls N] [--op getState] [--json]
 
 Serves the bundled reference in a child process (``python -m reference_impl``)
-and calls one operation on its Common object from this process in two ways,
-in alternating blocks of ``BLOCK_CALLS`` so that both see the same noise:
+and calls one operation on its Common object from this process in three ways,
+in alternating blocks of ``BLOCK_CALLS`` so that all see the same noise:
 
 - *bare*: ``obj.getState()`` on the narrowed omniORBpy reference;
-- *instrumented*: ``ArmClient.call("getState")`` as a run makes it, with the
-  run's recorder, a ``trace.mcap`` writer subscribed to it and the envelope
-  guard installed.
+- *recorder*: ``ArmClient.call("getState")`` with its recorder (issue 18's
+  measure);
+- *run*: the same as a run makes it, with a ``trace.mcap`` writer subscribed
+  to the recorder and the envelope guard installed.
 
 It does this twice: with this process and the reference pinned to the same
 core (the ratio issue 18 sets a target for: ≤ ``TARGET_RATIO``) and pinned to
@@ -21,6 +22,7 @@ made.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import statistics
@@ -43,6 +45,9 @@ BLOCK_CALLS = 100  # calls of one kind before switching to the other
 DEFAULT_CALLS = 5000  # of each kind, per placement
 WARMUP_CALLS = 200
 TARGET_RATIO = 1.2  # instrumented / bare median, same core (issue 18)
+# "recorder": ArmClient with its recorder only (issue 18's measure); "run": as
+# a run has it, with the trace writer subscribed and the envelope guard.
+VARIANTS = ("recorder", "run")
 CALL_DEADLINE_S = 3.0
 US_PER_S = 1e6
 
@@ -52,38 +57,40 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, int(q / 100.0 * len(ordered)))]
 
 
-def measure(bare, client: ArmClient, op: str, calls: int) -> dict[str, list[float]]:
+def measure(bare, clients: dict[str, ArmClient], op: str, calls: int) -> dict:
+    """Per-call seconds of the bare call and of each client, in turn by block."""
     bare_call = getattr(bare, op)
-    times: dict[str, list[float]] = {"bare": [], "instrumented": []}
-    for _ in range(WARMUP_CALLS):
-        bare_call()
-        client.call(op)
+    calls_of = {"bare": bare_call}
+    for name, client in clients.items():
+        calls_of[name] = functools.partial(client.call, op)
+    times: dict[str, list[float]] = {name: [] for name in calls_of}
+    for fn in calls_of.values():
+        for _ in range(WARMUP_CALLS):
+            fn()
     clock = time.perf_counter
     while len(times["bare"]) < calls:
-        block = times["bare"]
-        for _ in range(BLOCK_CALLS):
-            t0 = clock()
-            bare_call()
-            block.append(clock() - t0)
-        block = times["instrumented"]
-        for _ in range(BLOCK_CALLS):
-            t0 = clock()
-            client.call(op)
-            block.append(clock() - t0)
+        for name, fn in calls_of.items():
+            block = times[name]
+            for _ in range(BLOCK_CALLS):
+                t0 = clock()
+                fn()
+                block.append(clock() - t0)
     return times
 
 
 def summary(times: dict[str, list[float]]) -> dict[str, float]:
     bare = statistics.median(times["bare"]) * US_PER_S
-    inst = statistics.median(times["instrumented"]) * US_PER_S
-    return {
+    out: dict[str, float] = {
         "calls_each": len(times["bare"]),
         "bare_median_us": bare,
-        "instrumented_median_us": inst,
         "bare_p99_us": percentile(times["bare"], 99) * US_PER_S,
-        "instrumented_p99_us": percentile(times["instrumented"], 99) * US_PER_S,
-        "ratio": inst / bare,
     }
+    for name in VARIANTS:
+        median = statistics.median(times[name]) * US_PER_S
+        out[f"{name}_median_us"] = median
+        out[f"{name}_p99_us"] = percentile(times[name], 99) * US_PER_S
+        out[f"{name}_ratio"] = median / bare
+    return out
 
 
 def instrumented_client(target, folder: Path) -> tuple[ArmClient, TraceWriter]:
@@ -123,8 +130,14 @@ def main() -> int:
             for name, (mine, theirs) in placements.items():
                 os.sched_setaffinity(0, {mine})
                 os.sched_setaffinity(arm.pid, {theirs})
+                clients = {
+                    "recorder": ArmClient(
+                        target.common, "common", Recorder(), CALL_DEADLINE_S
+                    ),
+                    "run": client,
+                }
                 results[name] = summary(
-                    measure(target.common, client, args.op, args.calls)
+                    measure(target.common, clients, args.op, args.calls)
                 )
             writer.close()
         finally:
@@ -136,14 +149,17 @@ def main() -> int:
             )
         )
         return 0
-    print(f"{args.op}: instrumented ArmClient.call against the bare omniORBpy call")
+    print(f"{args.op}: the instrumented ArmClient.call against the bare omniORBpy call")
     for name, r in results.items():
         print(
             f"  {name:16} bare {r['bare_median_us']:6.1f} us"
             f" (p99 {r['bare_p99_us']:6.1f})"
-            f"  instrumented {r['instrumented_median_us']:6.1f} us"
-            f" (p99 {r['instrumented_p99_us']:6.1f})  ratio {r['ratio']:.2f}"
-            + (f"  (target <= {TARGET_RATIO})" if name == "same core" else "")
+            + "".join(
+                f"  {v} {r[f'{v}_median_us']:6.1f} us (p99 {r[f'{v}_p99_us']:6.1f},"
+                f" ratio {r[f'{v}_ratio']:.2f})"
+                for v in VARIANTS
+            )
+            + (f"  target <= {TARGET_RATIO}" if name == "same core" else "")
         )
     return 0
 
