@@ -71,6 +71,7 @@ class AlarmRules(Model):
         self._last_alarms = Obs(obs.seq, obs.op, obs.t_start, obs.t_end, alarms)
         if alarms:
             self._alarm = self._last_alarms
+            self._alarm_seen = self._last_alarms
             self._no_alarm = None
         else:
             self._alarm = None

@@ -183,6 +183,8 @@ class Model:
         self._pending: list[Pending] = []
         self._servo_off: Obs | None = None
         self._servo_off_ok: Obs | None = None  # the latest servoOFF answered OK
+        self._servo_on_ok: Obs | None = None  # the latest servoON answered OK
+        self._alarm_seen: Obs | None = None  # the latest reading of an alarm
         self._pause_watch: PauseWatch | None = None
         self._alarm: Obs | None = None
         # The latest reading that showed no alarm (getState bit 0x04 = 0, or
@@ -315,8 +317,15 @@ class Model:
         A servoON shortly before the reading may not show in it yet, so it
         does not prove the servo off (``_held``) -- unless a servoOFF answered
         OK after that servoON, before the reading began: then servo off was
-        the last servo command and the reading agrees with it."""
+        the last servo command and the reading agrees with it.
+
+        A reading never outweighs the arm's own replies: when the last servo
+        command answered OK was servoON and no alarm was read since, a reading
+        of the servo off contradicts the arm itself (STATE.SERVO judges that
+        bit), so it proves nothing about the servo here."""
         fact = self._servo_off
+        if self._replies_say_servo_on(obs):
+            return False
         if self._held(fact, ("servo_on",), obs):
             return True
         off = self._servo_off_ok
@@ -327,6 +336,17 @@ class Model:
             and off.t_end <= fact.t_start
             and not self._caused_since(("servo_on",), off.t_start)
         )
+
+    def _replies_say_servo_on(self, obs: Obs) -> bool:
+        """The last servo command the arm answered OK before ``obs`` was
+        servoON, and no reading showed an alarm (which may turn it off) since."""
+        on, off = self._servo_on_ok, self._servo_off_ok
+        if on is None or on.t_end > obs.t_start:
+            return False
+        if off is not None and off.t_start >= on.t_start:
+            return False
+        alarm = self._alarm_seen
+        return alarm is None or alarm.t_start < on.t_start
 
     def _register_cause(self, obs: Obs, code: int | None) -> None:
         if code is not None and code != OK:

@@ -51,6 +51,7 @@ class ServoRules(Model):
                 "bit 0x01 = 0 once every axis is off",
             )
         elif op == "servoON":
+            self._servo_on_ok = obs
             self._expect(
                 obs,
                 ("COMMON.SERVO.2", "STATE.SERVO"),

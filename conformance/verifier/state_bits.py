@@ -139,6 +139,8 @@ class StateBitRules(Model):
         self._last_state = g
         self._servo_off = None if state & STATE_SERVO else g
         self._alarm = g if state & STATE_ALARM else None
+        if state & STATE_ALARM:
+            self._alarm_seen = g
         self._no_alarm = None if state & STATE_ALARM else g
         self._paused = g if state & STATE_PAUSED else None
         if state & STATE_MOVING:

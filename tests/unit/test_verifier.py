@@ -470,6 +470,27 @@ def test_servo_bit_off_with_an_alarm_is_not_blamed():
     assert not cleared.violated()
 
 
+def test_a_servo_bit_that_contradicts_the_arms_reply_is_no_evidence_for_motions():
+    """Issue 16 item 6: an arm whose servo bit never shows (STATE.SERVO, the
+    suite's servo_bit_missing) answered servoON with OK; its motions accepted
+    after that are no MID.MOVE.1 or COMMON.SERVO.3 violation on the word of
+    that bit. With an alarm read since, the servo may really be off."""
+    t = Traffic()
+    t.call("servoON")
+    t.state(0, gap_s=SERVO_SETTLE_PASSED_S)
+    t.state(0)
+    t.call("movePTPJointAbs", code=0, args=[JOINTS], gap_s=CLOSE_S)
+    assert {"STATE.SERVO", "COMMON.SERVO.2"} <= t.violated()
+    assert not {"MID.MOVE.1", "COMMON.SERVO.3"} & t.violated()
+    t = Traffic()
+    t.call("servoON")
+    t.state(ALARM, gap_s=SERVO_SETTLE_PASSED_S)  # an alarm turned it off
+    t.call("clearAlarms")
+    t.state(0)
+    t.call("movePTPJointAbs", code=0, args=[JOINTS], gap_s=CLOSE_S)
+    assert {"MID.MOVE.1", "COMMON.SERVO.3"} <= t.violated()
+
+
 def test_servo_on_superseded_by_servo_off_keeps_the_servo_off():
     """servoON, servoOFF, getState and a motion within a few ms: the servoON
     may not show in the reading yet, but servoOFF came after it."""
