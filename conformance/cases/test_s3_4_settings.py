@@ -211,6 +211,14 @@ def _max_cartesian(judge, rule, middle) -> tuple[float, float]:
     return (float(v.translation), float(v.rotation))
 
 
+def _baseline_max_cartesian(arm, judge, rule, middle) -> tuple[float, float]:
+    """The maximum Cartesian speed read at the start of the run; when it was
+    not read then (its getter did not answer OK), the getter is asked here
+    and judged (NOT_IMPLEMENTED from an optional one: not applicable)."""
+    base = arm.baseline.max_speed_cartesian
+    return base if base is not None else _max_cartesian(judge, rule, middle)
+
+
 @pytest.mark.rules("MID.SPEED.3")
 def test_max_speed_joint_default(arm, middle, judge, manip_info):
     speeds = _max_joint(judge, "MID.SPEED.3", middle)
@@ -294,9 +302,8 @@ def test_max_speed_cartesian_default(arm, middle, judge):
 @given(data=st.data())
 def test_max_speed_cartesian_round_trip(arm, middle, judge, jara, data):
     arm.reset()
-    trans, rot = data.draw(
-        gen.valid_cartesian_speed(arm.baseline.max_speed_cartesian), label="speed"
-    )
+    base = _baseline_max_cartesian(arm, judge, "MID.SPEED.4", middle)
+    trans, rot = data.draw(gen.valid_cartesian_speed(base), label="speed")
     judge.expect_code(
         "MID.SPEED.4",
         middle.call("setMaxSpeedCartesian", jara.CartesianSpeed(trans, rot)),
@@ -318,9 +325,8 @@ def test_max_speed_cartesian_round_trip(arm, middle, judge, jara, data):
 def test_max_speed_cartesian_invalid_is_refused(arm, middle, judge, jara, data):
     arm.reset()
     before = _max_cartesian(judge, "MID.SPEED.4", middle)
-    bad = data.draw(
-        gen.invalid_cartesian_speed(arm.baseline.max_speed_cartesian), label="speed"
-    )
+    base = _baseline_max_cartesian(arm, judge, "MID.SPEED.4", middle)
+    bad = data.draw(gen.invalid_cartesian_speed(base), label="speed")
     judge.expect_code(
         "MID.SPEED.4",
         middle.call("setMaxSpeedCartesian", jara.CartesianSpeed(*bad.value)),
