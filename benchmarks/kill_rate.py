@@ -39,7 +39,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -85,6 +85,10 @@ class Outcome:
     seconds: float
     note: str = ""
     verifier: VerifierOutcome | None = None
+    # fault: the rules it does not declare that failed (precision: a run must
+    # fail nothing else), and how many it does not declare were error
+    collateral: list[str] = field(default_factory=list)
+    blocked: int = 0
 
     @property
     def verifier_wrong(self) -> bool:
@@ -258,6 +262,14 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
         ok = status == 1 and bool(hit)
     note = "" if report else "no report.json"
     outcome = Outcome(fault.name, kind, expected, status, hit, ok, seconds, note)
+    if not fault.benign:
+        declared = set(fault.rules)
+        outcome.collateral = sorted(
+            r for r, v in found.items() if v == "fail" and r not in declared
+        )
+        outcome.blocked = sum(
+            1 for r, v in found.items() if v == "error" and r not in declared
+        )
     if args.verify:
         outcome.verifier = _verify(fault, folder)
     return outcome
@@ -378,10 +390,15 @@ def main(argv: list[str] | None = None) -> int:
             if not args.json:
                 mark = "ok " if outcome.ok else "MISS" if not fault.benign else "FP "
                 hit = ",".join(outcome.rules_hit) or "-"
+                extra = ""
+                if outcome.collateral:
+                    extra += f"  COLLATERAL fail: {','.join(outcome.collateral)}"
+                if outcome.blocked:
+                    extra += f"  ({outcome.blocked} other rules error)"
                 print(
                     f"{mark} {outcome.kind:6} {outcome.name:32} exit "
                     f"{outcome.exit_status!s:4} {outcome.seconds:6.1f} s  "
-                    f"{outcome.expected}: {hit} {outcome.note}"
+                    f"{outcome.expected}: {hit} {outcome.note}{extra}"
                     f"{_verifier_column(outcome)}",
                     flush=True,
                 )
@@ -390,6 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     benign = [o for o in outcomes if o.kind == "benign"]
     caught = sum(o.ok for o in faults)
     accused = sum(not o.ok for o in benign)
+    spilled = [o for o in faults if o.collateral]
     kill = caught / len(faults) if faults else 1.0
     false_positive = accused / len(benign) if benign else 0.0
     verifier = _verifier_summary(outcomes) if args.verify else None
@@ -406,6 +424,7 @@ def main(argv: list[str] | None = None) -> int:
     else:
         print(f"kill rate: {caught}/{len(faults)} = {kill:.0%}")
         print(f"false-positive rate: {accused}/{len(benign)} = {false_positive:.0%}")
+        print(f"collateral: {len(spilled)} faults failed rules they do not declare")
         depth = "concerned rules" if args.concerned else "every rule"
         print(
             f"catalogue time: {total_s:.0f} s ({depth}"
@@ -413,7 +432,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         if verifier is not None:
             _print_verifier(verifier)
-    return 0 if kill == 1.0 and false_positive == 0.0 else 1
+    return 0 if kill == 1.0 and false_positive == 0.0 and not spilled else 1
 
 
 def _print_verifier(summary: dict) -> None:
