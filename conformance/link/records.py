@@ -200,8 +200,6 @@ def to_jsonable(value: Any) -> Any:
         return value if math.isfinite(value) else _float(value)
     if kind is list or kind is tuple:
         return [to_jsonable(v) for v in value]
-    if value is None or isinstance(value, bool):
-        return value
     if isinstance(value, Enum):
         return to_jsonable(value.value)
     if isinstance(value, int):

@@ -39,6 +39,8 @@ MAX_CALLS_SHOWN = 80  # per failure: the last calls of the case
 ARG_TEXT_CHARS = 160
 MS_PER_S = 1000.0
 NOT_PASSED = ("fail", "error", "warning")
+# A case that called one of these moved the arm (its picture tells more).
+MOVING_OPERATIONS = frozenset(MOTION_OPERATIONS)
 VERDICT_LABELS = {
     "pass": "pass",
     "fail": "fail",
@@ -189,14 +191,13 @@ def _figures(
     first_index = {}
     for i, rec in enumerate(records):
         first_index.setdefault(rec.get("case_id"), i)
-    moving = set(MOTION_OPERATIONS)
     # Cases that did not pass first, then those that moved the arm, then the
     # rest: the budget goes where a picture tells the most.
     ordered = sorted(
         cases.values(),
         key=lambda c: (
             c.verdict not in NOT_PASSED,
-            not moving.intersection(c.operations),
+            not MOVING_OPERATIONS.intersection(c.operations),
             first_index.get(c.case_id, len(records)),
         ),
     )
@@ -249,7 +250,7 @@ class FigureBudget:
         if verdict in NOT_PASSED:
             self.unpassed += 1
             return True
-        if set(MOTION_OPERATIONS).intersection(operations):
+        if MOVING_OPERATIONS.intersection(operations):
             if self.unpassed + self.moving - empty >= MAX_FIGURES:
                 return False
             self.moving += 1
