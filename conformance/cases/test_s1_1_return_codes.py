@@ -32,6 +32,7 @@ from conformance.spec.vocabulary import (
     ReplyClass,
 )
 from conformance.suite.checks import CaseError, describe_reply
+from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)
 # Every getter of each interface, in the IDL's order.
@@ -51,6 +52,7 @@ def _judge_code(judge, reply, what: str) -> None:
     )
 
 
+@pytest.mark.needs()
 @pytest.mark.rules("RET.1")
 def test_common_operations_answer_defined_codes(arm, common, judge):
     for op in COMMON_GETTERS:
@@ -66,6 +68,7 @@ def test_common_operations_answer_defined_codes(arm, common, judge):
     _judge_code(judge, common.call("servoON"), "servoON")
 
 
+@pytest.mark.needs()
 @pytest.mark.rules("RET.1")
 def test_middle_operations_answer_defined_codes(arm, middle, judge, jara, session_):
     """Every Middle getter, and every setter given back what its getter read."""
@@ -100,6 +103,7 @@ def test_middle_operations_answer_defined_codes(arm, middle, judge, jara, sessio
         _judge_code(judge, middle.call(op), f"{op} at rest")
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("RET.2", "MID.MOVE.1")
 def test_refused_motion_moves_nothing(arm, common, middle, judge, session_):
     target = arm.step_target(
@@ -131,6 +135,7 @@ def test_refused_motion_moves_nothing(arm, common, middle, judge, session_):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("RET.2")
 def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip_info):
     n = manip_info["axisNum"]
@@ -170,6 +175,7 @@ def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip
     judge.passed("RET.2")
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("RET.3")
 @pytest.mark.invalid_motion("a NaN joint target and a gripper ratio past 100 %")
 def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_info):

@@ -28,6 +28,10 @@ from conformance.spec.vocabulary import (
     STATE_MOVING,
     STATE_PAUSED,
 )
+from conformance.suite.preconditions import JOINT_MOTION
+
+# Every case here moves the arm in joint space only.
+pytestmark = pytest.mark.needs(*JOINT_MOTION)
 
 # How many small motions the suite queues before it calls a queue unbounded.
 QUEUE_PROBE_LIMIT = 64

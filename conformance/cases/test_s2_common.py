@@ -48,6 +48,14 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
     VALUE_ERR,
 )
+from conformance.suite.preconditions import (
+    AT_REST,
+    AXES,
+    JOINT_MOTION,
+    NO_ALARM,
+    SERVO_ON,
+    SETTINGS_ONLY,
+)
 from conformance.suite.results import OPERATOR, OptInMissing
 
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
@@ -123,6 +131,7 @@ def test_manip_info_is_sound_and_constant(common, judge, session_):
 # -- COMMON.FB -----------------------------------------------------------------
 
 
+@pytest.mark.needs(AXES)
 @pytest.mark.rules("COMMON.FB.1")
 def test_feedback_has_one_finite_value_per_axis(arm, common, judge, manip_info):
     values = joints_of(judge, "COMMON.FB.1", common)
@@ -145,6 +154,7 @@ def test_feedback_has_one_finite_value_per_axis(arm, common, judge, manip_info):
     )
 
 
+@pytest.mark.needs(AT_REST)
 @pytest.mark.rules("COMMON.FB.2")
 def test_feedback_at_rest_is_steady(arm, common, judge, session_):
     noise = session_.profile.feedback_noise
@@ -167,6 +177,7 @@ def test_feedback_at_rest_is_steady(arm, common, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.FB.3")
 def test_feedback_stays_inside_soft_limits(arm, common, middle, judge, session_):
     box = limits(read(judge, "COMMON.FB.3", common, "getSoftLimitJoint"))
@@ -203,6 +214,7 @@ def test_feedback_stays_inside_soft_limits(arm, common, middle, judge, session_)
 # -- COMMON.LIMIT --------------------------------------------------------------
 
 
+@pytest.mark.needs(AXES)
 @pytest.mark.rules("COMMON.LIMIT.1")
 def test_soft_limits_one_range_per_axis(arm, common, judge, manip_info):
     values = limits(read(judge, "COMMON.LIMIT.1", common, "getSoftLimitJoint"))
@@ -231,6 +243,7 @@ def _valid_limits(arm):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("COMMON.LIMIT.2")
 @given(data=st.data())
 def test_set_soft_limits_read_back(arm, common, judge, jara, data):
@@ -249,6 +262,7 @@ def test_set_soft_limits_read_back(arm, common, judge, jara, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("COMMON.LIMIT.3", "RET.2")
 @given(data=st.data())
 def test_invalid_soft_limits_are_refused(arm, common, judge, jara, data):
@@ -270,6 +284,7 @@ def test_invalid_soft_limits_are_refused(arm, common, judge, jara, data):
     judge.passed("COMMON.LIMIT.3")
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.LIMIT.4")
 def test_motion_never_leaves_the_soft_limits(
     arm, common, middle, judge, jara, session_
@@ -330,6 +345,7 @@ def test_motion_never_leaves_the_soft_limits(
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.LIMIT.5")
 def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
@@ -421,6 +437,7 @@ def test_soft_limits_refused_during_alarm(arm, common, judge, jara, session_):
 # -- COMMON.SERVO --------------------------------------------------------------
 
 
+@pytest.mark.needs(AT_REST, NO_ALARM)
 @pytest.mark.rules("COMMON.SERVO.2", "STATE.SERVO")
 def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
     judge.expect_code("COMMON.SERVO.2", common.call("servoOFF"), OK, "servoOFF")
@@ -452,6 +469,7 @@ def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
     )
 
 
+@pytest.mark.needs(AT_REST, NO_ALARM, SERVO_ON)
 @pytest.mark.rules("COMMON.SERVO.1", "STATE.SERVO")
 def test_servo_off_clears_bit(arm, common, judge):
     judge.expect_code("COMMON.SERVO.1", common.call("servoOFF"), OK, "servoOFF")
@@ -479,6 +497,7 @@ def test_servo_off_clears_bit(arm, common, judge):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.SERVO.1")
 @pytest.mark.invalid_motion("servoOFF while the arm moves")
 def test_servo_off_stops_motion(arm, common, middle, judge, session_):
@@ -512,6 +531,7 @@ def test_servo_off_stops_motion(arm, common, middle, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.SERVO.3")
 def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_info):
     rule = "COMMON.SERVO.3"
@@ -571,6 +591,7 @@ def _check_alarm_list(judge, rule_id: str, jara, alarms) -> None:
         )
 
 
+@pytest.mark.needs(AT_REST, NO_ALARM)
 @pytest.mark.rules("COMMON.ALARM.2", "STATE.ALARM")
 def test_no_alarm_empty_list_bit_clear(arm, common, judge):
     alarms = read(judge, "COMMON.ALARM.2", common, "getActiveAlarm")

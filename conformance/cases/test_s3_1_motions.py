@@ -73,6 +73,7 @@ from conformance.suite.motion_checks import (
     synchronised,
     visits_in_order,
 )
+from conformance.suite.preconditions import AT_REST, AXES, JOINT_MOTION, SETTINGS
 from conformance.suite.sampling import require_trace, watch_motion
 
 # The linear cases' step, in _motion.MOTION_STEP_RAD (bounded by the envelope's step).
@@ -92,6 +93,7 @@ BOX_CUT_FRACTION = 0.5
 # -- MID.PTP.J ------------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.PTP.J.1", "MID.PTP.J.2", "MID.MOVE.4")
 def test_ptp_joint_abs(arm, common, middle, judge, session_):
     tol = tolerances(session_)
@@ -122,6 +124,7 @@ def test_ptp_joint_abs(arm, common, middle, judge, session_):
     _note_duration(judge, "MID.PTP.J.1", arm, trace, tol, start, target, session_)
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.PTP.J.2")
 @pytest.mark.invalid_motion("joint targets of the wrong length, NaN and inf")
 def test_invalid_joint_target_is_refused(arm, common, middle, judge, session_):
@@ -173,6 +176,7 @@ def _note_duration(judge, rule, arm, trace, tol, start, target, session_) -> Non
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.PTP.J.3", "MID.MOVE.7", "MID.MOVE.5")
 def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session_):
     """Rel queued behind Abs: relative to where Abs ends, not where the arm is."""
@@ -223,6 +227,7 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.MOVE.5")
 def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
     tol = tolerances(session_)
@@ -504,6 +509,7 @@ def test_collinear_arc_is_refused(arm, common, middle, judge, jara, session_):
 # -- MID.HOME.3 ---------------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.HOME.3")
 def test_go_home(arm, common, middle, judge, session_):
     """Home set to a pose inside the envelope, so goHome never leaves it."""
@@ -525,6 +531,7 @@ def test_go_home(arm, common, middle, judge, session_):
 # -- MID.GRIP.1 ---------------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.GRIP.1")
 def test_gripper(arm, common, middle, judge, session_, manip_info):
     rule = "MID.GRIP.1"
@@ -557,6 +564,7 @@ def test_gripper(arm, common, middle, judge, session_, manip_info):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.GRIP.1")
 @pytest.mark.invalid_motion("a gripper ratio past 100 %")
 def test_gripper_ratio_above_100_is_refused(arm, middle, judge, manip_info):
@@ -571,6 +579,7 @@ def test_gripper_ratio_above_100_is_refused(arm, middle, judge, manip_info):
 # -- MID.MOVE --------------------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.MOVE.1")
 def test_every_motion_refused_with_servo_off(
     arm, common, middle, judge, jara, manip_info, session_
@@ -688,6 +697,7 @@ def test_cartesian_soft_limit_never_left(arm, common, middle, judge, jara, sessi
         )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.MOVE.8")
 def test_motion_reply_does_not_wait(arm, common, middle, judge, session_):
     """The reply to a motion of a second or more comes long before its end and
@@ -740,6 +750,7 @@ def test_motion_reply_does_not_wait(arm, common, middle, judge, session_):
 # -- MID.FB.1 --------------------------------------------------------------------------
 
 
+@pytest.mark.needs(AXES, AT_REST, SETTINGS)
 @pytest.mark.rules("MID.FB.1")
 def test_cartesian_feedback_is_sound(arm, common, middle, judge, session_):
     rule = "MID.FB.1"

@@ -45,6 +45,7 @@ from conformance.suite.motion_checks import (
     reached_joint,
     visits_in_order,
 )
+from conformance.suite.preconditions import JOINT_MOTION
 from conformance.suite.sampling import Sampler, Trace, require_trace
 
 IGNORED = (OK, STATUS_ERR)
@@ -250,6 +251,7 @@ def _pause_bit_unchanged(judge, rule: str, state: int, before: int, what: str):
 # -- MID.FLOW.1: pause --------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1")
 def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
@@ -294,6 +296,7 @@ def _queue(judge, rule: str, middle, joints, what: str) -> None:
     judge.expect_code(rule, reply, OK, what)
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2")
 def test_motion_accepted_while_paused_waits_for_resume(
     arm, common, middle, judge, session_
@@ -350,6 +353,7 @@ def test_motion_accepted_while_paused_waits_for_resume(
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1")
 def test_pause_at_rest_is_ignored(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
@@ -361,6 +365,7 @@ def test_pause_at_rest_is_ignored(arm, common, middle, judge, session_):
     _hold_still(judge, rule, common, arm, session_, "the arm after pause at rest")
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.3")
 def test_pause_and_stop_with_servo_off_are_ignored(
     arm, common, middle, judge, session_
@@ -399,6 +404,7 @@ def test_pause_and_stop_with_servo_off_are_ignored(
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2")
 def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
     _full_only(session_, "pause_decelerates_to_rest_and_sets_bit")
@@ -489,6 +495,7 @@ def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_
 # -- MID.FLOW.2: resume --------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.2")
 def test_resume_continues_to_the_original_target(arm, common, middle, judge, session_):
     _full_only(session_, "motion_accepted_while_paused_waits_for_resume")
@@ -531,6 +538,7 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.2")
 def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_):
     _full_only(session_, "flow_commands_ignored_during_alarm")
@@ -573,6 +581,7 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
 # -- MID.FLOW.3: stop ----------------------------------------------------------------
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.3")
 def test_stop_discards_the_queue_and_the_next_motion_starts_there(
     arm, common, middle, judge, session_
@@ -633,6 +642,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.3")
 def test_stop_while_paused_discards_and_lifts_the_pause(
     arm, common, middle, judge, session_

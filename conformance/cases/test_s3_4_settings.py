@@ -62,6 +62,7 @@ from conformance.suite.motion_checks import (
     judge_finding,
     speed_within,
 )
+from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY
 from conformance.suite.sampling import Trace, require_trace, watch_motion
 
 # Base and control-point offsets drawn: small, so that the control point seen
@@ -160,6 +161,7 @@ def _needs_cartesian_motion(judge, rule: str, manip_info) -> None:
 # -- MID.SPEED.1 -----------------------------------------------------------------
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.1")
 @pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 @given(data=st.data())
@@ -172,6 +174,7 @@ def test_speed_ratio_up_to_the_cap_is_accepted(arm, middle, judge, session_, op,
     judge.expect_code("MID.SPEED.1", middle.call(op, ratio), OK, f"{op}({ratio})")
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.1")
 @pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 def test_speed_ratio_zero(arm, middle, judge, op):
@@ -188,6 +191,7 @@ def test_speed_ratio_zero(arm, middle, judge, op):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.1")
 @pytest.mark.parametrize("op", SPEED_RATIO_SETTERS)
 @given(data=st.data())
@@ -219,6 +223,7 @@ def _baseline_max_cartesian(arm, judge, rule, middle) -> tuple[float, float]:
     return base if base is not None else _max_cartesian(judge, rule, middle)
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.3")
 def test_max_speed_joint_default(arm, middle, judge, manip_info):
     speeds = _max_joint(judge, "MID.SPEED.3", middle)
@@ -239,6 +244,7 @@ def test_max_speed_joint_default(arm, middle, judge, manip_info):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.3")
 @given(data=st.data())
 def test_max_speed_joint_round_trip(arm, middle, judge, data):
@@ -262,6 +268,7 @@ def test_max_speed_joint_round_trip(arm, middle, judge, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.3", "RET.2")
 @given(data=st.data())
 def test_max_speed_joint_invalid_is_refused(arm, middle, judge, data):
@@ -286,6 +293,7 @@ def test_max_speed_joint_invalid_is_refused(arm, middle, judge, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.4")
 def test_max_speed_cartesian_default(arm, middle, judge):
     trans, rot = _max_cartesian(judge, "MID.SPEED.4", middle)
@@ -298,6 +306,7 @@ def test_max_speed_cartesian_default(arm, middle, judge):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.4")
 @given(data=st.data())
 def test_max_speed_cartesian_round_trip(arm, middle, judge, jara, data):
@@ -320,6 +329,7 @@ def test_max_speed_cartesian_round_trip(arm, middle, judge, jara, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.SPEED.4", "RET.2")
 @given(data=st.data())
 def test_max_speed_cartesian_invalid_is_refused(arm, middle, judge, jara, data):
@@ -371,6 +381,7 @@ def _restore_accel_time(arm, middle, kind: str, accel_s: float = 0.0) -> None:
         middle.call(f"setAccelTime{kind}", minimum)
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.ACCEL.1")
 @pytest.mark.parametrize("kind", ACCEL_KINDS)
 def test_min_accel_time_default(arm, middle, judge, kind):
@@ -384,6 +395,7 @@ def test_min_accel_time_default(arm, middle, judge, kind):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.ACCEL.1")
 @pytest.mark.parametrize("kind", ACCEL_KINDS)
 @given(data=st.data())
@@ -417,6 +429,7 @@ def test_min_accel_time_round_trip(arm, middle, judge, kind, data):
         _restore_accel_time(arm, middle, kind)
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.ACCEL.1", "RET.2")
 @pytest.mark.parametrize("kind", ACCEL_KINDS)
 @given(data=st.data())
@@ -440,6 +453,7 @@ def test_min_accel_time_invalid_is_refused(arm, middle, judge, kind, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.ACCEL.2")
 @pytest.mark.parametrize("kind", ACCEL_KINDS)
 @given(data=st.data())
@@ -458,6 +472,7 @@ def test_accel_time_below_minimum_is_refused(arm, middle, judge, kind, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.ACCEL.2")
 @pytest.mark.parametrize("kind", ACCEL_KINDS)
 @given(data=st.data())
@@ -604,6 +619,7 @@ def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
     return motion_window(trace, axes, tol.departure).duration_s
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.SPEED.2")
 def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
     rule = "MID.SPEED.2"
@@ -650,6 +666,7 @@ def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.SPEED.3")
 def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_):
     _full_only(session_, "the setMaxSpeedJoint round trips")
@@ -792,6 +809,7 @@ def _needs_linear_motion(judge, rule: str, manip_info) -> None:
         )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.ACCEL.3", "MID.ACCEL.2")
 def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
     rule = "MID.ACCEL.3"
@@ -902,6 +920,7 @@ def test_tool_acceleration_time_is_honoured(
 # -- MID.LIMIT.1: the Cartesian soft-limit box ------------------------------------
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.LIMIT.1")
 def test_cartesian_box_default(arm, middle, judge):
     box = _box_of(judge, "MID.LIMIT.1", middle)
@@ -924,6 +943,7 @@ def _tool_position(judge, rule, middle) -> list[float]:
     return [float(v) for v in t[:3, 3]]
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.LIMIT.1")
 @given(data=st.data())
 def test_cartesian_box_round_trip(arm, middle, judge, jara, data):
@@ -948,6 +968,7 @@ def test_cartesian_box_round_trip(arm, middle, judge, jara, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.LIMIT.1", "RET.2")
 @given(data=st.data())
 def test_cartesian_box_invalid_is_refused(arm, middle, judge, jara, data):
@@ -974,6 +995,7 @@ def test_cartesian_box_invalid_is_refused(arm, middle, judge, jara, data):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.LIMIT.1")
 def test_cartesian_box_applies_to_joint_motions(
     arm, common, middle, judge, jara, session_
@@ -1059,6 +1081,7 @@ def _offsets() -> st.SearchStrategy[list[list[float]]]:
     return gen.valid_hg_matrix((span, span, span), max_angle_rad=OFFSET_MAX_ANGLE_RAD)
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.FRAME.1")
 def test_base_offset_default_is_identity(arm, middle, judge):
     got = _hg4(read(judge, "MID.FRAME.1", middle, "getBaseOffset"))
@@ -1076,6 +1099,7 @@ def test_base_offset_default_is_identity(arm, middle, judge):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.FRAME.1")
 @given(data=st.data())
 def test_base_offset_changes_feedback_exactly(arm, middle, judge, data, session_):
@@ -1112,6 +1136,7 @@ def test_base_offset_changes_feedback_exactly(arm, middle, judge, data, session_
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.FRAME.1", "RET.2")
 @given(data=st.data())
 def test_base_offset_invalid_rotation_is_refused(arm, middle, judge, data):
@@ -1201,6 +1226,7 @@ def test_base_offset_applies_to_targets(
 # -- MID.FRAME.2: the control-point offset -----------------------------------------
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.FRAME.2")
 @given(data=st.data())
 def test_control_point_offset_changes_feedback(
@@ -1327,6 +1353,7 @@ def _home(judge, rule, middle) -> list[float]:
     return [float(v) for v in read(judge, rule, middle, "getHome")]
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.HOME.1")
 def test_home_default(arm, middle, judge, manip_info):
     home = _home(judge, "MID.HOME.1", middle)
@@ -1339,6 +1366,7 @@ def test_home_default(arm, middle, judge, manip_info):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.HOME.1")
 @given(data=st.data())
 def test_home_round_trip(arm, middle, judge, session_, data):
@@ -1359,6 +1387,7 @@ def test_home_round_trip(arm, middle, judge, session_, data):
     )
 
 
+@pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("MID.HOME.2")
 @given(data=st.data())
 def test_home_invalid_is_refused(arm, common, middle, judge, data):

@@ -4,10 +4,16 @@ At the start of a run the suite reads the arm's settings (its *baseline*): the
 joint soft limits and the position it stands at, and with a Middle object the
 home, the Cartesian box, the maximum speeds and acceleration times and the base
 offset. Before every case (and every Hypothesis example) :meth:`ArmState.reset`
-stops any motion, clears alarms, switches the servo on, sets the speed ratio,
-restores every baseline setting that differs, and brings the arm back to where
-it started. A reset that cannot be made is an ``error`` of the case: the case
-would otherwise judge an arm in an unknown state. An operation that never
+establishes what the case needs of the arm (its preconditions, see
+conformance/suite/preconditions.py), in this order: stops any motion, clears
+alarms, switches the servo on, sets the speed ratios, restores every baseline
+setting that differs, and brings the arm back to where it started. It carries
+on past what it cannot establish and notes the :class:`Blocker`; a case whose
+precondition is unmet is an ``error`` of that case, blocked by it (it would
+otherwise judge an arm in an unknown state), and every other case runs. A
+baseline value the arm would not give at the start is not restored; the
+joint soft limits and the start pose are preconditions of their own, which
+such a reading leaves unmet for the run. An operation that never
 answers costs the reset only what its own call costs (the client stops calling
 it, see conformance/link/client.py) and stops it only where the reset cannot do
 without it: an optional getter of the baseline is then left unread, and
@@ -51,10 +57,56 @@ from conformance.spec.vocabulary import (
     ReplyClass,
 )
 from conformance.suite.checks import describe_reply
+from conformance.suite.preconditions import (
+    ALL,
+    AT_REST,
+    AXES,
+    JOINT_LIMITS,
+    NEVER_ANSWERED,
+    NO_ALARM,
+    PRECONDITIONS,
+    RESTS_ON,
+    SERVO_ON,
+    SETTINGS,
+    SPEED_CARTESIAN,
+    SPEED_JOINT,
+    START_POSE,
+    Blocker,
+)
+
+
+def _as_precondition(name: str, exc: ArmStateError) -> Blocker:
+    """The blocker of precondition ``name`` that ``exc`` makes."""
+    if exc.blocker is None:
+        return Blocker(name, "", str(exc))
+    if exc.blocker.precondition:
+        return exc.blocker  # already a precondition's (the start's readings)
+    return Blocker(name, exc.blocker.operation, exc.blocker.reply)
 
 
 class ArmStateError(Exception):
-    """The arm could not be brought to a known state."""
+    """The arm could not be brought to a known state; ``blocker`` says which
+    operation answered what (None where no single reply is to blame)."""
+
+    def __init__(
+        self, message: str, blocker: Blocker | None = None, link_broken: bool = False
+    ) -> None:
+        super().__init__(message)
+        self.blocker = blocker
+        # The target stopped answering (not a call that outlived its
+        # deadline): nothing more can be asked of it.
+        self.link_broken = link_broken
+
+
+def blocker_of(precondition: str, reply: Reply, detail: str = "") -> Blocker:
+    """The blocker a reply makes: its operation and what it answered (a call
+    that outlived its deadline, or was not made again after one did, is one
+    cause: "never answered")."""
+    if reply.reply_class == ReplyClass.TIMEOUT:
+        phrase = NEVER_ANSWERED
+    else:
+        phrase = describe_reply(reply)
+    return Blocker(precondition, reply.record.op, phrase + detail)
 
 
 class EmergencyStop(Protocol):
@@ -134,6 +186,8 @@ class SignalledStop:
 
 @dataclass
 class Baseline:
+    # Empty where the arm would not give them at the start (then the
+    # ArmState's limits_blocker / start_blocker say why).
     soft_limit_joint: list[tuple[float, float]]  # (lower, upper)
     start_joint: list[float]
     home: list[float] | None = None
@@ -235,7 +289,15 @@ class ArmState:
         # Where getManipInfo could not be read: the axes taken from elsewhere
         # (then axis_num is theirs), or why the cases that need them are blocked.
         self.axes_guess: AxesGuess | None = None
-        self.manip_info_blocked = ""
+        self.axes_blocker: Blocker | None = None
+        # Why the joint soft limits or the start pose are unknown for the run
+        # (the getter's reply at the start), or None.
+        self.limits_blocker: Blocker | None = None
+        self.start_blocker: Blocker | None = None
+        # What the case under way needs (reset() establishes these), and what
+        # the last reset could not establish.
+        self.needs: frozenset[str] = ALL
+        self.unmet: dict[str, Blocker] = {}
         # Who can press the emergency stop in this run (None: nobody, so the
         # cases that need it are left out for want of --operator).
         self.emergency_stop: EmergencyStop | None = None
@@ -250,7 +312,11 @@ class ArmState:
     def _get(self, client: ArmClient, op: str, *args) -> Reply:
         reply = client.call(op, *args)
         if reply.reply_class in BROKEN_LINK:
-            raise ArmStateError(f"{op}: {describe_reply(reply)}")
+            raise ArmStateError(
+                f"{op}: {describe_reply(reply)}",
+                blocker_of("", reply),
+                link_broken=reply.reply_class != ReplyClass.TIMEOUT,
+            )
         return reply
 
     def _tolerant(self, client: ArmClient, op: str, *args) -> Reply:
@@ -260,13 +326,19 @@ class ArmState:
         that is gone fails the getState that follows)."""
         reply = client.call(op, *args)
         if reply.reply_class in BROKEN_LINK and reply.reply_class != ReplyClass.TIMEOUT:
-            raise ArmStateError(f"{op}: {describe_reply(reply)}")
+            raise ArmStateError(
+                f"{op}: {describe_reply(reply)}",
+                blocker_of("", reply),
+                link_broken=True,
+            )
         return reply
 
     def _value(self, client: ArmClient, op: str):
         reply = self._get(client, op)
         if reply.code != OK:
-            raise ArmStateError(f"{op} answered {describe_reply(reply)}")
+            raise ArmStateError(
+                f"{op} answered {describe_reply(reply)}", blocker_of("", reply)
+            )
         return reply.outs[0] if len(reply.outs) == 1 else reply.outs
 
     def _active_alarms(self) -> list:
@@ -277,14 +349,32 @@ class ArmState:
         if reply.reply_class == ReplyClass.TIMEOUT:
             return []
         if reply.code != OK:
-            raise ArmStateError(f"getActiveAlarm answered {describe_reply(reply)}")
+            raise ArmStateError(
+                f"getActiveAlarm answered {describe_reply(reply)}",
+                blocker_of("", reply),
+            )
         return list(reply.outs[0]) if reply.outs else []
 
     def read_baseline(self) -> Baseline:
+        """The arm's settings at the start. A getter that does not answer OK
+        leaves its value unknown: the joint soft limits and the start pose
+        then block the cases that need them (limits_blocker, start_blocker);
+        a broken link still ends the run (ArmStateError)."""
         c, m = self.common, self.middle
+        limits = self._tolerant(c, "getSoftLimitJoint")
+        feedback = self._tolerant(c, "getFeedbackPosJoint")
         base = Baseline(
-            soft_limit_joint=limits_of(self._value(c, "getSoftLimitJoint")),
-            start_joint=[float(x) for x in self._value(c, "getFeedbackPosJoint")],
+            soft_limit_joint=self._converted(
+                limits, JOINT_LIMITS, "limits_blocker", limits_of
+            )
+            or [],
+            start_joint=self._converted(
+                feedback,
+                START_POSE,
+                "start_blocker",
+                lambda v: [float(x) for x in v],
+            )
+            or [],
         )
         if m is not None:
             base.home = self._optional(m, "getHome", lambda v: [float(x) for x in v])
@@ -319,7 +409,26 @@ class ArmState:
         if reply.code != OK:
             return None
         value = reply.outs[0] if len(reply.outs) == 1 else reply.outs
-        return convert(value)
+        try:
+            return convert(value)
+        except (AttributeError, TypeError, ValueError, LookupError):
+            return None  # a malformed value (RET.1 judges the reply)
+
+    def _converted(self, reply: Reply, precondition: str, attribute: str, convert):
+        """A required getter's value, or None with the blocker it makes set on
+        ``attribute`` (not OK, or a value that is not what the IDL says)."""
+        if reply.code == OK:
+            value = reply.outs[0] if len(reply.outs) == 1 else reply.outs
+            try:
+                return convert(value)
+            except (AttributeError, TypeError, ValueError, LookupError) as exc:
+                blocker = Blocker(
+                    precondition, reply.record.op, f"a malformed value ({exc})"
+                )
+        else:
+            blocker = blocker_of(precondition, reply)
+        setattr(self, attribute, blocker)
+        return None
 
     def state(self) -> int:
         return int(self._value(self.common, "getState"))
@@ -336,9 +445,11 @@ class ArmState:
             if not state & STATE_MOVING:
                 return state
             if time.monotonic() > limit:
+                waited_s = timeout_s or self.timing.settle_s
                 raise ArmStateError(
                     f"the arm still reports moving (state 0x{state:08x}) after "
-                    f"{timeout_s or self.timing.settle_s:.1f} s"
+                    f"{waited_s:.1f} s",
+                    Blocker("", "getState", f"moving for more than {waited_s:.1f} s"),
                 )
             time.sleep(self.timing.poll_interval_s)
 
@@ -359,7 +470,9 @@ class ArmState:
         if reply.code == NOT_IMPLEMENTED and op in self.optional_operations:
             return
         if reply.code != OK:
-            raise ArmStateError(f"{op} answered {describe_reply(reply)}")
+            raise ArmStateError(
+                f"{op} answered {describe_reply(reply)}", blocker_of("", reply)
+            )
 
     def _restore(self, client: ArmClient, getter: str, setter: str, want, *args):
         """Set a baseline value back if the arm now reports another one."""
@@ -388,94 +501,211 @@ class ArmState:
     def limit_seq(self, limits: list[tuple[float, float]]):
         return [self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in limits]
 
-    def reset(self) -> None:
-        """Bring the arm to the known state every case starts from."""
-        base = self.baseline
-        assert base is not None, "read_baseline() first"
+    def reset(self, needs: frozenset[str] | None = None) -> None:
+        """Bring the arm to the known state the case needs (``needs``, else
+        :attr:`needs`); ArmStateError, carrying the first unmet precondition's
+        blocker, when it cannot. What it could not establish is in
+        :attr:`unmet` either way."""
+        assert self.baseline is not None, "read_baseline() first"
+        wanted = self.needs if needs is None else needs
+        self.unmet = self.establish(wanted)
+        for name in PRECONDITIONS:
+            if name in wanted and name in self.unmet:
+                blocker = self.unmet[name]
+                raise ArmStateError(blocker.message, blocker)
+
+    def establish(self, needs: frozenset[str]) -> dict[str, Blocker]:
+        """Establish ``needs`` and what they rest on, in the vocabulary's
+        order, carrying on past what fails; the unmet ones and why. A
+        precondition whose ground is unmet is not tried: the same blocker
+        blocks it. A broken link ends the reset (ArmStateError)."""
+        wanted = set(needs)
+        for name in reversed(PRECONDITIONS):
+            if name in wanted:
+                wanted.update(RESTS_ON.get(name, ()))
+        steps = {
+            AXES: self._establish_axes,
+            JOINT_LIMITS: self._establish_limits,
+            AT_REST: self._establish_rest,
+            NO_ALARM: self._establish_no_alarm,
+            SERVO_ON: lambda: self._must(self.common, "servoON"),
+            SPEED_JOINT: lambda: self._speed("setSpeedJoint"),
+            SPEED_CARTESIAN: lambda: self._speed("setSpeedCartesian"),
+            SETTINGS: self.restore_settings,
+            START_POSE: self._establish_start_pose,
+        }
+        unmet: dict[str, Blocker] = {}
+        for name in PRECONDITIONS:
+            if name not in wanted:
+                continue
+            ground = [unmet[g] for g in RESTS_ON.get(name, ()) if g in unmet]
+            if ground:
+                unmet[name] = ground[0]
+                continue
+            try:
+                steps[name]()
+            except ArmStateError as exc:
+                if exc.link_broken:
+                    raise  # the target is gone: nothing else can be established
+                unmet[name] = _as_precondition(name, exc)
+        return unmet
+
+    def _establish_axes(self) -> None:
         if not self.axis_num:
             # Neither getManipInfo nor anything else gave the axis count: no
             # case can be given a pose or a target.
-            raise ArmStateError(
-                self.manip_info_blocked or "blocked: the arm's axis count is unknown"
+            blocker = self.axes_blocker or Blocker(
+                AXES, "getManipInfo", "no axis count"
             )
-        c, m = self.common, self.middle
-        if m is not None:
-            self._tolerant(m, "stop")
+            raise ArmStateError(blocker.message, blocker)
+
+    def _establish_limits(self) -> None:
+        if self.limits_blocker is not None:
+            raise ArmStateError(self.limits_blocker.message, self.limits_blocker)
+
+    def _establish_rest(self) -> None:
+        if self.middle is None:
+            return
+        stop = self._tolerant(self.middle, "stop")
+        try:
             self.wait_at_rest()
-        self._tolerant(c, "clearAlarms")
+        except ArmStateError as exc:
+            blocker = exc.blocker
+            if (
+                blocker is not None
+                and blocker.operation == "getState"
+                and (blocker.reply.startswith("moving"))
+            ):
+                # The arm did not come to rest after it: stop is to blame.
+                exc.blocker = Blocker(
+                    "",
+                    "stop",
+                    f"{describe_reply(stop)}, yet the arm kept {blocker.reply}",
+                )
+            raise
+
+    def _establish_no_alarm(self) -> None:
+        clear = self._tolerant(self.common, "clearAlarms")
         # Judge "cleared" by what the arm shows; a getActiveAlarm that does not
         # answer is for the alarm cases to judge, not a reason to stop here.
-        alarms = self._tolerant(c, "getActiveAlarm")
+        alarms = self._tolerant(self.common, "getActiveAlarm")
         listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
         if listed or self.state() & STATE_ALARM:
+            codes = ", ".join(f"0x{a.code:08x}" for a in listed)
             names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)
             raise ArmStateError(
-                f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}"
+                f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}",
+                Blocker(
+                    "",
+                    "clearAlarms",
+                    f"{describe_reply(clear)}, yet alarms persist "
+                    f"({codes or 'state bit 0x04 set'})",
+                ),
             )
-        self._must(c, "servoON")
-        if m is not None:
-            self._must(m, "setSpeedJoint", self.speed_ratio_percent)
-            self._must(m, "setSpeedCartesian", self.speed_ratio_percent)
-        self.restore_settings()
-        if m is not None:
-            self.go_to(base.start_joint)
+
+    def _speed(self, setter: str) -> None:
+        if self.middle is not None:
+            self._must(self.middle, setter, self.speed_ratio_percent)
+
+    def _establish_start_pose(self) -> None:
+        if self.start_blocker is not None:
+            raise ArmStateError(self.start_blocker.message, self.start_blocker)
+        if self.middle is not None:
+            assert self.baseline is not None
+            self.go_to(self.baseline.start_joint)
 
     def restore_settings(self) -> None:
         """Put back every baseline setting that differs; moves nothing (also
-        the way out of an interrupted run, which must not move the arm)."""
+        the way out of an interrupted run, which must not move the arm). Every
+        setting is tried; ArmStateError for the first that could not be put
+        back (the others still were)."""
         base = self.baseline
         assert base is not None, "read_baseline() first"
+        failed: list[ArmStateError] = []
+        for restore in self._restorers(base):
+            try:
+                restore()
+            except ArmStateError as exc:
+                if exc.link_broken:
+                    raise
+                failed.append(exc)
+        if failed:
+            raise failed[0]
+
+    def _restorers(self, base: Baseline) -> list[Callable[[], None]]:
+        """One call per baseline setting that puts it back if it differs."""
         c, m = self.common, self.middle
-        self._restore(
-            c,
-            "getSoftLimitJoint",
-            "setSoftLimitJoint",
-            base.soft_limit_joint,
-            self.limit_seq(base.soft_limit_joint),
-        )
-        if m is None:
-            return
-        if base.soft_limit_cartesian is not None:
-            self._restore(
-                m,
-                "getSoftLimitCartesian",
-                "setSoftLimitCartesian",
-                base.soft_limit_cartesian,
-                *(
-                    self.jara.LimitValue(upper=hi, lower=lo)
-                    for lo, hi in base.soft_limit_cartesian
-                ),
+        steps: list[Callable[[], None]] = []
+        if base.soft_limit_joint:
+            steps.append(
+                lambda: self._restore(
+                    c,
+                    "getSoftLimitJoint",
+                    "setSoftLimitJoint",
+                    base.soft_limit_joint,
+                    self.limit_seq(base.soft_limit_joint),
+                )
             )
-        self._restore(m, "getHome", "setHome", base.home, base.home)
-        self._restore(
-            m,
-            "getMaxSpeedJoint",
-            "setMaxSpeedJoint",
-            base.max_speed_joint,
-            base.max_speed_joint,
+        if m is None:
+            return steps
+        if base.soft_limit_cartesian is not None:
+            box = base.soft_limit_cartesian
+            steps.append(
+                lambda: self._restore(
+                    m,
+                    "getSoftLimitCartesian",
+                    "setSoftLimitCartesian",
+                    box,
+                    *(self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in box),
+                )
+            )
+        steps.append(
+            lambda: self._restore(m, "getHome", "setHome", base.home, base.home)
+        )
+        steps.append(
+            lambda: self._restore(
+                m,
+                "getMaxSpeedJoint",
+                "setMaxSpeedJoint",
+                base.max_speed_joint,
+                base.max_speed_joint,
+            )
         )
         if base.max_speed_cartesian is not None:
-            self._restore(
-                m,
-                "getMaxSpeedCartesian",
-                "setMaxSpeedCartesian",
-                base.max_speed_cartesian,
-                self.jara.CartesianSpeed(*base.max_speed_cartesian),
+            speed = base.max_speed_cartesian
+            steps.append(
+                lambda: self._restore(
+                    m,
+                    "getMaxSpeedCartesian",
+                    "setMaxSpeedCartesian",
+                    speed,
+                    self.jara.CartesianSpeed(*speed),
+                )
             )
-        self._restore(
-            m,
-            "getMinAccelTimeJoint",
-            "setMinAccelTimeJoint",
-            base.min_accel_time_joint,
-            base.min_accel_time_joint,
+        steps.append(
+            lambda: self._restore(
+                m,
+                "getMinAccelTimeJoint",
+                "setMinAccelTimeJoint",
+                base.min_accel_time_joint,
+                base.min_accel_time_joint,
+            )
         )
-        self._restore(
-            m,
-            "getMinAccelTimeCartesian",
-            "setMinAccelTimeCartesian",
-            base.min_accel_time_cartesian,
-            base.min_accel_time_cartesian,
+        steps.append(
+            lambda: self._restore(
+                m,
+                "getMinAccelTimeCartesian",
+                "setMinAccelTimeCartesian",
+                base.min_accel_time_cartesian,
+                base.min_accel_time_cartesian,
+            )
         )
+        steps.append(self._restore_base_offset)
+        return steps
+
+    def _restore_base_offset(self) -> None:
+        base, m = self.baseline, self.middle
+        assert base is not None and m is not None
         offset = base.base_offset
         if offset is not None and not any(x for row in offset for x in row):
             # An all-zero offset read at the start means "no offset" (MID.FRAME.1,
@@ -499,15 +729,14 @@ class ArmState:
         self._must(self.middle, "movePTPJointAbs", list(joints[: self.axis_num]))
         self.wait_at_rest()
 
-    def finish(self) -> None:
-        """At the end of a run: at rest, baseline settings back (only the
-        settings where the axis count is unknown)."""
+    def finish(self) -> list[Blocker]:
+        """At the end of a run: at rest, baseline settings back, at the start
+        pose, as far as the arm allows; what could not be put back (said
+        once by the caller). A broken link: ArmStateError."""
         if self.baseline is None:
-            return
-        if self.axis_num:
-            self.reset()
-        else:
-            self.restore_settings()
+            return []
+        unmet = self.establish(ALL)
+        return list(dict.fromkeys(unmet.values()))
 
     # -- provoking an alarm ---------------------------------------------------
     def press_emergency_stop(self) -> AlarmAttempt:

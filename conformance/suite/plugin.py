@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import gc
 import random
-import re
 import shlex
 import time
 from pathlib import Path
@@ -54,8 +53,23 @@ from conformance.suite.arm_state import (
     SignalledStop,
     guess_axes,
 )
-from conformance.suite.checks import CaseError, CaseStop, Judge, describe_reply
+from conformance.suite.case_verdicts import (
+    NOT_APPLICABLE_PREFIX,
+    CaseVerdicts,
+    SetupBroken,
+    from_exception,
+    judged,
+)
+from conformance.suite.checks import CaseError, Judge, describe_reply
 from conformance.suite.link_timing import measure_link
+from conformance.suite.preconditions import (
+    ALL,
+    AXES,
+    PRECONDITIONS,
+    Blocker,
+    UnknownPrecondition,
+    needs_of,
+)
 from conformance.suite.results import (
     ALLOW_INVALID_MOTIONS,
     INTERRUPTED_DURING_CASE,
@@ -65,7 +79,6 @@ from conformance.suite.results import (
 )
 from conformance.suite.session import CaseResult, RunOptions, Session
 
-NOT_APPLICABLE_PREFIX = "not_applicable: "
 SESSION_KEY = pytest.StashKey[Session]()
 HYPOTHESIS_PROFILE = "jara-live"
 EXAMPLES_FULL = 25
@@ -162,6 +175,12 @@ def pytest_configure(config: pytest.Config) -> None:
     )
     config.addinivalue_line(
         "markers", "motion: the case moves the arm (left out by --dry-run lists)"
+    )
+    config.addinivalue_line(
+        "markers",
+        "needs(*preconditions): what the case needs of the arm before it starts "
+        f"(default: all of {', '.join(PRECONDITIONS)}; see "
+        "conformance/suite/preconditions.py)",
     )
     config.addinivalue_line(
         "markers",
@@ -397,7 +416,9 @@ def _guess_manip_info(run: Session, base, unreadable: str) -> None:
             f"taken from {guess.source}"
         )
     else:
-        run.arm.manip_info_blocked = f"blocked: {unreadable}; {guess}"
+        run.arm.axes_blocker = Blocker(
+            AXES, "getManipInfo", unreadable.removeprefix("getManipInfo answered ")
+        )
         axes = f"the cases that need the axis count are blocked ({guess})"
     if run.manip_info is None:
         axes += f"; timing assumes a {STAND_IN_CMD_CYCLE_S * 1000:.0f} ms command cycle"
@@ -602,6 +623,13 @@ def case_rules(item: pytest.Item) -> tuple[str, ...]:
     return tuple(dict.fromkeys(ids))
 
 
+def case_needs(item: pytest.Item) -> frozenset[str]:
+    """What the case needs of the arm (its closest ``needs`` marker; all the
+    preconditions when it has none)."""
+    mark = item.get_closest_marker("needs")
+    return ALL if mark is None else needs_of(mark.args)
+
+
 def case_id_of(item: pytest.Item) -> str:
     module = Path(str(item.fspath)).stem.removeprefix("test_")
     name = item.name.removeprefix("test_")
@@ -691,7 +719,8 @@ def manip_info(request: pytest.FixtureRequest) -> dict:
     info, guess = run.manip_info, run.arm.axes_guess
     if guess is None:
         if info is None or info["axisNum"] < 1:
-            raise _SetupBroken(run.arm.manip_info_blocked)
+            blocker = run.arm.axes_blocker
+            raise SetupBroken(blocker.message if blocker else "", blocker)
         return dict(info)
     known = dict(info or {"manufactur": "", "type": "", "cmdCycle": None})
     return known | {"axisNum": guess.axis_num, "isGripper": guess.is_gripper}
@@ -718,9 +747,13 @@ def arm(request: pytest.FixtureRequest):
 
     run = _live(request)
     try:
+        run.arm.needs = case_needs(request.node)
+    except UnknownPrecondition as exc:
+        raise SetupBroken(f"harness error: the case's needs marker: {exc}") from exc
+    try:
         run.arm.reset()
     except ArmStateError as exc:
-        raise _SetupBroken(f"could not bring the arm to a known state: {exc}") from exc
+        raise SetupBroken(str(exc), exc.blocker) from exc
     yield run.arm
     if run.target_dead or run.interrupted:
         return  # gone, or stopped where it is: nothing is moved back
@@ -736,10 +769,6 @@ def arm(request: pytest.FixtureRequest):
         pass
 
 
-class _SetupBroken(Exception):
-    """The arm could not be prepared for a case: an error of that case."""
-
-
 @pytest.fixture
 def ports(request: pytest.FixtureRequest, arm):
     """A servo-level component's data ports, connected for the case
@@ -748,7 +777,7 @@ def ports(request: pytest.FixtureRequest, arm):
 
     run = _live(request)
     if run.data_ports_error:
-        raise _SetupBroken(run.data_ports_error)
+        raise SetupBroken(run.data_ports_error)
     if run.data_ports is None:
         pytest.skip(NOT_APPLICABLE_PREFIX + run.data_ports_absent)
     try:
@@ -756,7 +785,7 @@ def ports(request: pytest.FixtureRequest, arm):
             run.data_ports, run.timing.cmd_cycle_s, run.recorder, run.deadline_s
         )
     except DataPortError as exc:
-        raise _SetupBroken(f"the data ports cannot be connected: {exc}") from exc
+        raise SetupBroken(f"the data ports cannot be connected: {exc}") from exc
     yield session
     for warning in session.close():
         console.line(f"jara-conform: warning: {warning}", err=True)
@@ -842,71 +871,20 @@ def pytest_runtest_protocol(item: pytest.Item, nextitem) -> None:
     return None
 
 
-def _verdicts_of(item: pytest.Item) -> dict[str, tuple[Verdict, str]]:
+def _verdicts_of(item: pytest.Item) -> CaseVerdicts:
     rules = case_rules(item)
     phases = item.stash.get(PHASES_KEY, {})
     judge = item.stash.get(JUDGE_KEY, None)
     outcomes: dict[str, tuple[Verdict, str]] = {}
     if judge is not None:
         outcomes = {r: (o.verdict, o.message) for r, o in judge.outcomes.items()}
-    setup_report, setup_exc = phases.get("setup", (None, None))
-    call_report, call_exc = phases.get("call", (None, None))
+    _setup_report, setup_exc = phases.get("setup", (None, None))
+    _call_report, call_exc = phases.get("call", (None, None))
     if setup_exc is not None:
-        return _from_exception(rules, {}, setup_exc, "setup")
+        return from_exception(rules, {}, setup_exc, "setup")
     if call_exc is not None:
-        return _from_exception(rules, outcomes, call_exc, "call")
-    missing = [r for r in rules if r not in outcomes]
-    for rule_id in missing:
-        outcomes[rule_id] = (
-            Verdict.ERROR,
-            "harness error: the case ended without judging this rule",
-        )
-    return outcomes
-
-
-# Hypothesis's note repeats every fixture argument; the draws are what matter.
-_FAILING_CALL = re.compile(r"(Falsifying example|Failing test case): .*?\n\)\n?", re.S)
-
-
-def _hypothesis_notes(exc: BaseException) -> str:
-    notes = "\n".join(getattr(exc, "__notes__", []) or [])
-    return _FAILING_CALL.sub("", notes).strip()
-
-
-def _from_exception(rules, outcomes, excinfo, phase: str):
-    exc = excinfo.value
-    notes = _hypothesis_notes(exc)
-    if isinstance(exc, CaseStop):
-        message = exc.message + (f"\n{notes}" if notes else "")
-        outcomes = dict(outcomes)
-        if exc.verdict == Verdict.FAIL:
-            # A pass recorded before the failure may be only a step on the way
-            # to that rule's real check: it is not a verdict of this case.
-            outcomes = {r: o for r, o in outcomes.items() if o[0] != Verdict.PASS}
-        outcomes[exc.rule_id] = (exc.verdict, message)
-        for rule_id in rules:
-            if rule_id in outcomes:
-                continue
-            if exc.verdict == Verdict.ERROR:
-                outcomes[rule_id] = (Verdict.ERROR, message)
-            else:
-                outcomes[rule_id] = (
-                    Verdict.SKIPPED,
-                    f"not reached: the case stopped at {exc.rule_id}",
-                )
-        return outcomes
-    if excinfo.errisinstance(pytest.skip.Exception):
-        reason = str(exc.msg if hasattr(exc, "msg") else exc)
-        if reason.startswith(NOT_APPLICABLE_PREFIX):
-            text = reason[len(NOT_APPLICABLE_PREFIX) :]
-            return {r: (Verdict.NOT_APPLICABLE, text) for r in rules}
-        return {r: (Verdict.SKIPPED, reason) for r in rules}
-    if isinstance(exc, _SetupBroken):
-        return {r: (Verdict.ERROR, str(exc)) for r in rules}
-    text = f"harness error in {phase}: {type(exc).__name__}: {exc}"
-    if notes:
-        text += f"\n{notes}"
-    return {r: (Verdict.ERROR, text) for r in rules}
+        return from_exception(rules, outcomes, call_exc, "call")
+    return judged(rules, outcomes)
 
 
 def _add_result(
@@ -915,12 +893,14 @@ def _add_result(
     outcomes,
     duration_s: float,
     phases_s: dict[str, float] | None = None,
+    blocked_by: dict[str, Blocker] | None = None,
 ):
     case_id = case_id_of(item)
     if run.interrupted:
         # Whatever the case saw once the arm was stopped under it is no
         # verdict on the arm.
         outcomes = {r: (Verdict.SKIPPED, INTERRUPTED_DURING_CASE) for r in outcomes}
+        blocked_by = {}
     ops = sorted(
         {rec.op for rec in run.recorder.of_case(case_id) if hasattr(rec, "op")}
     )
@@ -934,6 +914,7 @@ def _add_result(
         operations=ops,
         notes=list(judge.notes) if judge is not None else [],
         phases_s=phases_s or {},
+        blocked_by=dict(blocked_by or {}),
     )
     run.results.append(result)
     item.config.hook.pytest_jara_case_finished(
@@ -987,8 +968,15 @@ def pytest_runtest_teardown(item: pytest.Item, nextitem):
         return
     end = time.monotonic()
     start = item.stash.get(START_KEY, end)
-    outcomes = _verdicts_of(item)
-    _add_result(run, item, outcomes, end - start, _phases_s(item, end))
+    verdicts = _verdicts_of(item)
+    _add_result(
+        run,
+        item,
+        verdicts.outcomes,
+        end - start,
+        _phases_s(item, end),
+        verdicts.blocked_by,
+    )
     _judge_every_reply(run, item)
     # The run keeps every record to its end: out of the garbage collector's
     # way, so that its full collections stay short (they grew to a tenth of a
@@ -1051,10 +1039,13 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     elif not run.target_dead:
         run.recorder.case_id = "run:finish"
         try:
-            run.arm.finish()
+            left = run.arm.finish()
         except ArmStateError as exc:
+            left = [exc.blocker or Blocker("", "", str(exc))]
+        if left:
             console.line(
-                f"jara-conform: could not put the arm's settings back: {exc}",
+                "jara-conform: could not put the arm back as it was: "
+                + "; ".join(b.message for b in left),
                 err=True,
             )
         run.recorder.case_id = None

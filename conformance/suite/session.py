@@ -25,6 +25,7 @@ from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import Summary, Verdict
 from conformance.spec.vocabulary import BROKEN_LINK, GRIPPER_OPERATIONS
 from conformance.suite.arm_state import ArmState
+from conformance.suite.preconditions import Blocker
 
 if TYPE_CHECKING:  # types only: the plugin imports this module in every pytest run
     from conformance.link.envelope import EnvelopeGuard
@@ -86,6 +87,9 @@ class CaseResult:
     # Seconds in each of pytest's phases: "setup" (the known-state reset),
     # "call" (the case) and "teardown" (the arm put back).
     phases_s: dict[str, float] = field(default_factory=dict)
+    # The rules left in error because what they rest on could not be had,
+    # and what blocked each (conformance/suite/preconditions.py).
+    blocked_by: dict[str, Blocker] = field(default_factory=dict)
 
 
 @dataclass

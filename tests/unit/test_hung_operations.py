@@ -29,6 +29,8 @@ from conformance.suite.arm_state import (
     guess_axes,
 )
 from conformance.suite.plugin import _guess_manip_info, _read_manip_info
+from conformance.suite.preconditions import AXES as PRE_AXES
+from conformance.suite.preconditions import NO_ALARM, Blocker
 
 JARA_ARM, _ = jara_idl.load()
 DEADLINE_S = 3.0
@@ -231,16 +233,20 @@ def test_the_axes_from_the_profile_or_the_feedback(
 def test_without_an_axis_count_the_cases_that_need_the_arm_are_blocked() -> None:
     state = _arm_state(_HangingCommon())
     state.axis_num = 0  # getManipInfo unreadable, nothing else told the count
-    state.manip_info_blocked = "blocked: getManipInfo answered NG (-1)"
+    state.axes_blocker = Blocker(PRE_AXES, "getManipInfo", "NG (-1)")
     state.read_baseline()
-    with pytest.raises(ArmStateError, match="blocked: getManipInfo answered NG"):
+    with pytest.raises(ArmStateError, match="unknown: getManipInfo answered NG") as e:
         state.reset()
-    state.finish()  # the settings are still put back, nothing is moved
+    assert e.value.blocker == state.axes_blocker
+    # The settings are still put back; what needs the axes is said once.
+    assert state.finish() == [state.axes_blocker]
+    # A case that needs no axes is not blocked.
+    state.reset(frozenset({NO_ALARM}))
 
 
 @pytest.mark.parametrize(
     ("feedback", "expected_axes", "blocked"),
-    [([0.0] * (AXES + 1), AXES, ""), ([0.0] * 2, 0, "blocked: getManipInfo")],
+    [([0.0] * (AXES + 1), AXES, ""), ([0.0] * 2, 0, "getManipInfo")],
 )
 def test_the_run_takes_the_axes_from_the_feedback_or_blocks(
     feedback: list[float], expected_axes: int, blocked: str, capsys
@@ -256,11 +262,12 @@ def test_the_run_takes_the_axes_from_the_feedback_or_blocks(
     )
     _guess_manip_info(run, base, "getManipInfo answered NG (-1)")
     assert state.axis_num == expected_axes
-    assert state.manip_info_blocked.startswith(blocked)
+    blocker = state.axes_blocker
+    assert (blocker.operation if blocker else "") == blocked
     warning = capsys.readouterr().err
     assert "getManipInfo answered NG (-1)" in warning and "ms command cycle" in warning
     if blocked:
-        with pytest.raises(ArmStateError, match="blocked: getManipInfo"):
+        with pytest.raises(ArmStateError, match="unknown: getManipInfo answered NG"):
             state.reset()
     else:
         assert state.axes_guess.is_gripper
