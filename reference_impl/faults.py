@@ -8,10 +8,13 @@ engine or of a servant that overrides one method, or a serve option (command
 cycle, queue depth). ``jara-conform serve --fault NAME`` serves one;
 ``--list-faults`` lists them. The quality tests (``tests/quality/``) prove the
 suite catches every fault with the right rule and passes every benign variant.
+The multi-defect variants (*composites*, ``reference_impl/composite_faults.py``)
+join the catalogue at the end of this module.
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 import time
 from collections.abc import Sequence
@@ -67,6 +70,15 @@ class Fault:
     ``answers``: False when a call never answers (the suite gives ``error``).
     ``full_depth``: the suite catches it only without ``--quick`` (the case
     that sees it is left out of quick runs).
+    ``composite``: a multi-defect arm (``reference_impl/composite_faults.py``),
+    judged as a whole: every rule of ``rules`` must be ``fail`` (``error``
+    when ``answers`` is False), and no rule outside ``rules`` and
+    ``may_block`` may be ``fail`` or ``error``.
+    ``may_block``: for a composite, the rules whose evidence rests on what it
+    breaks (a state bit that cannot be read, a motion that cannot be started),
+    which a correct suite may leave ``error`` (blocked) rather than judge;
+    every other rule it does not break must pass, be not applicable or
+    skipped.
     """
 
     name: str
@@ -78,6 +90,8 @@ class Fault:
     answers: bool = True
     full_depth: bool = False
     checks: tuple[str, ...] = ()
+    composite: bool = False
+    may_block: tuple[str, ...] = ()
     engine: type[Engine] = Engine
     common: type[CommonServant] = CommonServant
     middle: type[MiddleServant] = MiddleServant
@@ -731,7 +745,7 @@ def _not_implemented(base: type, operations: frozenset[str]) -> type:
 GRIPPER_OPERATIONS = jara_idl.GRIPPER_OPERATIONS
 CARTESIAN_AND_FRAME_OPERATIONS = jara_idl.CARTESIAN_AND_FRAME_OPERATIONS
 
-FAULTS: tuple[Fault, ...] = (
+SINGLE_FAULTS: tuple[Fault, ...] = (
     # -- return codes and CORBA exceptions
     Fault(
         "never_answers",
@@ -1212,27 +1226,48 @@ FAULTS: tuple[Fault, ...] = (
     ),
 )
 
-_BY_NAME = {fault.name: fault for fault in FAULTS}
+
+@functools.cache
+def _catalogue() -> tuple[Fault, ...]:
+    """The single variants, then the multi-defect ones. Those are imported on
+    first use, not at the top: ``composite_faults`` builds on this module's
+    classes, and so it may be imported first too."""
+    from reference_impl.composite_faults import COMPOSITE_FAULTS
+
+    return SINGLE_FAULTS + COMPOSITE_FAULTS
+
+
+@functools.cache
+def _by_name() -> dict[str, Fault]:
+    return {fault.name: fault for fault in _catalogue()}
+
+
+def __getattr__(name: str) -> Any:
+    """``FAULTS``: the whole catalogue (``_catalogue``)."""
+    if name == "FAULTS":
+        return _catalogue()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def fault_names() -> tuple[str, ...]:
-    return tuple(_BY_NAME)
+    return tuple(_by_name())
 
 
 def get_fault(name: str) -> Fault:
     """The variant called ``name``; KeyError with the known names otherwise."""
     try:
-        return _BY_NAME[name]
+        return _by_name()[name]
     except KeyError:
         raise KeyError(
-            f"unknown fault {name!r}; see --list-faults for the {len(FAULTS)} variants"
+            f"unknown fault {name!r}; see --list-faults for the "
+            f"{len(_catalogue())} variants"
         ) from None
 
 
 def list_faults() -> str:
     """One line per variant: name, kind, the rules it breaks, what it does."""
     lines = []
-    for fault in FAULTS:
+    for fault in _catalogue():
         kind = "benign" if fault.benign else "fault"
         breaks = ",".join(fault.rules) if fault.rules else "none"
         lines.append(f"{fault.name}\t{kind}\tbreaks: {breaks}\t{fault.what}")
