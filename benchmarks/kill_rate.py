@@ -9,11 +9,22 @@ against it (by default every rule at full depth, strict; ``--concerned`` runs
 only the rules the variant concerns, as the quality tests do) and stops the
 serve process by its pid. A fault is *caught* when the run exits 1 and one of
 the rules it breaks is ``fail`` (``error`` for a call that never answers); a
-benign variant is *accused* when any rule is ``fail`` or ``error``. Prints a
-table, then the kill rate (faults caught / faults), the false-positive rate
-(benign variants accused / benign variants) and the time the catalogue took.
-Exit status 0 exactly when the kill rate is 100 % and the false-positive rate
-0 %.
+benign variant is *accused* when any rule is ``fail`` or ``error``. A fault's
+*collateral* is the rules it does not declare that got ``fail``.
+
+A *composite* (``Fault.composite``: the multi-defect arms of
+``reference_impl/composite_faults.py``) is judged as a whole: it is caught
+only when the run exits 1 and EVERY rule of its ``rules`` is ``fail`` (or
+``error``, for one whose call never answers); the rules it names in
+``may_block`` may be left ``error`` (blocked by what it breaks); a rule left
+``error`` outside ``rules`` and ``may_block`` is *unjudged*, listed on its
+line and counted. Single faults keep the one-rule criterion.
+
+Prints a table, then the kill rate (faults caught / faults), the
+false-positive rate (benign variants accused / benign variants), the
+collateral and unjudged counts and the time the catalogue took. Exit status 0
+exactly when the kill rate is 100 %, the false-positive rate 0 %, no fault has
+collateral and no composite has an unjudged rule.
 
 ``--verify`` also judges the protocol verifier: after each suite run it runs
 ``jara-conform verify`` on the run's trace.mcap. A fault is *judgeable from
@@ -89,6 +100,12 @@ class Outcome:
     # fail nothing else), and how many it does not declare were error
     collateral: list[str] = field(default_factory=list)
     blocked: int = 0
+    # composite: judged as a whole (every declared rule must be hit); the
+    # declared rules that were not, and the rules left error outside its
+    # rules and may_block
+    composite: bool = False
+    missing: list[str] = field(default_factory=list)
+    unjudged: list[str] = field(default_factory=list)
 
     @property
     def verifier_wrong(self) -> bool:
@@ -245,6 +262,8 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
         proc = _serve(fault, folder)
     except RuntimeError as exc:
         failed = Outcome(fault.name, kind, expected, None, [], False, 0.0, str(exc))
+        failed.composite = fault.composite
+        failed.missing = list(fault.rules) if fault.composite else []
         if args.verify:
             failed.verifier = _verify(fault, folder)
         return failed
@@ -257,6 +276,11 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
     if fault.benign:
         hit = sorted(r for r, v in found.items() if v in ("fail", "error"))
         ok = status == 0 and not hit
+    elif fault.composite:
+        # A call that never answers may leave its own rules error, not fail.
+        accepted = {"fail"} if fault.answers else {"fail", "error"}
+        hit = [r for r in fault.rules if found.get(r) in accepted]
+        ok = status == 1 and len(hit) == len(fault.rules)
     else:
         hit = [r for r in fault.rules if found.get(r) == expected]
         ok = status == 1 and bool(hit)
@@ -270,9 +294,47 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
         outcome.blocked = sum(
             1 for r, v in found.items() if v == "error" and r not in declared
         )
+    if fault.composite:
+        outcome.composite = True
+        outcome.missing = [r for r in fault.rules if r not in hit]
+        allowed = declared | set(fault.may_block)
+        outcome.unjudged = sorted(
+            r for r, v in found.items() if v == "error" and r not in allowed
+        )
     if args.verify:
         outcome.verifier = _verify(fault, folder)
     return outcome
+
+
+def _table_line(fault: Fault, outcome: Outcome) -> str:
+    """One variant's line of the table."""
+    mark = "ok " if outcome.ok else "MISS" if not fault.benign else "FP "
+    kind = "comp." if outcome.composite else outcome.kind
+    hit = ",".join(outcome.rules_hit) or "-"
+    extra = ""
+    if outcome.composite:
+        hit = f"{len(outcome.rules_hit)}/{len(fault.rules)} rules"
+        if outcome.missing:
+            extra += f"  MISSING: {','.join(outcome.missing)}"
+    if outcome.collateral:
+        extra += f"  COLLATERAL fail: {','.join(outcome.collateral)}"
+    if outcome.composite:
+        in_may_block = outcome.blocked - len(outcome.unjudged)
+        if in_may_block:
+            extra += f"  ({in_may_block} may_block rules error)"
+        if outcome.unjudged:
+            extra += (
+                f"  UNJUDGED error ({len(outcome.unjudged)}): "
+                f"{','.join(outcome.unjudged)}"
+            )
+    elif outcome.blocked:
+        extra += f"  ({outcome.blocked} other rules error)"
+    return (
+        f"{mark} {kind:6} {outcome.name:32} exit "
+        f"{outcome.exit_status!s:4} {outcome.seconds:6.1f} s  "
+        f"{outcome.expected}: {hit} {outcome.note}{extra}"
+        f"{_verifier_column(outcome)}"
+    )
 
 
 def _verifier_column(outcome: Outcome) -> str:
@@ -388,26 +450,14 @@ def main(argv: list[str] | None = None) -> int:
             if args.keep is not None and (not outcome.ok or outcome.verifier_wrong):
                 shutil.move(str(Path(root) / fault.name), str(args.keep / fault.name))
             if not args.json:
-                mark = "ok " if outcome.ok else "MISS" if not fault.benign else "FP "
-                hit = ",".join(outcome.rules_hit) or "-"
-                extra = ""
-                if outcome.collateral:
-                    extra += f"  COLLATERAL fail: {','.join(outcome.collateral)}"
-                if outcome.blocked:
-                    extra += f"  ({outcome.blocked} other rules error)"
-                print(
-                    f"{mark} {outcome.kind:6} {outcome.name:32} exit "
-                    f"{outcome.exit_status!s:4} {outcome.seconds:6.1f} s  "
-                    f"{outcome.expected}: {hit} {outcome.note}{extra}"
-                    f"{_verifier_column(outcome)}",
-                    flush=True,
-                )
+                print(_table_line(fault, outcome), flush=True)
     total_s = time.monotonic() - t0
     faults = [o for o in outcomes if o.kind == "fault"]
     benign = [o for o in outcomes if o.kind == "benign"]
     caught = sum(o.ok for o in faults)
     accused = sum(not o.ok for o in benign)
     spilled = [o for o in faults if o.collateral]
+    unjudged = [o for o in faults if o.unjudged]
     kill = caught / len(faults) if faults else 1.0
     false_positive = accused / len(benign) if benign else 0.0
     verifier = _verifier_summary(outcomes) if args.verify else None
@@ -416,6 +466,11 @@ def main(argv: list[str] | None = None) -> int:
             "kill_rate": kill,
             "false_positive_rate": false_positive,
             "seconds": total_s,
+            "collateral": len(spilled),
+            "unjudged": {
+                "composites": len(unjudged),
+                "rules": sum(len(o.unjudged) for o in unjudged),
+            },
             "outcomes": [asdict(o) for o in outcomes],
         }
         if verifier is not None:
@@ -425,6 +480,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"kill rate: {caught}/{len(faults)} = {kill:.0%}")
         print(f"false-positive rate: {accused}/{len(benign)} = {false_positive:.0%}")
         print(f"collateral: {len(spilled)} faults failed rules they do not declare")
+        print(
+            f"unjudged: {len(unjudged)} composites left "
+            f"{sum(len(o.unjudged) for o in unjudged)} rules error outside their "
+            "rules and may_block"
+        )
         depth = "concerned rules" if args.concerned else "every rule"
         print(
             f"catalogue time: {total_s:.0f} s ({depth}"
@@ -432,7 +492,8 @@ def main(argv: list[str] | None = None) -> int:
         )
         if verifier is not None:
             _print_verifier(verifier)
-    return 0 if kill == 1.0 and false_positive == 0.0 and not spilled else 1
+    clean = not spilled and not unjudged
+    return 0 if kill == 1.0 and false_positive == 0.0 and clean else 1
 
 
 def _print_verifier(summary: dict) -> None:
