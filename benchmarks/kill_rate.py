@@ -50,6 +50,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections import Counter
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -106,6 +107,8 @@ class Outcome:
     composite: bool = False
     missing: list[str] = field(default_factory=list)
     unjudged: list[str] = field(default_factory=list)
+    # how many rules got each verdict in the run
+    verdict_counts: dict[str, int] = field(default_factory=dict)
 
     @property
     def verifier_wrong(self) -> bool:
@@ -286,6 +289,7 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
         ok = status == 1 and bool(hit)
     note = "" if report else "no report.json"
     outcome = Outcome(fault.name, kind, expected, status, hit, ok, seconds, note)
+    outcome.verdict_counts = dict(sorted(Counter(found.values()).items()))
     if not fault.benign:
         declared = set(fault.rules)
         outcome.collateral = sorted(
@@ -327,6 +331,8 @@ def _table_line(fault: Fault, outcome: Outcome) -> str:
                 f"  UNJUDGED error ({len(outcome.unjudged)}): "
                 f"{','.join(outcome.unjudged)}"
             )
+        counts = ", ".join(f"{n} {v}" for v, n in outcome.verdict_counts.items())
+        extra += f"  [{counts}]"
     elif outcome.blocked:
         extra += f"  ({outcome.blocked} other rules error)"
     return (

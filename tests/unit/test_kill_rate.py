@@ -98,6 +98,8 @@ def test_errors_outside_rules_and_may_block_are_unjudged(monkeypatch, tmp_path) 
     assert "UNJUDGED error (1): MID.PTP.J.2" in line
     assert "(1 may_block rules error)" in line
     assert "COLLATERAL fail: COMMON.FB.1" in line
+    assert outcome.verdict_counts == {"error": 2, "fail": 3}
+    assert line.endswith("[2 error, 3 fail]")
 
 
 def test_a_silent_call_may_leave_a_composite_rule_error(monkeypatch, tmp_path) -> None:
