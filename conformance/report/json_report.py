@@ -16,7 +16,7 @@ from conformance.report.rerun import (
 )
 from conformance.spec.rules import load_catalogue
 from conformance.spec.verdicts import ORDER, Summary, Verdict
-from conformance.suite.results import RuleResult
+from conformance.suite.results import RuleResult, ladder_of
 from conformance.suite.session import Session
 
 SCHEMA = "jara-conformance/report/1"
@@ -103,6 +103,8 @@ def build(
         data["rerun_failures"] = rerun_all_command(run, failing)
     if expectations is not None:
         data["expectations"] = expectations.to_json()
+    # Addition to the contract: the certification ladder (README).
+    data["ladder"] = ladder_of(run, table).to_json()
     return data
 
 

@@ -31,7 +31,7 @@ from conformance.report.rerun import rerun_all_command, rerun_command
 from conformance.report.sections import section_title
 from conformance.spec.verdicts import Verdict, worst
 from conformance.suite import console
-from conformance.suite.results import DESELECTED
+from conformance.suite.results import DESELECTED, ladder_of
 
 COLOURS = {
     Verdict.PASS: "32",
@@ -308,9 +308,46 @@ def summary(run, table, summary, paths: list[Path]) -> None:
         line("certifiable: no, because")
         for reason in summary.not_certifiable_because:
             line(f"  - {reason}")
+    _ladder(run, table)
     _failures(run, table)
     for path in paths:
         line(f"report: {path}")
+
+
+# A rung's lacks name this many rule ids of each kind, then "+N".
+LADDER_IDS_SHOWN = 3
+
+
+def _ladder(run, table) -> None:
+    """The certification ladder (conformance/spec/ladder.py), in a few lines:
+    the built-in profiles this run certifies at strict, or else each rung
+    with what it lacks, those lacking least first."""
+    ladder = ladder_of(run, table)
+    certified = [r.profile for r in ladder.rungs if r.certifiable]
+    if certified:
+        text = f"ladder: certifiable at strict as {', '.join(certified)}"
+        if ladder.profile not in certified:  # the certificate names its profile
+            text += f" (a run with --profile {certified[0]} makes the certificate)"
+        line(text)
+        return
+    line("ladder: no built-in profile certifies this run; what each still lacks:")
+    width = max(len(f"{r.profile} {r.level}") for r in ladder.rungs)
+    for rung in ladder.by_distance():
+        if rung.holds:  # at lenient: only strict certifies (spec section 5)
+            what = "conformant at lenient (a level that certifies nothing)"
+        elif rung.lacks:
+            what = "; ".join(f"{lack.what}: {_some(lack.rules)}" for lack in rung.lacks)
+        else:
+            what = (
+                "none of the rules judged (a certificate needs a full run: see above)"
+            )
+        line(f"  {f'{rung.profile} {rung.level}':<{width}}  {what}")
+
+
+def _some(ids) -> str:
+    shown = ", ".join(ids[:LADDER_IDS_SHOWN])
+    more = len(ids) - LADDER_IDS_SHOWN
+    return f"{shown} +{more}" if more > 0 else shown
 
 
 def _failures(run, table) -> None:

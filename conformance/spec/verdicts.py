@@ -44,6 +44,10 @@ ORDER: tuple[Verdict, ...] = (
 _RANK = {verdict: rank for rank, verdict in enumerate(ORDER)}
 # The verdicts that judge a rule: a run without one of them is never conformant.
 _JUDGING = (Verdict.PASS, Verdict.WARNING, Verdict.FAIL)
+# What a rule whose case was left out for want of an opt-in can still be: the
+# findings nothing left out can better, and "does not apply to this arm"
+# (conformance/suite/results.py); otherwise it is skipped.
+STANDS_OVER_LEFT_OUT = (Verdict.FAIL, Verdict.ERROR, Verdict.NOT_APPLICABLE)
 
 
 def worst(verdicts: Iterable[Verdict | str]) -> Verdict:
@@ -151,6 +155,20 @@ def summarise(
         counts=counts,
         not_certifiable_because=reasons,
     )
+
+
+def opt_in_line(waiting: Mapping[str, int]) -> str | None:
+    """One line: "4 rules need --allow-invalid-motions, 1 needs --operator"
+    (and what that means), from how many rules wait for each opt-in (in the
+    order given); None when none waits."""
+    parts = []
+    for option, n in waiting.items():
+        if n:
+            noun = ("rule " if n == 1 else "rules ") if not parts else ""
+            parts.append(f"{n} {noun}{'needs' if n == 1 else 'need'} {option}")
+    if not parts:
+        return None
+    return ", ".join(parts) + " (their cases were left out: skipped, not judged)."
 
 
 def exit_code(summary: Summary) -> int:

@@ -18,6 +18,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass, field
 
+from conformance.spec.ladder import Basis, StopBasis
 from conformance.spec.verdicts import Verdict, worst
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
@@ -86,6 +87,13 @@ class Judge:
 
     ``level`` is "strict" or "lenient"; ``optional_operations`` the operations
     the profile (or an arm without a gripper) makes optional.
+
+    Where a stop's verdict rests on something another profile or level
+    judges otherwise (a NOT_IMPLEMENTED reply, a Ruling's lenient
+    alternative), the Judge says so in a note of the case
+    (:class:`~conformance.spec.ladder.StopBasis`): the certification ladder
+    reads it. It keeps the basis of its last stop only (a Hypothesis case
+    stops once per example it tries; the last is the verdict).
     """
 
     rule_ids: tuple[str, ...]
@@ -125,16 +133,35 @@ class Judge:
                 self.outcomes[rule_id] = RuleOutcome(merged, message)
 
     # -- stopping ----------------------------------------------------------
+    def _stopping(self, basis: StopBasis | None = None) -> None:
+        """A stop is raised: its basis (if any) replaces the last stop's."""
+        self.notes = [n for n in self.notes if not _is_stop_basis(StopBasis.parse(n))]
+        if basis is not None:
+            self.notes.append(basis.note())
+
     def fail(self, rule_id: str, what: str, expected: str, actual: str) -> None:
+        self._fail(rule_id, what, expected, actual)
+
+    def _fail(
+        self,
+        rule_id: str,
+        what: str,
+        expected: str,
+        actual: str,
+        basis: StopBasis | None = None,
+    ) -> None:
         self._own(rule_id)
+        self._stopping(basis)
         raise CheckFailed(rule_id, format_failure(rule_id, what, expected, actual))
 
     def not_applicable(self, rule_id: str, reason: str) -> None:
         self._own(rule_id)
+        self._stopping()
         raise NotApplicable(rule_id, reason)
 
     def error(self, rule_id: str, message: str) -> None:
         self._own(rule_id)
+        self._stopping()
         raise CaseError(rule_id, message)
 
     # -- checks ------------------------------------------------------------
@@ -171,12 +198,16 @@ class Judge:
                 format_failure(rule_id, what, expected, actual)
                 + f"\n  passes leniently: {alternative}",
             )
+            note = StopBasis(rule_id, Basis.LENIENT_ONLY).note()
+            if note not in self.notes:
+                self.notes.append(note)
         elif lenient_ok:
-            self.fail(
+            self._fail(
                 rule_id,
                 what,
                 expected,
                 actual + f" (passes only at --level lenient: {alternative})",
+                StopBasis(rule_id, Basis.LENIENT),
             )
         else:
             self.fail(rule_id, what, expected, actual)
@@ -191,6 +222,7 @@ class Judge:
         self._own(rule_id)
         op = op or reply.record.op
         if reply.reply_class in BROKEN_LINK:
+            self._stopping()
             raise CaseError(
                 rule_id,
                 f"{op}: {describe_reply(reply)}: the target did not answer "
@@ -205,6 +237,7 @@ class Judge:
                 "CORBA exception NO_IMPLEMENT, which is not conformant (RET.1)",
             )
         if reply.code == NOT_IMPLEMENTED and op in self.optional_operations:
+            self._stopping(StopBasis(rule_id, Basis.OPTIONAL, op))
             raise NotApplicable(
                 rule_id, f"{op} answered NOT_IMPLEMENTED and is optional here"
             )
@@ -225,14 +258,20 @@ class Judge:
             return
         expected = " or ".join(code_name(c) for c in sorted(allowed_set, reverse=True))
         actual = describe_reply(reply)
+        basis = None
         if reply.code == NOT_IMPLEMENTED:
             actual += f": {op} is required by this profile"
-        self.fail(rule_id, what or op, expected, actual)
+            basis = StopBasis(rule_id, Basis.NOT_IMPLEMENTED, op)
+        self._fail(rule_id, what or op, expected, actual, basis)
 
     def value(self, rule_id: str, reply, what: str | None = None):
         """The single out-value of a getter that must answer OK."""
         self.expect_code(rule_id, reply, OK, what)
         return reply.value
+
+
+def _is_stop_basis(basis: StopBasis | None) -> bool:
+    return basis is not None and basis.kind.is_stop
 
 
 def format_failure(rule_id: str, what: str, expected: str, actual: str) -> str:

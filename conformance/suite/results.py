@@ -29,8 +29,22 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from conformance.spec.ladder import (
+    CaseEvidence,
+    Ladder,
+    RuleEvidence,
+    StopBasis,
+    build_ladder,
+)
 from conformance.spec.rules import base_rule_id
-from conformance.spec.verdicts import Summary, Verdict, summarise, worst
+from conformance.spec.verdicts import (
+    STANDS_OVER_LEFT_OUT,
+    Summary,
+    Verdict,
+    opt_in_line,
+    summarise,
+    worst,
+)
 from conformance.suite.checks import CaseStop
 from conformance.suite.session import Session
 
@@ -45,9 +59,6 @@ INTERRUPTED_DURING_CASE = (
 ALLOW_INVALID_MOTIONS = "--allow-invalid-motions"
 OPERATOR = "--operator"
 OPT_IN_OPTIONS = (ALLOW_INVALID_MOTIONS, OPERATOR)
-# What a left-out case's rule could still be: the findings nothing left out
-# can better, and "does not apply to this arm".
-_STANDS = (Verdict.FAIL, Verdict.ERROR, Verdict.NOT_APPLICABLE)
 
 
 def needs_option(option: str, why: str) -> str:
@@ -84,6 +95,12 @@ class CaseVerdict:
     operations: list[str]
     notes: list[str] = field(default_factory=list)  # what the case reported
     phases_s: dict[str, float] = field(default_factory=dict)  # see CaseResult
+
+    @property
+    def basis(self) -> StopBasis | None:
+        """What the Judge said its verdict rests on (its notes are this
+        rule's), for the certification ladder."""
+        return StopBasis.of_case(self.notes, self.verdict)
 
 
 @dataclass
@@ -150,7 +167,7 @@ def _judged(rule_id: str, cases: list[CaseVerdict]) -> RuleResult:
     want of an opt-in (the module docstring says when)."""
     left_out = [c for c in cases if option_needed(c.verdict, c.message)]
     judged = worst(c.verdict for c in cases if c not in left_out)
-    if not left_out or judged in _STANDS:
+    if not left_out or judged in STANDS_OVER_LEFT_OUT:
         return RuleResult(rule_id, worst(c.verdict for c in cases), cases)
     needs = tuple(
         dict.fromkeys(option_needed(c.verdict, c.message) or "" for c in left_out)
@@ -166,15 +183,10 @@ def _judged(rule_id: str, cases: list[CaseVerdict]) -> RuleResult:
 def _need_line(table: list[RuleResult]) -> str | None:
     """One line: "4 rules need --allow-invalid-motions, 1 needs --operator"
     (and what that means), or None when no rule waits for an opt-in."""
-    parts = []
-    for option in OPT_IN_OPTIONS:
-        n = sum(1 for r in table if option in r.needs)
-        if n:
-            noun = ("rule " if n == 1 else "rules ") if not parts else ""
-            parts.append(f"{n} {noun}{'needs' if n == 1 else 'need'} {option}")
-    if not parts:
-        return None
-    return ", ".join(parts) + " (their cases were left out: skipped, not judged)."
+    waiting = {
+        option: sum(option in r.needs for r in table) for option in OPT_IN_OPTIONS
+    }
+    return opt_in_line(waiting)
 
 
 def summary_of(session: Session, table: list[RuleResult]) -> Summary:
@@ -192,3 +204,38 @@ def summary_of(session: Session, table: list[RuleResult]) -> Summary:
         summary.not_certifiable_because.append(need)
         summary.certifiable = False
     return summary
+
+
+def ladder_of(session: Session, table: list[RuleResult]) -> Ladder:
+    """What this run's evidence gives under every built-in profile and level
+    (conformance/spec/ladder.py)."""
+    profile = session.profile
+    evidence = [
+        RuleEvidence(
+            result.rule_id,
+            result.verdict,
+            session.catalogue.get(result.rule_id).needs,
+            tuple(
+                CaseEvidence(
+                    case.case_id,
+                    case.verdict,
+                    case.basis,
+                    option_needed(case.verdict, case.message),
+                )
+                for case in result.cases
+            ),
+            # A reason without an opt-in to wait for: not the cases' verdict.
+            from_cases=not result.reason or bool(result.needs),
+            no_case_yet=result.reason == NO_CASE_YET,
+        )
+        for result in table
+    ]
+    return build_ladder(
+        evidence,
+        profile=profile.name,
+        level=session.options.level,
+        always_optional=session.optional_operations() - profile.optional_operations,
+        completed=session.completed,
+        narrowed=session.options.narrowed,
+        quick=session.options.quick,
+    )
