@@ -26,7 +26,10 @@ what the suite reports, on these principles:
   state bit that cannot be read, a motion that cannot be started or that never
   lasts long enough to be watched, a setting that cannot be read back) cannot
   be judged on that arm: it goes to ``may_block``. Only what truly cannot be
-  judged goes there: a return code that can be read is judged.
+  judged goes there: a return code that can be read is judged. A motion is
+  commanded only after its speed ratio was set (spec 3.4: the initial ratio
+  is 0 %, so a client sets one before moving): where the setter fails, the
+  rules of those motions are blocked too.
 - Rules that need an alarm are ``not_applicable`` on an arm where the suite
   can bring none about (without ``--operator``, the suite raises a Cartesian
   soft-limit alarm through the Cartesian operations and soft-limit box).
@@ -249,7 +252,6 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
             "COMMON.SERVO.3",
             "MID.MOVE.1",
             # required operations raising NO_IMPLEMENT: their own rows
-            *_CARTESIAN_MOTION_RULES,
             "MID.FB.1",
             "MID.FRAME.1",
             "MID.FRAME.2",
@@ -273,9 +275,12 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         "servo off and are over the moment they are queued (so bit 0x02 is "
         "never seen set and the queue never fills)",
         composite=True,
-        # MID.MOVE.6: the box can be neither read nor set, and no Cartesian
-        # motion runs; the rest: no motion lasts long enough to be watched.
-        may_block=(*_RUNNING_MOTION_RULES, "MID.MOVE.6"),
+        # No motion lasts long enough to be watched. No Cartesian motion may be
+        # commanded: a client must set the Cartesian speed ratio first (the
+        # initial one is 0 %, spec 3.4), and setSpeedCartesian never answers;
+        # so their NO_IMPLEMENT is RET.1's alone. MID.MOVE.6: neither can the
+        # box be read or set.
+        may_block=(*_RUNNING_MOTION_RULES, *_CARTESIAN_MOTION_RULES, "MID.MOVE.6"),
         engine=_StubHeavyEngine,
         middle=_no_implement(
             _MalformedSpeedCartesianMiddle, STUB_NO_IMPLEMENT_OPERATIONS
