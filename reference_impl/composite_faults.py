@@ -291,9 +291,6 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         (
             # servoON answers NG: the servo never comes on
             "COMMON.SERVO.2",
-            # motion commands with the servo off answer NG, not NOT_SV_ON_ERR
-            "COMMON.SERVO.3",
-            "MID.MOVE.1",
             # getters answer NG without their values: their own rows
             "COMMON.FB.1",
             "COMMON.FB.2",
@@ -324,9 +321,14 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         composite=True,
         # Nothing can move: servoON never succeeds, so every rule about what
         # a motion does (and the servo-on half of STATE.SERVO) cannot be
-        # judged; MID.FLOW.3 names no code for an ignored stop.
+        # judged; MID.FLOW.3 names no code for an ignored stop. No motion
+        # command may be sent at all, not even with the servo off (MID.MOVE.1,
+        # COMMON.SERVO.3): setSpeedJoint and setSpeedCartesian answer NG, and a
+        # client sets a speed ratio before it commands a motion (spec 3.4).
         may_block=(
             *_RUNNING_MOTION_RULES,
+            "MID.MOVE.1",
+            "COMMON.SERVO.3",
             "STATE.SERVO",
             "STATE.BUFFER",
             "COMMON.LIMIT.4",
