@@ -11,7 +11,7 @@ import time
 
 from conformance.link.client import ArmClient, Reply
 from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
-from conformance.suite.arm_state import ArmState
+from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.checks import CaseError, Judge, describe_reply
 
 
@@ -72,14 +72,16 @@ def watch_state(
 
 
 def wait_rest(common: ArmClient, rule_id: str, arm: ArmState) -> int | None:
-    state, _ = watch_state(
-        common,
-        rule_id,
-        lambda s: not s & STATE_MOVING,
-        arm.timing.settle_s,
-        arm.timing.poll_interval_s,
-    )
-    return state
+    """The state once the arm is at rest after the motion the case just
+    commanded (the moving bit clear and the joints still:
+    :meth:`ArmState.wait_at_rest`), or None if it never came to rest within
+    the settle time."""
+    try:
+        return arm.wait_at_rest(commanded=True)
+    except ArmStateError as exc:
+        if exc.link_broken:
+            raise CaseError(rule_id, str(exc)) from exc
+        return None
 
 
 def motion_args(op: str, jara, joints: list[float], pose, axis_num: int):

@@ -303,15 +303,18 @@ def test_motion_never_leaves_the_soft_limits(
     box[0] = (lo, edge) if far[0] > start[0] else (edge, hi)
     reply = common.call("setSoftLimitJoint", limit_seq(jara, box))
     judge.expect_code(rule, reply, OK, f"setSoftLimitJoint({box})")
+    # Where the arm stands now (the start pose, within what the reset calls
+    # reached): a refused motion must leave it there.
+    before = joints_of(judge, rule, common)[: arm.axis_num]
     move = middle.call("movePTPJointAbs", far)
     if move.code == VALUE_ERR:
         moved = joints_of(judge, rule, common)[: arm.axis_num]
         judge.check(
             rule,
-            max_abs_diff(moved, start) <= 1e-6,
+            max_abs_diff(moved, before) <= max(session_.profile.feedback_noise, 1e-6),
             f"movePTPJointAbs({far}) refused with VALUE_ERR",
             "nothing moved",
-            f"joints {moved}, start {start}",
+            f"joints {moved}, before the command {before}",
         )
         return
     judge.expect_code(

@@ -60,6 +60,20 @@ SYNC_MIN_DISPLACEMENT_RAD = 0.01
 DEPARTURE_THRESHOLD_RAD = 1e-5
 # Samples in a row that must agree before the arm counts as at rest.
 REST_CONFIRM_SAMPLES = 3
+# Where the moving bit has not been seen working in the run, the joints must
+# keep still over this many command cycles (a window in time, not samples: a
+# decelerating arm's last few fast readings can agree to within the noise).
+STILL_WINDOW_CYCLES = 10
+# Joint readings that spread by less than this many times the feedback noise
+# (or DEPARTURE_THRESHOLD_RAD, whichever is more) count as still.
+REST_NOISE_FACTOR = 4.0
+
+
+def still_rad(feedback_noise: float) -> float:
+    """How far joint readings of an arm at rest may spread (rad or m)."""
+    return max(DEPARTURE_THRESHOLD_RAD, REST_NOISE_FACTOR * feedback_noise)
+
+
 # Fit windows span at least this many command cycles, samples and seconds.
 FIT_WINDOW_CYCLES = 10
 FIT_MIN_SAMPLES = 6
@@ -100,6 +114,12 @@ class Timing:
     def settle_s(self) -> float:
         """The longest the suite waits for a small motion to come to rest."""
         return SETTLE_MOTION_LIMIT_S * self.scale
+
+    @property
+    def still_window_s(self) -> float:
+        """How long the joints must keep still to count as at rest where the
+        moving bit cannot be relied on (STILL_WINDOW_CYCLES)."""
+        return STILL_WINDOW_CYCLES * self.cmd_cycle_s * self.scale
 
 
 # -- data ports (spec section 4, conformance/cases/test_s4_ports.py) ----------

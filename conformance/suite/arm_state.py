@@ -35,6 +35,7 @@ import math
 import os
 import signal
 import time
+from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Protocol
@@ -45,7 +46,9 @@ from conformance.spec.tolerances import (
     ALARM_BOX_MARGIN_M,
     ALARM_JOINT_STEP_RAD,
     POSE_REACHED_RAD,
+    REST_CONFIRM_SAMPLES,
     Timing,
+    still_rad,
 )
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
@@ -73,6 +76,32 @@ from conformance.suite.preconditions import (
     START_POSE,
     Blocker,
 )
+
+
+def _single_int(reply: Reply) -> int | None:
+    """getState's bits, or None when it did not answer them."""
+    if reply.code != OK or len(reply.outs) != 1:
+        return None
+    try:
+        return int(reply.outs[0])
+    except (TypeError, ValueError):
+        return None
+
+
+def _joint_values(reply: Reply) -> list[float] | None:
+    """The joint readings (gripper included), or None when not to be had."""
+    if reply.code != OK or len(reply.outs) != 1:
+        return None
+    try:
+        values = [float(x) for x in reply.outs[0]]
+    except (TypeError, ValueError):
+        return None
+    return values if values and all(math.isfinite(x) for x in values) else None
+
+
+def _spread(readings: list[list[float]]) -> float:
+    """The largest difference of any axis between any two readings."""
+    return max(max(column) - min(column) for column in zip(*readings, strict=False))
 
 
 def _as_precondition(name: str, exc: ArmStateError) -> Blocker:
@@ -275,6 +304,7 @@ class ArmState:
         timing: Timing,
         speed_ratio_percent: int,
         optional_operations: frozenset[str] = frozenset(),
+        feedback_noise: float = 0.0,
     ) -> None:
         self.jara = jara
         # NOT_IMPLEMENTED from these is the arm's right (its profile says so):
@@ -285,6 +315,11 @@ class ArmState:
         self.axis_num = axis_num
         self.timing = timing
         self.speed_ratio_percent = speed_ratio_percent
+        # How far joint readings may spread while the arm is at rest.
+        self.still_rad = still_rad(feedback_noise)
+        # Whether getState has shown the moving bit set in this run: until it
+        # has, rest is judged by the joints alone (see wait_at_rest).
+        self.moving_bit_seen = False
         self.baseline: Baseline | None = None
         # Where getManipInfo could not be read: the axes taken from elsewhere
         # (then axis_num is theirs), or why the cases that need them are blocked.
@@ -437,21 +472,90 @@ class ArmState:
         return [float(x) for x in self._value(self.common, "getFeedbackPosJoint")]
 
     # -- waiting ------------------------------------------------------------
-    def wait_at_rest(self, timeout_s: float | None = None) -> int:
-        """Poll getState until the moving bit clears; returns the last state."""
-        limit = time.monotonic() + (timeout_s or self.timing.settle_s)
+    def wait_at_rest(
+        self,
+        timeout_s: float | None = None,
+        target: list[float] | None = None,
+        commanded: bool = False,
+    ) -> int:
+        """Wait until the arm is at rest, by two instruments: the moving bit
+        clear (where getState answers OK) and the joint feedback, gripper
+        included, still (where it answers OK). With ``target``, also at it,
+        unless the joints left where they stood and stopped elsewhere.
+
+        Until the bit has been seen set in the run, it is not relied on: the
+        joints must keep still over :attr:`Timing.still_window_s`, and after
+        a motion was just ``commanded``, must have left or kept still for the
+        state lag (a motion may start late). The bit's own rules
+        (STATE.MOVING, MID.MOVE.4) judge the bit. Returns the last state read
+        (0 where getState does not answer)."""
+        wait_s = timeout_s or self.timing.settle_s
+        t0 = time.monotonic()
+        limit = t0 + wait_s
+        readings: deque[tuple[float, list[float]]] = deque()
+        first: list[float] | None = None
+        departed = False
         while True:
-            state = self.state()
-            if not state & STATE_MOVING:
-                return state
-            if time.monotonic() > limit:
-                waited_s = timeout_s or self.timing.settle_s
+            reply = self._tolerant(self.common, "getState")
+            state = _single_int(reply)
+            feedback = self._tolerant(self.common, "getFeedbackPosJoint")
+            q = _joint_values(feedback)
+            now = time.monotonic()
+            if state is None and q is None:
                 raise ArmStateError(
-                    f"the arm still reports moving (state 0x{state:08x}) after "
-                    f"{waited_s:.1f} s",
-                    Blocker("", "getState", f"moving for more than {waited_s:.1f} s"),
+                    "neither getState nor getFeedbackPosJoint answers",
+                    blocker_of("", reply),
+                )
+            moving = state is not None and bool(state & STATE_MOVING)
+            self.moving_bit_seen = self.moving_bit_seen or moving
+            if q is not None:
+                first = first or q
+                departed = departed or _spread([first, q]) > self.still_rad
+                readings.append((now, q))
+            if (
+                not moving
+                and self._still(readings, now - t0, departed, commanded)
+                and (
+                    target is None
+                    or q is None
+                    or departed
+                    or _spread([q[: len(target)], list(target)]) <= POSE_REACHED_RAD
+                )
+            ):
+                return state or 0
+            if now > limit:
+                if not moving and self._still(readings, wait_s, True, False):
+                    return state or 0  # where it stopped: the cases judge it
+                raise ArmStateError(
+                    f"the arm is still moving after {wait_s:.1f} s "
+                    f"({'the moving bit is set' if moving else 'its joints move'})",
+                    Blocker("", "getState", f"moving for more than {wait_s:.1f} s"),
                 )
             time.sleep(self.timing.poll_interval_s)
+
+    def _still(
+        self,
+        readings: deque[tuple[float, list[float]]],
+        waited_s: float,
+        departed: bool,
+        commanded: bool,
+    ) -> bool:
+        """Whether the joint readings show an arm at rest (see wait_at_rest);
+        True where there are none to go by (the bit decides)."""
+        if not readings:
+            return True
+        if self.moving_bit_seen:
+            last = [q for _t, q in list(readings)[-REST_CONFIRM_SAMPLES:]]
+            return len(last) == REST_CONFIRM_SAMPLES and _spread(last) <= self.still_rad
+        if commanded and not departed and waited_s < self.timing.state_lag_s:
+            return False
+        window_s = self.timing.still_window_s
+        newest = readings[-1][0]
+        while len(readings) > 1 and readings[1][0] <= newest - window_s:
+            readings.popleft()
+        if newest - readings[0][0] < window_s or len(readings) < REST_CONFIRM_SAMPLES:
+            return False
+        return _spread([q for _t, q in readings]) <= self.still_rad
 
     def wait_for(self, predicate, timeout_s: float) -> int | None:
         """Poll getState until ``predicate(state)``; None if it never held."""
@@ -590,7 +694,14 @@ class ArmState:
         # answer is for the alarm cases to judge, not a reason to stop here.
         alarms = self._tolerant(self.common, "getActiveAlarm")
         listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
-        if listed or self.state() & STATE_ALARM:
+        reply = self._tolerant(self.common, "getState")
+        state = _single_int(reply)
+        if state is None and alarms.code != OK:
+            # Neither instrument answers: whether an alarm is active is unknown.
+            raise ArmStateError(
+                f"getState: {describe_reply(reply)}", blocker_of("", reply)
+            )
+        if listed or (state or 0) & STATE_ALARM:
             codes = ", ".join(f"0x{a.code:08x}" for a in listed)
             names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)
             raise ArmStateError(
@@ -727,7 +838,7 @@ class ArmState:
         ):
             return
         self._must(self.middle, "movePTPJointAbs", list(joints[: self.axis_num]))
-        self.wait_at_rest()
+        self.wait_at_rest(target=joints, commanded=True)
 
     def finish(self) -> list[Blocker]:
         """At the end of a run: at rest, baseline settings back, at the start
@@ -832,9 +943,14 @@ class ArmState:
         )
 
     def _await_alarm(self, move: Reply, what: str) -> AlarmAttempt:
-        deadline = self.timing.settle_s
-        self.wait_for(lambda s: bool(s & STATE_ALARM) or not s & STATE_MOVING, deadline)
-        state = self.wait_for(lambda s: not s & STATE_MOVING, deadline)
+        # Until the arm is at rest (stopped at the box, or at the end of a
+        # motion that never left it), by the bit and the joints both.
+        try:
+            state: int | None = self.wait_at_rest(commanded=True)
+        except ArmStateError as exc:
+            if exc.link_broken:
+                raise
+            state = None
         alarms = self._active_alarms()
         if state is not None and state & STATE_ALARM or alarms:
             return AlarmAttempt("alarm", f"{what} left the Cartesian box", move, alarms)

@@ -357,6 +357,7 @@ def _open(run: Session) -> None:
         run.timing,
         speed_ratio_percent=run.profile.envelope.speed_ratio_cap_percent,
         optional_operations=run.optional_operations(),
+        feedback_noise=run.profile.feedback_noise,
     )
     try:
         base = run.arm.read_baseline()
