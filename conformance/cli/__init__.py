@@ -650,6 +650,43 @@ def _add_verify(sub) -> None:
     )
 
 
+def _add_draft_profile(sub) -> None:
+    draft = _command(
+        sub,
+        "draft-profile",
+        help="draft a vendor profile (TOML) from what an arm answered in a run",
+        description="Write a commented vendor profile draft from a run's reports: "
+        "the built-in it extends, the operations the arm answered NOT_IMPLEMENTED "
+        "(optional_operations), its cmdCycle's unit, its queue depth if seen, and "
+        "its joint soft limits as the envelope's joint box; every line says where "
+        "it came from. Nothing is called or moved. A draft is for review: a run "
+        "uses it only when given --profile FILE.",
+        exits=(
+            (0, "the draft was written (or printed)"),
+            (2, "the source is no run's report, the output exists, or " + _USAGE_EXIT),
+        ),
+        examples=(
+            "jara-conform draft-profile reports/20260101T120000Z -o my-arm.toml",
+            "jara-conform draft-profile run/report.json       # print it",
+        ),
+    )
+    draft.add_argument(
+        "source",
+        type=_text("a report directory, report.json or trace.mcap"),
+        metavar="DIR_OR_REPORT",
+        help="a run's report directory, its report.json or its trace.mcap "
+        "(the trace adds the replies of every call: the soft limits, every "
+        "NOT_IMPLEMENTED)",
+    )
+    draft.add_argument(
+        "-o",
+        "--out",
+        type=_text("a file for the draft"),
+        metavar="FILE",
+        help="write the draft here (never over an existing file; default: print it)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
         prog="jara-conform",
@@ -667,6 +704,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_verify_package(sub)
     _add_proxy(sub)
     _add_verify(sub)
+    _add_draft_profile(sub)
     sub.add_parser(
         "serve",
         help="serve the reference arm (jara-conform serve --help)",
@@ -757,6 +795,11 @@ def _dispatch(argv: list[str] | None) -> int:
         from conformance.traffic.recorded import verify_command as verify_trace_command
 
         return verify_trace_command(args)
+    if args.command == "draft-profile":
+        # lazy: each command loads only its own modules
+        from conformance.cli.draft_profile import draft_profile_command
+
+        return draft_profile_command(args.source, args.out)
     if args.command == "verify-package":
         # lazy: each command loads only its own modules
         from conformance.report.package import verify_command

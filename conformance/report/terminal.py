@@ -338,9 +338,7 @@ def _ladder(run, table) -> None:
         elif rung.lacks:
             what = "; ".join(f"{lack.what}: {_some(lack.rules)}" for lack in rung.lacks)
         else:
-            what = (
-                "none of the rules judged (a certificate needs a full run: see above)"
-            )
+            what = "nothing among the rules judged; a certificate needs a full run"
         line(f"  {f'{rung.profile} {rung.level}':<{width}}  {what}")
 
 

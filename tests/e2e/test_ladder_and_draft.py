@@ -1,0 +1,116 @@
+"""The certification ladder and ``draft-profile`` on a real run: the bundled
+reference as ``gripper_not_implemented`` (its gripper operations answer
+NOT_IMPLEMENTED), judged at the default profile ``full``.
+
+One short run (two rules, ``--quick``) is shared by the module; the draft is
+made from its report directory and must load with ``--profile``.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+import pytest
+from test_suite_run import jara_conform
+
+from conformance.cli import main
+from conformance.spec.profile import load_profile
+
+RULES = "MID.GRIP.1,MID.MOVE.3"
+
+
+@pytest.fixture(scope="module")
+def gripperless_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    folder = tmp_path_factory.mktemp("gripperless")
+    done = jara_conform(
+        "run",
+        "--reference-fault",
+        "gripper_not_implemented",
+        "--rules",
+        RULES,
+        "--quick",
+        "--seed",
+        "5",
+        "--report-dir",
+        str(folder),
+    )
+    assert (folder / "report.json").exists(), done.stderr[-2000:]
+    return done, folder
+
+
+def _rung(report: dict, profile: str, level: str = "strict") -> dict:
+    (rung,) = [
+        r
+        for r in report["ladder"]["rungs"]
+        if (r["profile"], r["level"]) == (profile, level)
+    ]
+    return rung
+
+
+def test_the_ladder_lifts_the_gripper_failure_under_no_gripper_only(gripperless_run):
+    done, folder = gripperless_run
+    assert done.returncode == 1, done.stdout + done.stderr
+    report = json.loads((folder / "report.json").read_text())
+    notes = [
+        note
+        for rule in report["rules"]
+        if rule["id"] == "MID.GRIP.1"
+        for case in rule["cases"]
+        for note in case.get("notes", [])
+    ]
+    assert any("basis: the fail rests on the NOT_IMPLEMENTED reply" in n for n in notes)
+    ladder = report["ladder"]
+    assert ladder["from"] == {"profile": "full", "level": "strict"}
+    assert _rung(report, "full")["lacks"] == [{"what": "fail", "rules": ["MID.GRIP.1"]}]
+    assert _rung(report, "joint-only")["lacks"] == _rung(report, "full")["lacks"]
+    no_gripper = _rung(report, "no-gripper")
+    assert no_gripper["lacks"] == []
+    assert no_gripper["changed"] == {"MID.GRIP.1": "not_applicable"}
+    # A quick run of two rules certifies nothing, and every rung says so.
+    assert not any(r["holds"] for r in ladder["rungs"])
+    assert any("--quick" in r for r in no_gripper["not_certifiable_because"])
+    assert ladder["nearest"] == {
+        "profile": "no-gripper",
+        "level": "strict",
+        "holds": False,
+    }
+    # The terminal: right after the certifiable block, the nearest rung first.
+    lines = done.stdout.splitlines()
+    start = lines.index(
+        "ladder: no built-in profile certifies this run; what each still lacks:"
+    )
+    assert lines[start - 1].startswith("  - ")  # the last "because" line
+    assert lines[start + 1].split()[:2] == ["no-gripper", "strict"]
+    assert "fail: MID.GRIP.1" in "\n".join(lines[start : start + 9])
+    assert 'id="ladder-table"' in (folder / "report.html").read_text()
+
+
+def test_draft_profile_from_the_run_loads_with_profile(
+    gripperless_run, tmp_path, capsys
+):
+    _done, folder = gripperless_run
+    out = tmp_path / "my-arm.toml"
+    done = jara_conform("draft-profile", str(folder), "-o", str(out))
+    assert done.returncode == 0, done.stderr
+    assert "DRAFT" in done.stdout and "--profile" in done.stdout
+    text = out.read_text()
+    assert text.startswith("# DRAFT vendor profile")
+    assert 'extends = "no-gripper"' in text
+    assert "queue_depth = " in text
+    values = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    assert all("#" in ln for ln in values if ln != "]"), values
+    profile = load_profile(str(out))
+    assert profile.optional_operations >= {"openGripper", "closeGripper"}
+    assert profile.envelope.joint_box is not None
+    assert len(profile.envelope.joint_box) == 6  # six_axis's arm axes
+    # The run takes it with --profile (a dry run: nothing is started or moved).
+    dry = jara_conform("run", "--dry-run", "--profile", str(out), "--rules", RULES)
+    assert dry.returncode == 0, dry.stdout + dry.stderr
+    assert f"profile {profile.name}" in dry.stdout
+    # And it is never written over.
+    assert main(["draft-profile", str(folder), "-o", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("jara-conform draft-profile: ") and "exists" in err
+    assert out.read_text() == text
