@@ -36,7 +36,8 @@ rule is ``fail``. It prints the verifier kill rate (caught / judgeable faults),
 its false-positive rate (accused / benign variants) and the faults it missed.
 These figures are informational: they leave the exit status alone. ``--keep
 DIR`` keeps the folders (serve stderr, suite report and trace, verify report)
-of the variants the suite or the verifier got wrong in DIR.
+of the variants the suite or the verifier got wrong in DIR (a fault with
+collateral, a composite with an unjudged rule too).
 """
 
 from __future__ import annotations
@@ -109,6 +110,17 @@ class Outcome:
     unjudged: list[str] = field(default_factory=list)
     # how many rules got each verdict in the run
     verdict_counts: dict[str, int] = field(default_factory=dict)
+
+    @property
+    def got_wrong(self) -> bool:
+        """Whether the suite or the verifier got this variant wrong: missed or
+        accused it, failed a rule it does not declare, left one unjudged."""
+        return (
+            not self.ok
+            or bool(self.collateral)
+            or bool(self.unjudged)
+            or self.verifier_wrong
+        )
 
     @property
     def verifier_wrong(self) -> bool:
@@ -453,7 +465,7 @@ def main(argv: list[str] | None = None) -> int:
         for fault in chosen:
             outcome = judge(fault, args, Path(root))
             outcomes.append(outcome)
-            if args.keep is not None and (not outcome.ok or outcome.verifier_wrong):
+            if args.keep is not None and outcome.got_wrong:
                 shutil.move(str(Path(root) / fault.name), str(args.keep / fault.name))
             if not args.json:
                 print(_table_line(fault, outcome), flush=True)

@@ -70,6 +70,7 @@ def test_a_composite_is_caught_when_every_rule_fails(monkeypatch, tmp_path) -> N
     assert outcome.ok and outcome.composite
     assert outcome.missing == [] and outcome.unjudged == []
     assert outcome.collateral == [] and outcome.blocked == 1
+    assert not outcome.got_wrong  # --keep drops its folder
 
 
 def test_a_composite_with_one_rule_passing_is_missed(monkeypatch, tmp_path) -> None:
@@ -92,6 +93,7 @@ def test_errors_outside_rules_and_may_block_are_unjudged(monkeypatch, tmp_path) 
     }
     outcome = _judge(COMPOSITE, verdicts, monkeypatch, tmp_path)
     assert outcome.ok, "caught: every declared rule failed"
+    assert outcome.got_wrong  # --keep keeps its folder
     assert outcome.unjudged == ["MID.PTP.J.2"]
     assert outcome.collateral == ["COMMON.FB.1"]
     line = kill_rate._table_line(COMPOSITE, outcome)
