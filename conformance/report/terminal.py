@@ -29,6 +29,7 @@ from pathlib import Path
 
 from conformance.report.rerun import rerun_all_command, rerun_command
 from conformance.report.sections import section_title
+from conformance.spec.ladder import UNCONFIRMED_LACK
 from conformance.spec.verdicts import Verdict, worst
 from conformance.suite import console
 from conformance.suite.results import DESELECTED, ladder_of
@@ -316,6 +317,8 @@ def summary(run, table, summary, paths: list[Path]) -> None:
 
 # A rung's lacks name this many rule ids of each kind, then "+N".
 LADDER_IDS_SHOWN = 3
+# What a kind of lack says on the terminal, where its name alone says too little.
+LACK_WORDS = {UNCONFIRMED_LACK: "unconfirmed (a run at --level lenient judges it)"}
 
 
 def _ladder(run, table) -> None:
@@ -336,7 +339,10 @@ def _ladder(run, table) -> None:
         if rung.holds:  # at lenient: only strict certifies (spec section 5)
             what = "conformant at lenient (a level that certifies nothing)"
         elif rung.lacks:
-            what = "; ".join(f"{lack.what}: {_some(lack.rules)}" for lack in rung.lacks)
+            what = "; ".join(
+                f"{LACK_WORDS.get(lack.what, lack.what)}: {_some(lack.rules)}"
+                for lack in rung.lacks
+            )
         else:
             what = "nothing among the rules judged; a certificate needs a full run"
         line(f"  {f'{rung.profile} {rung.level}':<{width}}  {what}")
