@@ -263,8 +263,10 @@ def _quote(text: str) -> str:
 
 
 def _comment(text: str) -> str:
-    """One comment's text: on one line, whatever the arm's strings hold."""
-    return " ".join(str(text).split())
+    """One comment's text: on one line and printable (TOML allows no control
+    character in a comment), whatever the arm's strings hold."""
+    words = " ".join(str(text).split())
+    return "".join(c if c.isprintable() else "?" for c in words)
 
 
 def _number(x: float) -> str:

@@ -9,6 +9,7 @@ made from its report directory and must load with ``--profile``.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 from pathlib import Path
 
@@ -99,7 +100,7 @@ def test_draft_profile_from_the_run_loads_with_profile(
     assert text.startswith("# DRAFT vendor profile")
     assert 'extends = "no-gripper"' in text
     assert "queue_depth = " in text
-    values = [ln for ln in text.splitlines() if ln and not ln.startswith("#")]
+    values = _values(text)
     assert all("#" in ln for ln in values if ln != "]"), values
     profile = load_profile(str(out))
     assert profile.optional_operations >= {"openGripper", "closeGripper"}
@@ -109,8 +110,20 @@ def test_draft_profile_from_the_run_loads_with_profile(
     dry = jara_conform("run", "--dry-run", "--profile", str(out), "--rules", RULES)
     assert dry.returncode == 0, dry.stdout + dry.stderr
     assert f"profile {profile.name}" in dry.stdout
+    # A trace alone carries its report: the same draft.
+    alone = tmp_path / "alone"
+    alone.mkdir()
+    shutil.copy(folder / "trace.mcap", alone / "trace.mcap")
+    assert main(["draft-profile", str(alone / "trace.mcap")]) == 0
+    from_trace = capsys.readouterr().out
+    assert _values(from_trace) == _values(text)
     # And it is never written over.
     assert main(["draft-profile", str(folder), "-o", str(out)]) == 2
     err = capsys.readouterr().err
     assert err.startswith("jara-conform draft-profile: ") and "exists" in err
     assert out.read_text() == text
+
+
+def _values(text: str) -> list[str]:
+    """The draft's TOML lines, without the header (it names its source)."""
+    return [ln for ln in text.splitlines() if ln and not ln.startswith("#")]

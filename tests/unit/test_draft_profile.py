@@ -20,7 +20,7 @@ def report(notes: dict[str, list[str]] | None = None, **target) -> dict:
     """A run's report.json with one case per rule holding ``notes``."""
     info = {
         "manufactur": "ACME",
-        "type": 'A6 "arm"\n2',
+        "type": 'A6 "arm"\n2\x07',
         "axisNum": 6,
         "cmdCycle": 4,
         "isGripper": True,
