@@ -152,10 +152,6 @@ class StopBasis:
         return None
 
 
-def is_basis_note(note: str) -> bool:
-    return StopBasis.parse(note) is not None
-
-
 # -- the evidence of one run ---------------------------------------------------
 
 
@@ -417,9 +413,10 @@ def _rung(
         rules_without_case=caseless,
     )
     reasons = list(summary.not_certifiable_because)
+    # In the options' order by name, as the run's summary says them.
     waiting = {
         kind[len(NEEDS_PREFIX) :]: len(ids)
-        for kind, ids in groups.items()
+        for kind, ids in sorted(groups.items())
         if kind.startswith(NEEDS_PREFIX)
     }
     need = opt_in_line(waiting)
@@ -433,10 +430,11 @@ def _rung(
     )
     unconfirmed = UNCONFIRMED_LACK in groups
     if unconfirmed:
+        n = len(groups[UNCONFIRMED_LACK])
         reasons.append(
-            f"{len(groups[UNCONFIRMED_LACK])} rule(s) pass leniently only where "
-            "their strict case stopped; the rest of that case was not judged "
-            "(a run at --level lenient confirms them)."
+            f"{n} rule{'s pass' if n != 1 else ' passes'} leniently only where "
+            "its strict case stopped; the rest of that case was not judged "
+            "(a run at --level lenient judges it)."
         )
     certifiable = summary.certifiable and not waiting and not unconfirmed
     # Everything a certificate needs but the level (only strict certifies).

@@ -14,9 +14,10 @@ from conformance.spec.ladder import (
     StopBasis,
     build_ladder,
 )
-from conformance.spec.verdicts import Verdict, summarise
+from conformance.spec.verdicts import Verdict, opt_in_line, summarise
 from conformance.spec.vocabulary import NOT_IMPLEMENTED, OK, VALUE_ERR
 from conformance.suite.checks import CheckFailed, Judge, NotApplicable
+from conformance.suite.results import OPT_IN_OPTIONS
 
 P, F, W, NA, E, S = (
     Verdict.PASS,
@@ -235,6 +236,22 @@ def test_a_case_left_out_for_an_opt_in_caps_the_rule_unless_its_finding_stands()
     assert any(
         "needs --operator" in r for r in rung(lad, "no-gripper").not_certifiable_because
     )
+
+
+def test_the_opt_in_line_is_the_summarys():
+    rules = [PASSING]
+    for i, option in enumerate(reversed(OPT_IN_OPTIONS)):
+        rules.append(
+            rule(
+                f"COMMON.X.{i}",
+                case(P),
+                case(S, left_out_for=option, case_id="d"),
+                needs=(),
+                verdict=S,
+            )
+        )
+    line = opt_in_line(dict.fromkeys(OPT_IN_OPTIONS, 1))
+    assert line in rung(ladder(rules), "full").not_certifiable_because
 
 
 def test_shortest_lack_first():
