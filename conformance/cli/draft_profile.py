@@ -248,7 +248,7 @@ def _base(evidence: Evidence, missing: list[str]) -> tuple[str, str]:
     rest = [op for op in optional if op not in missing]
     why = f"it makes optional what the arm answered NOT_IMPLEMENTED: {', '.join(seen)}"
     if rest:
-        why += f"; also {', '.join(rest)}, not seen NOT_IMPLEMENTED in the run"
+        why += f" (and {len(rest)} more, not seen NOT_IMPLEMENTED in the run)"
     return best, why
 
 
@@ -360,7 +360,8 @@ def draft(evidence: Evidence) -> str:
         lines.append(
             f"queue_depth = {evidence.queue_took}  # case "
             f"{_comment(evidence.queue_case)}: the queue took {evidence.queue_took} "
-            "motions, then FULL_MOTION_QUEUE_ERR (the suite sends up to one more)"
+            "motions, then FULL_MOTION_QUEUE_ERR (one already running may count: "
+            "check the maker's figure)"
         )
     else:
         lines.append("# queue_depth: not seen (the queue case did not fill the queue)")

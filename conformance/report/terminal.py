@@ -29,7 +29,7 @@ from pathlib import Path
 
 from conformance.report.rerun import rerun_all_command, rerun_command
 from conformance.report.sections import section_title
-from conformance.spec.ladder import UNCONFIRMED_LACK
+from conformance.spec.ladder import BLOCKED_LACK, UNCONFIRMED_LACK
 from conformance.spec.verdicts import Verdict, worst
 from conformance.suite import console
 from conformance.suite.results import DESELECTED, ladder_of
@@ -318,7 +318,10 @@ def summary(run, table, summary, paths: list[Path]) -> None:
 # A rung's lacks name this many rule ids of each kind, then "+N".
 LADDER_IDS_SHOWN = 3
 # What a kind of lack says on the terminal, where its name alone says too little.
-LACK_WORDS = {UNCONFIRMED_LACK: "unconfirmed (a run at --level lenient judges it)"}
+LACK_WORDS = {
+    UNCONFIRMED_LACK: "unconfirmed (a run at --level lenient judges it)",
+    BLOCKED_LACK: "blocked by a NOT_IMPLEMENTED it allows (a run with it judges)",
+}
 
 
 def _ladder(run, table) -> None:

@@ -164,6 +164,9 @@ class CaseEvidence:
     basis: StopBasis | None = None
     # The opt-in it was left out for (then its verdict is skipped), or None.
     left_out_for: str | None = None
+    # The operation whose NOT_IMPLEMENTED reply kept the case from being
+    # judged (its verdict is then error: a precondition it needs was unmet).
+    blocked_by: str | None = None
 
 
 @dataclass(frozen=True)
@@ -190,7 +193,9 @@ FAIL_LACK = "fail"
 ERROR_LACK = "error"
 NO_CASE_LACK = "no case"
 UNCONFIRMED_LACK = "unconfirmed"  # passes leniently where its strict case stopped
-LACK_ORDER = (FAIL_LACK, ERROR_LACK, NO_CASE_LACK, UNCONFIRMED_LACK)
+# Not judged: a NOT_IMPLEMENTED reply the rung's profile allows blocked its case.
+BLOCKED_LACK = "blocked"
+LACK_ORDER = (FAIL_LACK, ERROR_LACK, NO_CASE_LACK, UNCONFIRMED_LACK, BLOCKED_LACK)
 # A rule skipped for want of an opt-in lacks "needs OPTION".
 NEEDS_PREFIX = "needs "
 
@@ -342,29 +347,43 @@ def applies(profile: Profile, needs: Collection[str]) -> bool:
     return profile.has_middle or "middle" not in needs
 
 
+@dataclass(frozen=True)
+class _Judged:
+    """A rule's verdict under a rung, and what it still waits for."""
+
+    verdict: Verdict
+    needs: tuple[str, ...] = ()  # the opt-ins whose cases were left out
+    unconfirmed: bool = False  # a warning only where its strict case stopped
+    blocked: bool = False  # a case blocked by a reply the profile allows
+
+
 def _rule_verdict(
     rule: RuleEvidence, profile: Profile, optional: frozenset[str], level: str
-) -> tuple[Verdict, tuple[str, ...], bool]:
-    """The rule's verdict under the rung, the opt-ins it waits for, and
-    whether it rests on an unconfirmed lenient pass."""
+) -> _Judged:
     if not applies(profile, rule.needs):
-        return Verdict.NOT_APPLICABLE, (), False
+        return _Judged(Verdict.NOT_APPLICABLE)
     if not rule.from_cases:
-        return rule.verdict, (), False
+        return _Judged(rule.verdict)
     judged: list[Verdict] = []
     unconfirmed = False
     left_out: list[str] = []
+    blocked = False
     for case in rule.cases:
-        verdict, unsure = _case_verdict(case, optional, level)
         if case.left_out_for is not None:
             left_out.append(case.left_out_for)
             continue
+        if case.verdict is Verdict.ERROR and case.blocked_by in optional:
+            # The rung's profile lets the precondition be had: the case would
+            # run, to an end no one saw. Like a case left out, it is not judged.
+            blocked = True
+            continue
+        verdict, unsure = _case_verdict(case, optional, level)
         judged.append(verdict)
         unconfirmed = unconfirmed or unsure
     found = worst(judged)
-    if left_out and found not in STANDS_OVER_LEFT_OUT:
-        return Verdict.SKIPPED, tuple(dict.fromkeys(left_out)), False
-    return found, (), unconfirmed and found is Verdict.WARNING
+    if (left_out or blocked) and found not in STANDS_OVER_LEFT_OUT:
+        return _Judged(Verdict.SKIPPED, tuple(dict.fromkeys(left_out)), False, blocked)
+    return _Judged(found, (), unconfirmed and found is Verdict.WARNING)
 
 
 def _rung(
@@ -383,7 +402,8 @@ def _rung(
     not_applied = []
     caseless = []
     for rule in rules:
-        verdict, needs, unconfirmed = _rule_verdict(rule, profile, optional, level)
+        judged = _rule_verdict(rule, profile, optional, level)
+        verdict = judged.verdict
         verdicts[rule.rule_id] = verdict
         if verdict is rule.verdict:
             pass
@@ -393,15 +413,17 @@ def _rung(
             changed[rule.rule_id] = verdict
         if rule.no_case_yet:
             caseless.append(rule.rule_id)
-        kinds = [NEEDS_PREFIX + option for option in needs]
+        kinds = [NEEDS_PREFIX + option for option in judged.needs]
         if verdict is Verdict.FAIL:
             kinds.append(FAIL_LACK)
         elif verdict is Verdict.ERROR:
             kinds.append(ERROR_LACK)
         elif verdict is Verdict.SKIPPED and rule.no_case_yet:
             kinds.append(NO_CASE_LACK)
-        if unconfirmed:
+        if judged.unconfirmed:
             kinds.append(UNCONFIRMED_LACK)
+        if judged.blocked:
+            kinds.append(BLOCKED_LACK)
         for kind in kinds:
             groups.setdefault(kind, []).append(rule.rule_id)
     summary = summarise(
@@ -436,7 +458,17 @@ def _rung(
             "its strict case stopped; the rest of that case was not judged "
             "(a run at --level lenient judges it)."
         )
-    certifiable = summary.certifiable and not waiting and not unconfirmed
+    blocked = BLOCKED_LACK in groups
+    if blocked:
+        n = len(groups[BLOCKED_LACK])
+        reasons.append(
+            f"{n} rule{'s were' if n != 1 else ' was'} not judged: a NOT_IMPLEMENTED "
+            f"reply that {profile.name} allows blocked {'their' if n != 1 else 'its'} "
+            f"case (a run with --profile {profile.name} judges "
+            f"{'them' if n != 1 else 'it'})."
+        )
+    unjudged = bool(waiting) or unconfirmed or blocked
+    certifiable = summary.certifiable and not unjudged
     # Everything a certificate needs but the level (only strict certifies).
     otherwise = (
         summarise(
@@ -447,14 +479,13 @@ def _rung(
             quick=quick,
             rules_without_case=caseless,
         ).certifiable
-        and not waiting
-        and not unconfirmed
+        and not unjudged
     )
     return Rung(
         profile=profile.name,
         level=level,
         certifiable=certifiable,
-        conformant=summary.conformant and not unconfirmed,
+        conformant=summary.conformant and not unconfirmed and not blocked,
         holds=otherwise,
         lacks=lacks,
         changed=changed,

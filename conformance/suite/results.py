@@ -45,7 +45,9 @@ from conformance.spec.verdicts import (
     summarise,
     worst,
 )
+from conformance.spec.vocabulary import NOT_IMPLEMENTED, code_name
 from conformance.suite.checks import CaseStop
+from conformance.suite.preconditions import Blocker
 from conformance.suite.session import Session
 
 NO_CASE_YET = "no case yet"
@@ -210,6 +212,12 @@ def ladder_of(session: Session, table: list[RuleResult]) -> Ladder:
     """What this run's evidence gives under every built-in profile and level
     (conformance/spec/ladder.py)."""
     profile = session.profile
+    blocked = {
+        (result.case_id, base_rule_id(rule_id)): op
+        for result in session.results
+        for rule_id, blocker in result.blocked_by.items()
+        if (op := _not_implemented(blocker)) is not None
+    }
     evidence = [
         RuleEvidence(
             result.rule_id,
@@ -221,6 +229,7 @@ def ladder_of(session: Session, table: list[RuleResult]) -> Ladder:
                     case.verdict,
                     case.basis,
                     option_needed(case.verdict, case.message),
+                    blocked.get((case.case_id, result.rule_id)),
                 )
                 for case in result.cases
             ),
@@ -239,3 +248,10 @@ def ladder_of(session: Session, table: list[RuleResult]) -> Ladder:
         narrowed=session.options.narrowed,
         quick=session.options.quick,
     )
+
+
+def _not_implemented(blocker: Blocker) -> str | None:
+    """The operation whose NOT_IMPLEMENTED reply a blocker names, or None."""
+    if blocker.operation and blocker.reply.startswith(code_name(NOT_IMPLEMENTED)):
+        return blocker.operation
+    return None

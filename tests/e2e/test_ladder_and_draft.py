@@ -1,9 +1,9 @@
 """The certification ladder and ``draft-profile`` on a real run: the bundled
-reference as ``gripper_not_implemented`` (its gripper operations answer
-NOT_IMPLEMENTED), judged at the default profile ``full``.
+reference as ``joint_only_not_implemented`` (its Cartesian and frame
+operations answer NOT_IMPLEMENTED), judged at the default profile ``full``.
 
-One short run (two rules, ``--quick``) is shared by the module; the draft is
-made from its report directory and must load with ``--profile``.
+One short run (three rules, ``--quick``) is shared by the module; the draft
+is made from its report directory and must load with ``--profile``.
 """
 
 from __future__ import annotations
@@ -19,16 +19,16 @@ from test_suite_run import jara_conform
 from conformance.cli import main
 from conformance.spec.profile import load_profile
 
-RULES = "MID.GRIP.1,MID.MOVE.3"
+RULES = "MID.FRAME.1,MID.PTP.C.1,MID.MOVE.3"
 
 
 @pytest.fixture(scope="module")
-def gripperless_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
-    folder = tmp_path_factory.mktemp("gripperless")
+def joint_only_run(tmp_path_factory) -> tuple[subprocess.CompletedProcess, Path]:
+    folder = tmp_path_factory.mktemp("joint-only")
     done = jara_conform(
         "run",
         "--reference-fault",
-        "gripper_not_implemented",
+        "joint_only_not_implemented",
         "--rules",
         RULES,
         "--quick",
@@ -50,30 +50,38 @@ def _rung(report: dict, profile: str, level: str = "strict") -> dict:
     return rung
 
 
-def test_the_ladder_lifts_the_gripper_failure_under_no_gripper_only(gripperless_run):
-    done, folder = gripperless_run
+def test_the_ladder_lifts_the_frame_failure_under_joint_only_only(joint_only_run):
+    done, folder = joint_only_run
     assert done.returncode == 1, done.stdout + done.stderr
     report = json.loads((folder / "report.json").read_text())
     notes = [
         note
         for rule in report["rules"]
-        if rule["id"] == "MID.GRIP.1"
+        if rule["id"] == "MID.FRAME.1"
         for case in rule["cases"]
         for note in case.get("notes", [])
     ]
     assert any("basis: the fail rests on the NOT_IMPLEMENTED reply" in n for n in notes)
     ladder = report["ladder"]
     assert ladder["from"] == {"profile": "full", "level": "strict"}
-    assert _rung(report, "full")["lacks"] == [{"what": "fail", "rules": ["MID.GRIP.1"]}]
-    assert _rung(report, "joint-only")["lacks"] == _rung(report, "full")["lacks"]
-    no_gripper = _rung(report, "no-gripper")
-    assert no_gripper["lacks"] == []
-    assert no_gripper["changed"] == {"MID.GRIP.1": "not_applicable"}
-    # A quick run of two rules certifies nothing, and every rung says so.
+    assert _rung(report, "full")["lacks"] == [
+        {"what": "fail", "rules": ["MID.FRAME.1"]},
+        {"what": "error", "rules": ["MID.PTP.C.1"]},
+    ]
+    assert _rung(report, "no-gripper")["lacks"] == _rung(report, "full")["lacks"]
+    joint_only = _rung(report, "joint-only")
+    # Its case's known-state reset was blocked by setSpeedCartesian's
+    # NOT_IMPLEMENTED, which joint-only allows: not judged, not an error.
+    assert joint_only["lacks"] == [{"what": "blocked", "rules": ["MID.PTP.C.1"]}]
+    assert joint_only["changed"] == {
+        "MID.FRAME.1": "not_applicable",
+        "MID.PTP.C.1": "skipped",
+    }
+    # A quick run of three rules certifies nothing, and every rung says so.
     assert not any(r["holds"] for r in ladder["rungs"])
-    assert any("--quick" in r for r in no_gripper["not_certifiable_because"])
+    assert any("--quick" in r for r in joint_only["not_certifiable_because"])
     assert ladder["nearest"] == {
-        "profile": "no-gripper",
+        "profile": "servo-level",  # no Middle: none of the three applies
         "level": "strict",
         "holds": False,
     }
@@ -83,27 +91,28 @@ def test_the_ladder_lifts_the_gripper_failure_under_no_gripper_only(gripperless_
         "ladder: no built-in profile certifies this run; what each still lacks:"
     )
     assert lines[start - 1].startswith("  - ")  # the last "because" line
-    assert lines[start + 1].split()[:2] == ["no-gripper", "strict"]
-    assert "fail: MID.GRIP.1" in "\n".join(lines[start : start + 9])
+    assert lines[start + 1].split()[:2] == ["servo-level", "strict"]
+    shown = "\n".join(lines[start : start + 9])
+    assert "fail: MID.FRAME.1; error: MID.PTP.C.1" in shown
     assert 'id="ladder-table"' in (folder / "report.html").read_text()
 
 
 def test_draft_profile_from_the_run_loads_with_profile(
-    gripperless_run, tmp_path, capsys
+    joint_only_run, tmp_path, capsys
 ):
-    _done, folder = gripperless_run
+    _done, folder = joint_only_run
     out = tmp_path / "my-arm.toml"
     done = jara_conform("draft-profile", str(folder), "-o", str(out))
     assert done.returncode == 0, done.stderr
     assert "DRAFT" in done.stdout and "--profile" in done.stdout
     text = out.read_text()
     assert text.startswith("# DRAFT vendor profile")
-    assert 'extends = "no-gripper"' in text
+    assert 'extends = "joint-only"' in text
     assert "queue_depth = " in text
     values = _values(text)
     assert all("#" in ln for ln in values if ln != "]"), values
     profile = load_profile(str(out))
-    assert profile.optional_operations >= {"openGripper", "closeGripper"}
+    assert profile.optional_operations >= {"setSpeedCartesian", "getBaseOffset"}
     assert profile.envelope.joint_box is not None
     assert len(profile.envelope.joint_box) == 6  # six_axis's arm axes
     # The run takes it with --profile (a dry run: nothing is started or moved).

@@ -254,6 +254,30 @@ def test_the_opt_in_line_is_the_summarys():
     assert line in rung(ladder(rules), "full").not_certifiable_because
 
 
+def test_a_case_blocked_by_a_not_implemented_the_rung_allows_is_not_judged():
+    def blocked(case_id="b"):
+        return CaseEvidence(case_id, E, None, None, "setSpeedCartesian")
+
+    alone = rule("MID.PTP.C.1", blocked())
+    beside_na = rule(
+        "MID.FRAME.1",
+        case(F, not_implemented("MID.FRAME.1", "getBaseOffset")),
+        blocked(),
+    )
+    beside_pass = rule("MID.LIN.1", case(P), blocked())
+    lad = ladder([PASSING, alone, beside_na, beside_pass])
+    assert lacks(lad, "full") == {
+        "fail": ("MID.FRAME.1",),
+        "error": ("MID.PTP.C.1", "MID.LIN.1"),
+    }
+    joint_only = rung(lad, "joint-only")
+    # Not applicable stands over the blocked case, as over a case left out.
+    assert joint_only.changed == {"MID.PTP.C.1": S, "MID.FRAME.1": NA, "MID.LIN.1": S}
+    assert lacks(lad, "joint-only") == {"blocked": ("MID.PTP.C.1", "MID.LIN.1")}
+    assert not joint_only.holds and not joint_only.conformant
+    assert any("--profile joint-only" in r for r in joint_only.not_certifiable_because)
+
+
 def test_shortest_lack_first():
     rules = [
         PASSING,
