@@ -30,9 +30,14 @@ verdict of a rule differs from the run's only where the evidence shows why.
   not ``--quick``, every opt-in given) is the same for every rung, said by
   :func:`conformance.spec.verdicts.summarise` for each.
 
-What the evidence does not say is taken as it ran: a case that chose what to
-send by the profile (the stateful machine), an ``error`` of a known-state
-reset that an optional operation's reply blocked. So a rung may lack more
+- **Blocked cases.** A case left in ``error`` because an operation's
+  ``NOT_IMPLEMENTED`` reply blocked a precondition it needs
+  (:attr:`CaseEvidence.blocked_by`) would run under a profile that allows
+  the reply, to an end no one saw: there it is not judged, as a case left out
+  for an opt-in (``blocked``; a run with that profile judges it).
+
+What the evidence does not say is taken as it ran (a case that chose what to
+send by the profile, as the stateful machine does): a rung may lack more
 than a run under that profile would find, never less.
 
 The Judge (``conformance/suite/checks.py``) writes a stop's basis as one
