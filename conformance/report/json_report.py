@@ -16,7 +16,7 @@ from conformance.report.rerun import (
 )
 from conformance.spec.rules import load_catalogue
 from conformance.spec.verdicts import ORDER, Summary, Verdict
-from conformance.suite.results import RuleResult, ladder_of
+from conformance.suite.results import RuleResult, causes_of, ladder_of
 from conformance.suite.session import Session
 
 SCHEMA = "jara-conformance/report/1"
@@ -55,12 +55,19 @@ def build(
                     "operations": case.operations,
                     **({"notes": case.notes} if case.notes else {}),
                     **({"phases_s": case.phases_s} if case.phases_s else {}),
+                    **(
+                        {"blocked_by": case.blocked_by.to_json()}
+                        if case.blocked_by
+                        else {}
+                    ),
                 }
                 for case in result.cases
             ],
         }
         if result.reason:
             entry["message"] = result.reason
+        if result.blocked_by is not None:
+            entry["blocked_by"] = result.blocked_by.to_json()
         if result.cases:
             entry["rerun"] = rerun_command(run, result.rule_id)
         rules.append(entry)
@@ -97,6 +104,7 @@ def build(
         "abort_reason": run.abort_reason,
         "rerun_template": rerun_command(run, RULE_PLACEHOLDER),
         "rules": rules,
+        "causes": [cause.to_json() for cause in causes_of(table)],
     }
     failing = [r.rule_id for r in table if r.verdict in FAILURES and r.cases]
     if failing:

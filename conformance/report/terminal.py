@@ -27,6 +27,7 @@ import threading
 import time
 from pathlib import Path
 
+from conformance.report.blocked import cause_lines, only_blocked
 from conformance.report.rerun import rerun_all_command, rerun_command
 from conformance.report.sections import section_title
 from conformance.spec.ladder import BLOCKED_LACK, UNCONFIRMED_LACK
@@ -310,6 +311,7 @@ def summary(run, table, summary, paths: list[Path]) -> None:
         for reason in summary.not_certifiable_because:
             line(f"  - {reason}")
     _ladder(run, table)
+    _causes(table)
     _failures(run, table)
     for path in paths:
         line(f"report: {path}")
@@ -357,14 +359,28 @@ def _some(ids) -> str:
     return f"{shown} +{more}" if more > 0 else shown
 
 
+def _causes(table) -> None:
+    """What blocked the rules left in error, each cause once, the largest
+    first (conformance/report/blocked.py): the first things to fix."""
+    lines = cause_lines(table)
+    if lines:
+        line()
+    for text in lines:
+        line(text)
+
+
 def _failures(run, table) -> None:
     failing = [r for r in table if r.verdict in (Verdict.FAIL, Verdict.ERROR)]
     with_cases = [r for r in failing if r.cases]
     if not failing:
         return
+    shown = [r for r in with_cases if not only_blocked(r)]
     line()
     line("failures (and how to rerun each):")
-    for result in with_cases:
+    if len(shown) < len(with_cases):
+        n = len(with_cases) - len(shown)
+        line(f"  ({n} blocked rule{'s' if n != 1 else ''}: see 'blocked' above)")
+    for result in shown:
         for case in result.cases:
             if case.verdict not in (Verdict.FAIL, Verdict.ERROR):
                 continue

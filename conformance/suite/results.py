@@ -97,6 +97,7 @@ class CaseVerdict:
     operations: list[str]
     notes: list[str] = field(default_factory=list)  # what the case reported
     phases_s: dict[str, float] = field(default_factory=dict)  # see CaseResult
+    blocked_by: Blocker | None = None  # why it is error (see CaseResult)
 
     @property
     def basis(self) -> StopBasis | None:
@@ -115,6 +116,18 @@ class RuleResult:
     # verdict is skipped, see the module docstring).
     needs: tuple[str, ...] = ()
 
+    @property
+    def blocked_by(self) -> Blocker | None:
+        """What kept an ``error`` rule from being judged: the blocker of its
+        first blocked case (None when the rule is not error, or its error is
+        the harness's own)."""
+        if self.verdict is not Verdict.ERROR:
+            return None
+        for case in self.cases:
+            if case.verdict is Verdict.ERROR and case.blocked_by is not None:
+                return case.blocked_by
+        return None
+
 
 def rule_results(session: Session) -> list[RuleResult]:
     by_rule: dict[str, list[CaseVerdict]] = {}
@@ -130,6 +143,7 @@ def rule_results(session: Session) -> list[RuleResult]:
                     list(result.operations),
                     [n for n in result.notes if n.startswith(f"{rule_id}:")],
                     {k: round(v, 4) for k, v in result.phases_s.items()},
+                    result.blocked_by.get(rule_id),
                 )
             )
     has_middle = session.options.middle_ref is not None
@@ -180,6 +194,60 @@ def _judged(rule_id: str, cases: list[CaseVerdict]) -> RuleResult:
         reason += f"; the rule's other cases gave {judged.value}"
     reason += ")"
     return RuleResult(rule_id, Verdict.SKIPPED, cases, reason, needs)
+
+
+@dataclass
+class Cause:
+    """One thing that kept rules from being judged (a broken operation and
+    its reply), with every rule and case it blocked: the first thing to fix."""
+
+    cause: str  # Blocker.cause: "setSpeedCartesian raised CORBA exception ..."
+    operation: str
+    reply: str
+    preconditions: list[str] = field(default_factory=list)  # unmet through it
+    rules: list[str] = field(default_factory=list)  # error, blocked by it
+    cases: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "cause": self.cause,
+            "operation": self.operation,
+            "reply": self.reply,
+            "preconditions": self.preconditions,
+            "rules": self.rules,
+            "cases": self.cases,
+        }
+
+
+def causes_of(table: list[RuleResult]) -> list[Cause]:
+    """The causes of the rules left in error by a blocker, the one that
+    blocks most rules first (ties: in the catalogue's order)."""
+    causes: dict[str, Cause] = {}
+    for result in table:
+        blocker = result.blocked_by
+        if blocker is not None:
+            cause = causes.setdefault(
+                blocker.cause, Cause(blocker.cause, blocker.operation, blocker.reply)
+            )
+            cause.rules.append(result.rule_id)
+        for case in result.cases:
+            if case.blocked_by is None:
+                continue
+            cause = causes.setdefault(
+                case.blocked_by.cause,
+                Cause(
+                    case.blocked_by.cause,
+                    case.blocked_by.operation,
+                    case.blocked_by.reply,
+                ),
+            )
+            if case.case_id not in cause.cases:
+                cause.cases.append(case.case_id)
+            what = case.blocked_by.precondition
+            if what and what not in cause.preconditions:
+                cause.preconditions.append(what)
+    ordered = sorted(causes.values(), key=lambda c: -len(c.rules))
+    return [c for c in ordered if c.rules]
 
 
 def _need_line(table: list[RuleResult]) -> str | None:
