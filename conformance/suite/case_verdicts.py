@@ -6,7 +6,9 @@ verdict:
 - it ran to its end: the Judge's outcomes (a rule it never judged is a
   harness error);
 - a check stopped it (:class:`CaseStop`): that rule gets the check's
-  verdict, the others ``error`` with it or ``skipped`` ("not reached");
+  verdict, the others ``error`` with it or ``skipped`` ("not reached"); a
+  :class:`Blocked` stop (a broken reply of an operation the rule is not
+  about) leaves them ``error``, ``blocked_by`` that reply;
 - it was left out (``pytest.skip``): ``not_applicable`` when the reason
   starts with :data:`NOT_APPLICABLE_PREFIX`, else ``skipped``;
 - the arm could not be given what the case needs (:class:`SetupBroken`, or
@@ -24,7 +26,7 @@ import pytest
 
 from conformance.spec.verdicts import Verdict
 from conformance.suite.arm_state import ArmStateError
-from conformance.suite.checks import CaseStop
+from conformance.suite.checks import Blocked, CaseStop
 from conformance.suite.preconditions import Blocker
 
 NOT_APPLICABLE_PREFIX = "not_applicable: "
@@ -114,19 +116,23 @@ def from_exception(rules, outcomes, excinfo, phase: str) -> CaseVerdicts:
 def _stopped(rules, outcomes, exc: CaseStop, notes: str) -> CaseVerdicts:
     message = exc.message + (f"\n{notes}" if notes else "")
     outcomes = dict(outcomes)
+    blocker = exc.blocker if isinstance(exc, Blocked) else None
     if exc.verdict == Verdict.FAIL:
         # A pass recorded before the failure may be only a step on the way
         # to that rule's real check: it is not a verdict of this case.
         outcomes = {r: o for r, o in outcomes.items() if o[0] != Verdict.PASS}
     outcomes[exc.rule_id] = (exc.verdict, message)
+    blocked_by = {exc.rule_id: blocker} if blocker is not None else {}
     for rule_id in rules:
         if rule_id in outcomes:
             continue
         if exc.verdict == Verdict.ERROR:
             outcomes[rule_id] = (Verdict.ERROR, message)
+            if blocker is not None:
+                blocked_by[rule_id] = blocker
         else:
             outcomes[rule_id] = (
                 Verdict.SKIPPED,
                 f"not reached: the case stopped at {exc.rule_id}",
             )
-    return CaseVerdicts(outcomes)
+    return CaseVerdicts(outcomes, blocked_by)

@@ -22,11 +22,13 @@ from conformance.spec.ladder import Basis, StopBasis
 from conformance.spec.verdicts import Verdict, worst
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    NONCONFORMING_REPLIES,
     NOT_IMPLEMENTED,
     OK,
     ReplyClass,
     code_name,
 )
+from conformance.suite.preconditions import Blocker
 
 
 def describe_reply(reply) -> str:
@@ -66,6 +68,17 @@ class CaseError(CaseStop):
         super().__init__(rule_id, Verdict.ERROR, message)
 
 
+class Blocked(CaseStop):
+    """The case met a broken reply of an operation the rule is not about (a
+    getter it reads its evidence with raises, say): no evidence either way,
+    so the rule is ``error``, blocked by that reply; the reply itself is
+    RET.1's to judge."""
+
+    def __init__(self, rule_id: str, blocker: Blocker) -> None:
+        super().__init__(rule_id, Verdict.ERROR, blocker.message)
+        self.blocker = blocker
+
+
 class NotApplicable(CaseStop):
     """The rule does not apply to this arm (optional, or cannot be driven)."""
 
@@ -99,6 +112,10 @@ class Judge:
     rule_ids: tuple[str, ...]
     level: str = "strict"
     optional_operations: frozenset[str] = frozenset()
+    # The operations each rule is about (the catalogue's); a rule missing
+    # here is about every operation. A non-conforming reply of any other
+    # operation blocks the rule instead of failing it (see usable).
+    rule_operations: dict[str, frozenset[str]] = field(default_factory=dict)
     outcomes: dict[str, RuleOutcome] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
 
@@ -217,7 +234,9 @@ class Judge:
 
         A broken link is an ``error`` of the case; ``NOT_IMPLEMENTED`` from an
         operation the profile makes optional makes the rule not applicable; a
-        ``CORBA.NO_IMPLEMENT`` exception is always a failure (RET.1 says so).
+        ``CORBA.NO_IMPLEMENT`` exception (or another non-conforming reply) of
+        an operation the rule is about is a failure of the rule (RET.1 says
+        so), of any other operation it blocks the rule (:class:`Blocked`).
         """
         self._own(rule_id)
         op = op or reply.record.op
@@ -228,6 +247,12 @@ class Judge:
                 f"{op}: {describe_reply(reply)}: the target did not answer "
                 "(error of the case, not of the implementation)",
             )
+        about = self.rule_operations.get(rule_id)
+        if reply.reply_class in NONCONFORMING_REPLIES and (
+            about is not None and reply.record.op not in about
+        ):
+            self._stopping()
+            raise Blocked(rule_id, Blocker("", reply.record.op, describe_reply(reply)))
         if reply.reply_class == ReplyClass.NO_IMPLEMENT:
             self.fail(
                 rule_id,

@@ -43,7 +43,11 @@ from conformance.spec.profile import for_bundled_reference, load_profile
 from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import LEVELS, Verdict
-from conformance.spec.vocabulary import BROKEN_LINK, NONCONFORMING_REPLIES
+from conformance.spec.vocabulary import (
+    ALL_OPERATIONS,
+    BROKEN_LINK,
+    NONCONFORMING_REPLIES,
+)
 from conformance.suite import console, hooks
 from conformance.suite.arm_state import (
     ArmState,
@@ -624,6 +628,22 @@ def case_rules(item: pytest.Item) -> tuple[str, ...]:
     return tuple(dict.fromkeys(ids))
 
 
+# The rule whose subject is the replies themselves: a non-conforming reply of
+# any operation is its evidence, never a blocker.
+REPLY_RULE = "RET.1"
+
+
+def about_operations(catalogue, rule_id: str) -> frozenset[str]:
+    """The operations a rule's evidence may fail it by (Judge.usable): the
+    catalogue's, except that a rule of every operation (RET.2, RET.3) is about
+    what their codes do, not about replies that are no code at all (RET.1's)."""
+    rule = catalogue.get(base_rule_id(rule_id))
+    operations = frozenset(rule.operations)
+    if rule.id != REPLY_RULE and operations >= frozenset(ALL_OPERATIONS):
+        return frozenset()
+    return operations
+
+
 def case_needs(item: pytest.Item) -> frozenset[str]:
     """What the case needs of the arm (its closest ``needs`` marker; all the
     preconditions when it has none)."""
@@ -730,10 +750,12 @@ def manip_info(request: pytest.FixtureRequest) -> dict:
 @pytest.fixture
 def judge(request: pytest.FixtureRequest) -> Judge:
     run = _live(request)
+    rules = case_rules(request.node)
     judge = Judge(
-        rule_ids=case_rules(request.node),
+        rule_ids=rules,
         level=run.options.level,
         optional_operations=run.optional_operations(),
+        rule_operations={r: about_operations(run.catalogue, r) for r in rules},
     )
     request.node.stash[JUDGE_KEY] = judge
     return judge

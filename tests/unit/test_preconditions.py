@@ -1,0 +1,320 @@
+"""The known-state reset by precondition: what it establishes, what it
+carries on past, and how a blocked case's verdicts and causes read
+(conformance/suite/preconditions.py, arm_state.py, case_verdicts.py,
+results.py)."""
+
+from __future__ import annotations
+
+import jara_idl
+import pytest
+from omniORB import CORBA
+
+from conformance.link.client import ArmClient
+from conformance.link.records import Recorder
+from conformance.spec.tolerances import Timing
+from conformance.spec.verdicts import Verdict
+from conformance.suite.arm_state import ArmState, ArmStateError
+from conformance.suite.case_verdicts import SetupBroken, from_exception
+from conformance.suite.checks import Blocked, CheckFailed, Judge
+from conformance.suite.preconditions import (
+    ALL,
+    AT_REST,
+    JOINT_MOTION,
+    NO_ALARM,
+    PRECONDITIONS,
+    SERVO_ON,
+    SETTINGS,
+    SETTINGS_ONLY,
+    SPEED_CARTESIAN,
+    START_POSE,
+    Blocker,
+    UnknownPrecondition,
+    needs_of,
+)
+from conformance.suite.results import CaseVerdict, RuleResult, causes_of
+
+JARA_ARM, _ = jara_idl.load()
+AXES = 3
+DEADLINE_S = 3.0
+
+
+def _ok():
+    return JARA_ARM.RETURN_ID(JARA_ARM.OK, "")
+
+
+class _Arm:
+    """A Common and Middle arm at rest that answers OK, except where told:
+    ``answers`` maps an operation to its RETURN_ID id, or to an exception to
+    raise."""
+
+    def __init__(self, **answers) -> None:
+        self.answers = answers
+        self.calls: list[str] = []
+        self.alarm = False
+
+    def _reply(self, op: str):
+        self.calls.append(op)
+        answer = self.answers.get(op, JARA_ARM.OK)
+        if isinstance(answer, Exception):
+            raise answer
+        return JARA_ARM.RETURN_ID(answer, "")
+
+    def getState(self):
+        return self._reply("getState"), 0x01 | (0x04 if self.alarm else 0)
+
+    def getActiveAlarm(self):
+        return self._reply("getActiveAlarm"), []
+
+    def getSoftLimitJoint(self):
+        limits = [JARA_ARM.LimitValue(upper=1.0, lower=-1.0)] * AXES
+        return self._reply("getSoftLimitJoint"), limits
+
+    def getFeedbackPosJoint(self):
+        return self._reply("getFeedbackPosJoint"), [0.0] * AXES
+
+    def __getattr__(self, op: str):
+        if op.startswith("_"):
+            raise AttributeError(op)
+        if op.startswith("get"):
+            # Every other getter of the baseline: not implemented.
+            def getter():
+                self.calls.append(op)
+                if isinstance(self.answers.get(op), Exception):
+                    raise self.answers[op]
+                return JARA_ARM.RETURN_ID(JARA_ARM.NOT_IMPLEMENTED, ""), None
+
+            return getter
+        return lambda *args: self._reply(op)
+
+
+def _state(arm: _Arm, middle: bool = True) -> ArmState:
+    recorder = Recorder()
+    state = ArmState(
+        JARA_ARM,
+        ArmClient(arm, "common", recorder, DEADLINE_S),
+        ArmClient(arm, "middle", recorder, DEADLINE_S) if middle else None,
+        AXES,
+        Timing(cmd_cycle_s=0.01),
+        speed_ratio_percent=10,
+    )
+    state.read_baseline()
+    return state
+
+
+def test_a_broken_setter_blocks_only_the_cases_that_need_it() -> None:
+    arm = _Arm(setSpeedCartesian=CORBA.BAD_PARAM(0, CORBA.COMPLETED_NO))
+    state = _state(arm)
+    state.reset(JOINT_MOTION)  # needs no Cartesian speed: goes on
+    with pytest.raises(ArmStateError) as caught:
+        state.reset(ALL)
+    blocker = caught.value.blocker
+    assert blocker is not None
+    assert (blocker.precondition, blocker.operation) == (
+        SPEED_CARTESIAN,
+        "setSpeedCartesian",
+    )
+    assert blocker.cause.startswith(
+        "setSpeedCartesian raised CORBA exception BAD_PARAM"
+    )
+    assert str(caught.value).startswith(
+        "blocked: the Cartesian speed ratio could not be set: setSpeedCartesian raised"
+    )
+    # The reset carried on past it: the start pose was still established.
+    assert set(state.unmet) == {SPEED_CARTESIAN}
+
+
+def test_what_rests_on_an_unmet_precondition_is_blocked_by_the_same_cause() -> None:
+    arm = _Arm(servoON=JARA_ARM.NG)
+    state = _state(arm)
+    with pytest.raises(ArmStateError) as caught:
+        state.reset(ALL)
+    assert caught.value.blocker.precondition == SERVO_ON
+    assert state.unmet[START_POSE] == state.unmet[SERVO_ON]
+    # Nothing was moved: the start pose rests on the servo.
+    assert "movePTPJointAbs" not in arm.calls
+    # A case that needs only the settings runs.
+    state.reset(SETTINGS_ONLY)
+
+
+def test_the_reset_establishes_only_what_the_case_needs() -> None:
+    arm = _Arm()
+    state = _state(arm)
+    arm.calls.clear()
+    state.reset(frozenset({AT_REST}))
+    assert "servoON" not in arm.calls and "setSpeedJoint" not in arm.calls
+    assert "stop" in arm.calls
+    arm.calls.clear()
+    state.reset(frozenset())
+    assert arm.calls == []
+
+
+def test_an_alarm_that_stays_blocks_the_servo_and_the_settings() -> None:
+    arm = _Arm()
+    state = _state(arm)
+    arm.alarm = True
+    with pytest.raises(ArmStateError) as caught:
+        state.reset(ALL)
+    assert caught.value.blocker.precondition == NO_ALARM
+    assert "yet alarms persist (state bit 0x04 set)" in caught.value.blocker.cause
+    assert state.unmet[SERVO_ON] == state.unmet[SETTINGS] == state.unmet[NO_ALARM]
+    assert "servoON" not in arm.calls[-10:]
+
+
+def test_unreadable_start_readings_block_the_motion_cases_not_the_others() -> None:
+    arm = _Arm(getFeedbackPosJoint=JARA_ARM.NG, getSoftLimitJoint=JARA_ARM.NG)
+    state = _state(arm)  # no abort: the run goes on
+    assert state.start_blocker is not None and state.limits_blocker is not None
+    with pytest.raises(ArmStateError, match="getSoftLimitJoint answered NG"):
+        state.reset(JOINT_MOTION)
+    state.reset(frozenset({AT_REST, NO_ALARM, SERVO_ON}))
+    # Said once at the end: what could not be put back (the start pose rests
+    # on the limits: one cause).
+    assert [b.operation for b in state.finish()] == ["getSoftLimitJoint"]
+    only_feedback = _state(_Arm(getFeedbackPosJoint=JARA_ARM.NG))
+    with pytest.raises(ArmStateError, match="getFeedbackPosJoint answered NG"):
+        only_feedback.reset(JOINT_MOTION)
+    assert [b.precondition for b in only_feedback.finish()] == [START_POSE]
+
+
+def test_a_needs_marker_with_a_typo_is_refused() -> None:
+    assert needs_of(["servo_on"]) == {SERVO_ON}
+    with pytest.raises(UnknownPrecondition, match="servo_onn"):
+        needs_of(["servo_onn"])
+
+
+class _Info:
+    def __init__(self, exc: BaseException) -> None:
+        self.value = exc
+
+    def errisinstance(self, kind) -> bool:
+        return isinstance(self.value, kind)
+
+
+def test_a_blocked_case_is_error_with_its_blocker_a_failure_found_stands() -> None:
+    blocker = Blocker(SERVO_ON, "servoON", "NG (-1)")
+    verdicts = from_exception(
+        ("A", "B", "C"),
+        {"A": (Verdict.FAIL, "found"), "B": (Verdict.PASS, "so far")},
+        _Info(ArmStateError(blocker.message, blocker)),
+        "call",
+    )
+    assert verdicts.outcomes["A"] == (Verdict.FAIL, "found")
+    assert verdicts.outcomes["B"][0] is verdicts.outcomes["C"][0] is Verdict.ERROR
+    assert set(verdicts.blocked_by) == {"B", "C"}
+    setup = from_exception(
+        ("A",), {}, _Info(SetupBroken(blocker.message, blocker)), "setup"
+    )
+    assert setup.outcomes["A"] == (
+        Verdict.ERROR,
+        "blocked: the servo could not be switched on: servoON answered NG (-1)",
+    )
+
+
+def _rule(rule_id: str, blocker: Blocker | None, verdict=Verdict.ERROR) -> RuleResult:
+    case = CaseVerdict(f"case-{rule_id}", verdict, "m", 0.0, [], blocked_by=blocker)
+    return RuleResult(rule_id, verdict, [case])
+
+
+def test_errors_are_grouped_by_cause_the_largest_first() -> None:
+    state = Blocker(AT_REST, "getState", "CORBA exception UNKNOWN")
+    also_state = Blocker(NO_ALARM, "getState", "CORBA exception UNKNOWN")
+    speed = Blocker(SPEED_CARTESIAN, "setSpeedCartesian", "NG (-1)")
+    table = [
+        _rule("R1", speed),
+        _rule("R2", state),
+        _rule("R3", also_state),
+        _rule("R4", None),  # a harness error: no cause
+        _rule("R5", None, Verdict.PASS),
+    ]
+    causes = causes_of(table)
+    assert [c.cause for c in causes] == [
+        "getState raised CORBA exception UNKNOWN",
+        "setSpeedCartesian answered NG (-1)",
+    ]
+    assert causes[0].rules == ["R2", "R3"]
+    assert causes[0].preconditions == [AT_REST, NO_ALARM]
+    assert table[3].blocked_by is None and table[4].blocked_by is None
+
+
+def test_every_precondition_has_a_message() -> None:
+    assert all(PRECONDITIONS.values())
+    assert JOINT_MOTION == ALL - {SPEED_CARTESIAN}
+
+
+class _NoMovingBitArm(_Arm):
+    """Its moving bit never shows; its joints move toward a target for
+    ``steps`` readings after each motion command."""
+
+    def __init__(self, steps: int = 5, **answers) -> None:
+        super().__init__(**answers)
+        self.q = [0.0] * AXES
+        self.target = list(self.q)
+        self.steps_left = 0
+        self.steps = steps
+
+    def getFeedbackPosJoint(self):
+        self.calls.append("getFeedbackPosJoint")
+        if self.steps_left:
+            self.steps_left -= 1
+            share = 1.0 / (self.steps_left + 1)
+            self.q = [
+                a + (b - a) * share for a, b in zip(self.q, self.target, strict=True)
+            ]
+        return _ok(), list(self.q)
+
+    def movePTPJointAbs(self, target):
+        self.calls.append("movePTPJointAbs")
+        self.target, self.steps_left = list(target), self.steps
+        return _ok()
+
+
+def test_rest_is_known_from_the_joints_when_the_moving_bit_never_shows() -> None:
+    arm = _NoMovingBitArm()
+    state = _state(arm)
+    state.go_to([0.1] * AXES)
+    assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
+
+
+def test_rest_is_known_from_the_joints_when_get_state_raises() -> None:
+    arm = _NoMovingBitArm(getState=CORBA.UNKNOWN(0, CORBA.COMPLETED_NO))
+    state = _state(arm)
+    state.reset(JOINT_MOTION)  # stop, no alarm (getActiveAlarm), servo, pose
+    state.go_to([0.2] * AXES)
+    assert arm.q == pytest.approx([0.2] * AXES)
+    both_broken = _state(
+        _Arm(
+            getState=CORBA.UNKNOWN(0, CORBA.COMPLETED_NO),
+            getActiveAlarm=CORBA.UNKNOWN(0, CORBA.COMPLETED_NO),
+        )
+    )
+    with pytest.raises(ArmStateError) as caught:
+        both_broken.reset(frozenset({NO_ALARM}))
+    assert caught.value.blocker.cause.startswith("getState raised CORBA exception")
+
+
+def test_a_broken_reply_fails_the_rule_about_it_and_blocks_the_others() -> None:
+    arm = _Arm(getFeedbackPosCartesian=CORBA.NO_IMPLEMENT(0, CORBA.COMPLETED_NO))
+    middle = ArmClient(arm, "middle", Recorder(), DEADLINE_S)
+    reply = middle.call("getFeedbackPosCartesian")
+    judge = Judge(
+        rule_ids=("MID.FB.1", "COMMON.SERVO.3"),
+        rule_operations={
+            "MID.FB.1": frozenset({"getFeedbackPosCartesian"}),
+            "COMMON.SERVO.3": frozenset({"movePTPJointAbs"}),
+        },
+    )
+    with pytest.raises(CheckFailed):
+        judge.value("MID.FB.1", reply)
+    with pytest.raises(Blocked) as caught:
+        judge.value("COMMON.SERVO.3", reply)
+    verdicts = from_exception(
+        ("COMMON.SERVO.3", "MID.FB.1"), {}, _Info(caught.value), "call"
+    )
+    assert verdicts.outcomes["COMMON.SERVO.3"][0] is Verdict.ERROR
+    assert verdicts.blocked_by["COMMON.SERVO.3"].cause.startswith(
+        "getFeedbackPosCartesian raised CORBA exception NO_IMPLEMENT"
+    )
+    # Without the catalogue's operations (a rule about every operation as
+    # far as the Judge knows), it fails as before.
+    with pytest.raises(CheckFailed):
+        Judge(rule_ids=("COMMON.SERVO.3",)).value("COMMON.SERVO.3", reply)
