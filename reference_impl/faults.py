@@ -9,7 +9,7 @@ cycle, queue depth). ``jara-conform serve --fault NAME`` serves one;
 ``--list-faults`` lists them. The quality tests (``tests/quality/``) prove the
 suite catches every fault with the right rule and passes every benign variant.
 The multi-defect variants (*composites*, ``reference_impl/composite_faults.py``)
-join the catalogue at the end of this module.
+join the catalogue ``FAULTS`` when it is first used (``_catalogue``).
 """
 
 from __future__ import annotations
