@@ -8,11 +8,19 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 from conformance.link.client import ArmClient, Reply
-from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
+from conformance.spec.vocabulary import (
+    BROKEN_LINK,
+    CARTESIAN_MOTION_OPERATIONS,
+    MOTION_OPERATIONS,
+    OK,
+    STATE_MOVING,
+)
 from conformance.suite.arm_state import ArmState, ArmStateError
-from conformance.suite.checks import CaseError, Judge, describe_reply
+from conformance.suite.checks import Blocked, CaseError, Judge, describe_reply
+from conformance.suite.preconditions import SPEED_CARTESIAN, Blocker
 
 
 def limits(limit_seq) -> list[tuple[float, float]]:
@@ -82,6 +90,49 @@ def wait_rest(common: ArmClient, rule_id: str, arm: ArmState) -> int | None:
         if exc.link_broken:
             raise CaseError(rule_id, str(exc)) from exc
         return None
+
+
+@dataclass(frozen=True)
+class MotionKit:
+    """The motion commands a case can send now (``operations``), the
+    Cartesian pose their arguments need, and what keeps the Cartesian ones
+    out (``blocker``: the Cartesian speed ratio could not be set, or the
+    Cartesian feedback could not be read), or None."""
+
+    operations: tuple[str, ...]
+    pose: object | None
+    blocker: Blocker | None
+
+
+def motion_kit(arm: ArmState, middle: ArmClient) -> MotionKit:
+    """Every motion command, or the joint-space ones only where a Cartesian
+    motion cannot be sent (a case that needs no Cartesian speed asks for it
+    here, so that a broken setSpeedCartesian costs it the Cartesian motions
+    only: it judges the rest, then stops with :func:`blocked_rest`)."""
+    blocker = arm.establish(frozenset({SPEED_CARTESIAN})).get(SPEED_CARTESIAN)
+    pose = None
+    if blocker is None:
+        reply = middle.call("getFeedbackPosCartesian")
+        if reply.reply_class in BROKEN_LINK:
+            raise ArmStateError(describe_reply(reply), link_broken=True)
+        if reply.code == OK and len(reply.outs) == 1:
+            pose = reply.outs[0]
+        else:
+            blocker = Blocker("", "getFeedbackPosCartesian", describe_reply(reply))
+    operations = tuple(
+        op
+        for op in MOTION_OPERATIONS
+        if pose is not None or op not in CARTESIAN_MOTION_OPERATIONS
+    )
+    return MotionKit(operations, pose, blocker)
+
+
+def blocked_rest(rule_id: str, kit: MotionKit) -> None:
+    """At the end of a case that judged what ``kit`` let it send: the
+    Cartesian motions it could not send leave the rule blocked (error), not
+    passed."""
+    if kit.blocker is not None:
+        raise Blocked(rule_id, kit.blocker)
 
 
 def motion_args(op: str, jara, joints: list[float], pose, axis_num: int):

@@ -175,7 +175,6 @@ def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip
     judge.passed("RET.2")
 
 
-@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("RET.3")
 @pytest.mark.invalid_motion("a NaN joint target and a gripper ratio past 100 %")
 def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_info):

@@ -17,11 +17,13 @@ from hypothesis import strategies as st
 
 from conformance.cases._alarm import need_alarm
 from conformance.cases._helpers import (
+    blocked_rest,
     joints_of,
     limit_seq,
     limits,
     max_abs_diff,
     motion_args,
+    motion_kit,
     read,
     start_motion,
     state_of,
@@ -36,7 +38,6 @@ from conformance.spec.vocabulary import (
     DEFINED_ALARM_CODES,
     FIRST_VENDOR_ALARM_CODE,
     GRIPPER_OPERATIONS,
-    MOTION_OPERATIONS,
     NG,
     NG_BELOW_FOUR_AXES,
     NOT_IMPLEMENTED,
@@ -54,7 +55,7 @@ from conformance.suite.preconditions import (
     JOINT_MOTION,
     NO_ALARM,
     SERVO_ON,
-    SETTINGS_ONLY,
+    SETTINGS_IN_LIMITS,
 )
 from conformance.suite.results import OPERATOR, OptInMissing
 
@@ -243,7 +244,7 @@ def _valid_limits(arm):
     )
 
 
-@pytest.mark.needs(*SETTINGS_ONLY)
+@pytest.mark.needs(*SETTINGS_IN_LIMITS)
 @pytest.mark.rules("COMMON.LIMIT.2")
 @given(data=st.data())
 def test_set_soft_limits_read_back(arm, common, judge, jara, data):
@@ -262,7 +263,7 @@ def test_set_soft_limits_read_back(arm, common, judge, jara, data):
     )
 
 
-@pytest.mark.needs(*SETTINGS_ONLY)
+@pytest.mark.needs(*SETTINGS_IN_LIMITS)
 @pytest.mark.rules("COMMON.LIMIT.3", "RET.2")
 @given(data=st.data())
 def test_invalid_soft_limits_are_refused(arm, common, judge, jara, data):
@@ -540,7 +541,8 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
     rule = "COMMON.SERVO.3"
     axis_num = manip_info["axisNum"]
     joints = joints_of(judge, rule, common)
-    pose = read(judge, rule, middle, "getFeedbackPosCartesian")
+    kit = motion_kit(arm, middle)
+    pose = kit.pose
     judge.expect_code(rule, common.call("servoOFF"), OK, "servoOFF")
     watch_state(
         common,
@@ -549,7 +551,7 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
         arm.timing.settle_s,
         arm.timing.poll_interval_s,
     )
-    for op in MOTION_OPERATIONS:
+    for op in kit.operations:
         allowed = {NOT_SV_ON_ERR}
         if (
             op in NG_BELOW_FOUR_AXES
@@ -570,6 +572,7 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",
     )
+    blocked_rest(rule, kit)
 
 
 # -- COMMON.ALARM --------------------------------------------------------------

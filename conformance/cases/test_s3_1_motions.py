@@ -33,9 +33,11 @@ from conformance.cases._cartesian import (
     unreachable_na,
 )
 from conformance.cases._helpers import (
+    blocked_rest,
     joints_of,
     max_abs_diff,
     motion_args,
+    motion_kit,
     read,
     state_of,
     wait_rest,
@@ -49,7 +51,6 @@ from conformance.spec.vocabulary import (
     CIRCULAR_MOTION_OPERATIONS,
     FULL_MOTION_QUEUE_ERR,
     GRIPPER_OPERATIONS,
-    MOTION_OPERATIONS,
     NG,
     NG_BELOW_FOUR_AXES,
     NOT_IMPLEMENTED,
@@ -587,7 +588,8 @@ def test_every_motion_refused_with_servo_off(
     rule = "MID.MOVE.1"
     n = manip_info["axisNum"]
     joints = joints_of(judge, rule, common)
-    pose = read(judge, rule, middle, "getFeedbackPosCartesian")
+    kit = motion_kit(arm, middle)
+    pose = kit.pose
     judge.expect_code(rule, common.call("servoOFF"), OK, "servoOFF")
     watch_state(
         common,
@@ -596,7 +598,7 @@ def test_every_motion_refused_with_servo_off(
         arm.timing.settle_s,
         arm.timing.poll_interval_s,
     )
-    for op in MOTION_OPERATIONS:
+    for op in kit.operations:
         allowed = {NOT_SV_ON_ERR}
         if (
             op in NG_BELOW_FOUR_AXES
@@ -619,6 +621,7 @@ def test_every_motion_refused_with_servo_off(
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",
     )
+    blocked_rest(rule, kit)
 
 
 @pytest.mark.rules("MID.MOVE.2")

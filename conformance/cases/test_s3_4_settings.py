@@ -62,7 +62,11 @@ from conformance.suite.motion_checks import (
     judge_finding,
     speed_within,
 )
-from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY
+from conformance.suite.preconditions import (
+    JOINT_MOTION,
+    SETTINGS_IN_LIMITS,
+    SETTINGS_ONLY,
+)
 from conformance.suite.sampling import Trace, require_trace, watch_motion
 
 # Base and control-point offsets drawn: small, so that the control point seen
@@ -1366,7 +1370,7 @@ def test_home_default(arm, middle, judge, manip_info):
     )
 
 
-@pytest.mark.needs(*SETTINGS_ONLY)
+@pytest.mark.needs(*SETTINGS_IN_LIMITS)
 @pytest.mark.rules("MID.HOME.1")
 @given(data=st.data())
 def test_home_round_trip(arm, middle, judge, session_, data):

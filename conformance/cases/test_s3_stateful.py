@@ -70,6 +70,7 @@ from conformance.spec.vocabulary import (
 )
 from conformance.suite.arm_state import AlarmAttempt, ArmStateError
 from conformance.suite.checks import CaseError, describe_reply
+from conformance.suite.preconditions import JOINT_MOTION, SPEED_CARTESIAN
 
 # -- the model ------------------------------------------------------------------
 
@@ -465,15 +466,28 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
     )
     cap = envelope.speed_ratio_cap_percent
     min_accel = arm.baseline.min_accel_time_joint
-    cartesian_ok = not any(op in optional for op in CARTESIAN_MOVES)
+    # Cartesian moves need their speed ratio set (the envelope refuses them
+    # at an unknown speed): where setSpeedCartesian cannot set it, the
+    # machine drives the arm in joint space only (its rules are the states').
+    cartesian_blocked = arm.establish(frozenset({SPEED_CARTESIAN}))
+    if cartesian_blocked:
+        judge.notes.append(
+            f"{MACHINE_RULES[0]}: no Cartesian moves: "
+            f"{cartesian_blocked[SPEED_CARTESIAN].message}"
+        )
+    cartesian_ok = not cartesian_blocked and not any(
+        op in optional for op in CARTESIAN_MOVES
+    )
     move_kinds = (
         ["joint_abs", "joint_rel"]
         + (["home"] if home_safe else [])
         + (["cart_abs", "cart_rel"] if cartesian_ok else [])
         + (["gripper"] if info["isGripper"] else [])
     )
-    valid_setters = ["setSpeedJoint", "setSpeedCartesian"] + (
-        ["setAccelTimeJoint"] if min_accel else []
+    valid_setters = (
+        ["setSpeedJoint"]
+        + ([] if cartesian_blocked else ["setSpeedCartesian"])
+        + (["setAccelTimeJoint"] if min_accel else [])
     )
     invalid_setters = ["setSpeedJoint", "setHome", "setMaxSpeedJoint"] + (
         ["setAccelTimeJoint"] if min_accel else []
@@ -777,6 +791,7 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
     return FlowMachine
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules(*MACHINE_RULES)
 def test_flow_state_machine(arm, common, middle, judge, jara, session_, manip_info):
     """Random command sequences; every reply and state checked against the model."""

@@ -338,6 +338,13 @@ def _ladder(run, table) -> None:
             text += f" (a run with --profile {certified[0]} makes the certificate)"
         line(text)
         return
+    if not any(r.lacks or r.holds for r in ladder.rungs):
+        # A quick or narrowed run: every rung holds for what was judged.
+        line(
+            "ladder: every built-in profile holds for the rules judged; "
+            "a certificate needs a full run"
+        )
+        return
     line("ladder: no built-in profile certifies this run; what each still lacks:")
     width = max(len(f"{r.profile} {r.level}") for r in ladder.rungs)
     for rung in ladder.by_distance():

@@ -70,9 +70,10 @@ RESTS_ON: dict[str, tuple[str, ...]] = {
 JOINT_MOTION: frozenset[str] = ALL - {SPEED_CARTESIAN}
 # A case that moves nothing and reads or sets what the arm holds: the arm at
 # rest with its start settings and no alarm, its servo as the reset left it.
-SETTINGS_ONLY: frozenset[str] = frozenset(
-    {AXES, JOINT_LIMITS, AT_REST, NO_ALARM, SETTINGS}
-)
+SETTINGS_ONLY: frozenset[str] = frozenset({AT_REST, NO_ALARM, SETTINGS})
+# The same, for a case that draws its values inside the joint soft limits
+# read at the start (or the axis count).
+SETTINGS_IN_LIMITS: frozenset[str] = SETTINGS_ONLY | {AXES, JOINT_LIMITS}
 
 
 # The reply of a call that outlived its deadline (or was not made again after
