@@ -57,12 +57,13 @@ def _judge_code(judge, reply, what: str) -> None:
 def test_common_operations_answer_defined_codes(arm, common, judge):
     for op in COMMON_GETTERS:
         _judge_code(judge, common.call(op), op)
-    current = read(judge, "RET.1", common, "getSoftLimitJoint")
-    _judge_code(
-        judge,
-        common.call("setSoftLimitJoint", list(current)),
-        "setSoftLimitJoint(the current limits)",
-    )
+    current = common.call("getSoftLimitJoint")  # its code is judged above
+    if current.code == OK and len(current.outs) == 1:
+        _judge_code(
+            judge,
+            common.call("setSoftLimitJoint", list(current.outs[0])),
+            "setSoftLimitJoint(the current limits)",
+        )
     _judge_code(judge, common.call("clearAlarms"), "clearAlarms")
     _judge_code(judge, common.call("servoOFF"), "servoOFF")
     _judge_code(judge, common.call("servoON"), "servoON")

@@ -45,7 +45,7 @@ from conformance.suite.motion_checks import (
     reached_joint,
     visits_in_order,
 )
-from conformance.suite.preconditions import JOINT_MOTION
+from conformance.suite.preconditions import AT_REST, JOINT_MOTION, NO_ALARM, SERVO_ON
 from conformance.suite.sampling import Sampler, Trace, require_trace
 
 IGNORED = (OK, STATUS_ERR)
@@ -353,7 +353,7 @@ def test_motion_accepted_while_paused_waits_for_resume(
     )
 
 
-@pytest.mark.needs(*JOINT_MOTION)
+@pytest.mark.needs(AT_REST, NO_ALARM, SERVO_ON)
 @pytest.mark.rules("MID.FLOW.1")
 def test_pause_at_rest_is_ignored(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
@@ -365,7 +365,7 @@ def test_pause_at_rest_is_ignored(arm, common, middle, judge, session_):
     _hold_still(judge, rule, common, arm, session_, "the arm after pause at rest")
 
 
-@pytest.mark.needs(*JOINT_MOTION)
+@pytest.mark.needs(AT_REST, NO_ALARM)
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.3")
 def test_pause_and_stop_with_servo_off_are_ignored(
     arm, common, middle, judge, session_

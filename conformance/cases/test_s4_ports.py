@@ -166,7 +166,7 @@ def _urdf_speeds(session_, axis_num: int) -> list[float] | None:
 
 
 @pytest.fixture
-def servo(arm, ports, common, session_, manip_info):
+def servo(ports, arm, common, session_, manip_info):
     """The servo level at its start pose, put back there after the case."""
     case = ServoCase(ports, arm, common, session_, manip_info)
     start = [float(x) for x in arm.baseline.start_joint]

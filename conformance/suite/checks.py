@@ -22,6 +22,7 @@ from conformance.spec.ladder import Basis, StopBasis
 from conformance.spec.verdicts import Verdict, worst
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    GETTERS,
     NONCONFORMING_REPLIES,
     NOT_IMPLEMENTED,
     OK,
@@ -281,6 +282,12 @@ class Judge:
         if reply.code in allowed_set:
             self._pass(rule_id)
             return
+        if self.rule_operations.get(rule_id) == frozenset() and op in GETTERS:
+            # A rule of every operation (RET.2, RET.3) reads its evidence with
+            # getters; one that does not answer OK is its own rule's failure
+            # (MID.HOME.1 for getHome), and no evidence either way here.
+            self._stopping()
+            raise Blocked(rule_id, Blocker("", op, describe_reply(reply)))
         expected = " or ".join(code_name(c) for c in sorted(allowed_set, reverse=True))
         actual = describe_reply(reply)
         basis = None

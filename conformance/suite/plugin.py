@@ -793,16 +793,18 @@ def arm(request: pytest.FixtureRequest):
 
 
 @pytest.fixture
-def ports(request: pytest.FixtureRequest, arm):
+def ports(request: pytest.FixtureRequest):
     """A servo-level component's data ports, connected for the case
     (``conformance.openrtm.data_ports.PortSession``); the rules are not applicable to
-    a target without them. Depends on ``arm``: the arm is in the known state."""
+    a target without them. Then the ``arm`` fixture brings the arm to the known
+    state (after: a target without ports is not applicable, whatever its state)."""
 
     run = _live(request)
     if run.data_ports_error:
         raise SetupBroken(run.data_ports_error)
     if run.data_ports is None:
         pytest.skip(NOT_APPLICABLE_PREFIX + run.data_ports_absent)
+    request.getfixturevalue("arm")
     try:
         session = PortSession(
             run.data_ports, run.timing.cmd_cycle_s, run.recorder, run.deadline_s

@@ -318,3 +318,23 @@ def test_a_broken_reply_fails_the_rule_about_it_and_blocks_the_others() -> None:
     # far as the Judge knows), it fails as before.
     with pytest.raises(CheckFailed):
         Judge(rule_ids=("COMMON.SERVO.3",)).value("COMMON.SERVO.3", reply)
+
+
+def test_a_getter_that_fails_blocks_a_rule_of_every_operation() -> None:
+    """RET.2 reads what a refused call changed with getters: a getter that
+    answers NG is MID.HOME.1's failure, no evidence for RET.2."""
+    arm = _Arm(getHome=JARA_ARM.NG)
+    arm.getHome = lambda: (arm._reply("getHome"), [0.0] * AXES)
+    middle = ArmClient(arm, "middle", Recorder(), DEADLINE_S)
+    reply = middle.call("getHome")
+    judge = Judge(
+        rule_ids=("RET.2", "MID.HOME.1"),
+        rule_operations={
+            "RET.2": frozenset(),
+            "MID.HOME.1": frozenset({"setHome", "getHome"}),
+        },
+    )
+    with pytest.raises(Blocked):
+        judge.value("RET.2", reply)
+    with pytest.raises(CheckFailed):
+        judge.value("MID.HOME.1", reply)
