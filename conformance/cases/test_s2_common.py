@@ -379,6 +379,7 @@ def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, sess
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 # Before every other case that provokes an alarm: an arm whose clearAlarms
 # clears nothing fails COMMON.ALARM.1 here, where it is judged, before the
 # alarm a case left behind blocks the known-state reset of the rest.
@@ -412,6 +413,7 @@ def test_clear_alarms_clears(arm, common, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.LIMIT.5")
 def test_soft_limits_refused_during_alarm(arm, common, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
@@ -618,6 +620,7 @@ def test_no_alarm_empty_list_bit_clear(arm, common, judge):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.ALARM.2", "STATE.ALARM")
 def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
     need_alarm(arm, judge, "COMMON.ALARM.2", session_)
@@ -664,6 +667,7 @@ def _clear_once_released(arm, common):
         time.sleep(arm.timing.poll_interval_s)
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.ALARM.1", "STATE.ALARM")
 def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
     """A cause that persists (an e-stop held pressed) keeps its alarm.
@@ -715,6 +719,7 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.ALARM.3")
 def test_alarm_refuses_motion_and_servo_on(
     arm, common, middle, judge, jara, session_, manip_info

@@ -624,12 +624,15 @@ def test_every_motion_refused_with_servo_off(
     blocked_rest(rule, kit)
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.MOVE.2")
 def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
     rule = "MID.MOVE.2"
     try:
         need_alarm(arm, judge, rule, session_)
     except ArmStateError as exc:
+        if exc.blocker is not None or exc.link_broken:
+            raise  # blocked by what it named (or the target is gone)
         judge.not_applicable(rule, f"no alarm could be brought about: {exc}")
     before = joints_of(judge, rule, common)
     state = state_of(judge, rule, common)

@@ -439,6 +439,7 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
     )
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.FLOW.1", "MID.FLOW.2", "MID.FLOW.3")
 def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_):
     try:

@@ -56,6 +56,7 @@ from conformance.spec.vocabulary import (
     GRIPPER_OPERATIONS,
     NG,
     NG_BELOW_FOUR_AXES,
+    NONCONFORMING_REPLIES,
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
@@ -495,6 +496,11 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
 
     def check_reply(model: Model, cmd: Command, reply, what: str) -> None:
         rule_id = _rule_of(model, cmd)
+        if cmd.kind == "setter" and reply.reply_class in NONCONFORMING_REPLIES:
+            # No code of spec 1.1 (a reserved code, an exception): RET.1
+            # judges the reply itself; a setter changes no state of the model,
+            # and whether the refused value was kept is RET.2's check after.
+            return
         judge.usable(rule_id, reply)
         before = model.describe()
         explained, allowed = model.reply(cmd, reply.code)

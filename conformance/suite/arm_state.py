@@ -55,7 +55,9 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     OK,
     STATE_ALARM,
+    STATE_BUFFER_FULL,
     STATE_MOVING,
+    STATE_PAUSED,
     STATUS_ERR,
     ReplyClass,
 )
@@ -687,6 +689,30 @@ class ArmState:
                     f"{describe_reply(stop)}, yet the arm kept {blocker.reply}",
                 )
             raise
+        if self._held() and self.middle is not None:
+            # stop neither lifted the pause nor discarded the queue (MID.FLOW.3
+            # judges that): resume lets the stored motions run out, the
+            # suite's own small ones, and the arm comes to rest with none.
+            self._tolerant(self.middle, "resume")
+            self.wait_at_rest()
+            held = self._held()
+            if held:
+                raise ArmStateError(
+                    f"{held} after stop and resume",
+                    Blocker("", "stop", f"{describe_reply(stop)}, yet {held}"),
+                )
+
+    def _held(self) -> str:
+        """What keeps motions stored at rest, as getState shows it ("" when
+        nothing does, or getState does not say)."""
+        state = _single_int(self._tolerant(self.common, "getState"))
+        if state is None:
+            return ""
+        if state & STATE_PAUSED:
+            return "the arm stays paused (bit 0x10)"
+        if state & STATE_BUFFER_FULL:
+            return "its motion queue stays full (bit 0x08)"
+        return ""
 
     def _establish_no_alarm(self) -> None:
         clear = self._tolerant(self.common, "clearAlarms")
@@ -897,15 +923,21 @@ class ArmState:
         then a joint move whose Cartesian path bulges out of the box around
         its end points (:meth:`_alarm_ptp`). The arm must stop with alarm
         0x00000005 or refuse the motion (MID.MOVE.6); only a stop gives the
-        alarm a case needs.
+        alarm a case needs. The arc needs the Cartesian speed ratio set: where
+        setSpeedCartesian cannot set it, only the joint move is tried.
         """
         m = self.middle
         if m is None:
             return AlarmAttempt(
                 "impossible", "a Common-only target: no Middle object to move"
             )
+        cartesian = self.establish(frozenset({SPEED_CARTESIAN}))
+        attempt = AlarmAttempt(
+            "impossible",
+            cartesian[SPEED_CARTESIAN].message if cartesian else "no arc tried",
+        )
         # What worked once works again: the search is made once per run.
-        if self._alarm_way != "ptp":
+        if self._alarm_way != "ptp" and not cartesian:
             attempt = self._alarm_arc()
             if attempt.outcome in ("alarm", "no_alarm") or self._alarm_way == "arc":
                 self._alarm_way = "arc"

@@ -338,3 +338,32 @@ def test_a_getter_that_fails_blocks_a_rule_of_every_operation() -> None:
         judge.value("RET.2", reply)
     with pytest.raises(CheckFailed):
         judge.value("MID.HOME.1", reply)
+
+
+class _StopIgnoredArm(_Arm):
+    """stop answers OK and does nothing: a pause stays until resume."""
+
+    def __init__(self, lift_on_resume: bool = True) -> None:
+        super().__init__()
+        self.paused = True
+        self.lift_on_resume = lift_on_resume
+
+    def getState(self):
+        return self._reply("getState"), 0x01 | (0x10 if self.paused else 0)
+
+    def resume(self):
+        self.paused = self.paused and not self.lift_on_resume
+        return self._reply("resume")
+
+
+def test_a_pause_stop_did_not_lift_is_lifted_by_resume_or_blocks() -> None:
+    arm = _StopIgnoredArm()
+    state = _state(arm)
+    state.reset(frozenset({AT_REST}))
+    assert not arm.paused and "resume" in arm.calls
+    stuck = _StopIgnoredArm(lift_on_resume=False)
+    with pytest.raises(ArmStateError) as caught:
+        _state(stuck).reset(frozenset({AT_REST}))
+    assert caught.value.blocker.cause == (
+        "stop answered OK (0), yet the arm stays paused (bit 0x10)"
+    )
