@@ -31,7 +31,12 @@ from conformance.spec.vocabulary import (
     NG_BELOW_FOUR_AXES,
 )
 from conformance.suite.motion_checks import judge_finding, reached_pose
+from conformance.suite.preconditions import ALL, AXES
 from conformance.suite.sampling import require_trace, watch_motion
+
+# Each case needs the axes first: it is not applicable to other axis counts
+# (see _only), and needs everything only then.
+pytestmark = pytest.mark.needs(AXES)
 
 # Parts of a target an arm must ignore are changed by these amounts.
 IGNORED_Z_OFFSET_M = 0.05
@@ -49,16 +54,20 @@ def _rot_z(a: float) -> np.ndarray:
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
-def _only(judge, rule: str, n: int, wanted, what: str) -> None:
+def _only(arm, judge, rule: str, n: int, wanted, what: str) -> None:
+    """Not applicable to an arm of another axis count; else the arm is
+    brought to the whole known state (the module needs only the axes until
+    then, so that a broken setter never blocks a rule that does not apply)."""
     if n not in wanted:
         judge.not_applicable(rule, f"the rule is for {what}; this arm has {n} axes")
+    arm.require(ALL)
 
 
 @pytest.mark.rules("MID.AXES.1")
 def test_few_axes_answer_ng(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.1"
     n = arm.axis_num
-    _only(judge, rule, n, (1, 2, 3), "arms of 1 to 3 axes")
+    _only(arm, judge, rule, n, (1, 2, 3), "arms of 1 to 3 axes")
     pose, elbow, flag = current_pose(judge, rule, middle)
     before = joints_of(judge, rule, common)
     here = car_pos(jara, pose, elbow, flag)
@@ -91,7 +100,7 @@ def _shifted_z_and_turned(pose: np.ndarray) -> np.ndarray:
 @pytest.mark.rules("MID.AXES.2")
 def test_two_axis_arc_in_the_xy_plane(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.2"
-    _only(judge, rule, arm.axis_num, (2,), "orthogonal XY arms (2 axes)")
+    _only(arm, judge, rule, arm.axis_num, (2,), "orthogonal XY arms (2 axes)")
     start_z = current_pose(judge, rule, middle)[0][2, 3]
     got = send_arc(
         arm,
@@ -119,7 +128,7 @@ def test_two_axis_arc_in_the_xy_plane(arm, common, middle, judge, jara, session_
 @pytest.mark.rules("MID.AXES.3")
 def test_three_axis_arc_ignores_rotation(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.3"
-    _only(judge, rule, arm.axis_num, (3,), "arms of 3 axes")
+    _only(arm, judge, rule, arm.axis_num, (3,), "arms of 3 axes")
 
     def turned(pose: np.ndarray) -> np.ndarray:
         out = pose.copy()
@@ -156,7 +165,7 @@ def _ptp_to(arm, judge, jara, middle, session_, rule, change, elbow_of=None):
 @pytest.mark.rules("MID.AXES.4")
 def test_scara_uses_only_the_yaw(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.4"
-    _only(judge, rule, arm.axis_num, (4,), "SCARA arms (4 axes)")
+    _only(arm, judge, rule, arm.axis_num, (4,), "SCARA arms (4 axes)")
 
     _ignored_turn_reached(
         arm,
@@ -175,7 +184,7 @@ def test_scara_uses_only_the_yaw(arm, common, middle, judge, jara, session_):
 @pytest.mark.rules("MID.AXES.5")
 def test_five_axis_position_and_approach(arm, common, middle, judge, jara, session_):
     rule = "MID.AXES.5"
-    _only(judge, rule, arm.axis_num, (5,), "arms of 5 axes")
+    _only(arm, judge, rule, arm.axis_num, (5,), "arms of 5 axes")
 
     _ignored_turn_reached(
         arm,
@@ -218,6 +227,7 @@ def test_elbow_ignored_up_to_six_axes(arm, common, middle, judge, jara, session_
     rule = "MID.AXES.6"
     n = arm.axis_num
     _only(
+        arm,
         judge,
         rule,
         n,
@@ -255,7 +265,7 @@ def test_seven_axis_elbow_selects_the_swivel(
     arm, common, middle, judge, jara, session_
 ):
     rule = "MID.AXES.7"
-    _only(judge, rule, arm.axis_num, (7,), "redundant arms (7 axes)")
+    _only(arm, judge, rule, arm.axis_num, (7,), "redundant arms (7 axes)")
     pose, sent, trace = _ptp_to(
         arm,
         judge,

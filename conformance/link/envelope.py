@@ -132,6 +132,10 @@ class EnvelopeLimits:
     base_offset: tuple[tuple[float, ...], ...] | None = None
     cartesian_step_m: float = MAX_CARTESIAN_STEP_M
     cartesian_turn_rad: float = MAX_CARTESIAN_TURN_RAD
+    # Where getState does not answer: the arm is at rest once its joint
+    # readings keep within ``still_rad`` for ``still_window_s`` (0: never).
+    still_window_s: float = 0.0
+    still_rad: float = 0.0
 
     @property
     def axis_num(self) -> int:
@@ -323,6 +327,10 @@ class EnvelopeGuard:
         self._motions_in_flight = 0
         self._last_motion_end = time.monotonic()
         self._rest_since: float | None = None  # at rest as of this call start
+        # False once getState failed to answer (then rest is read from the
+        # joints alone, see _saw_joints_still), True once it answered.
+        self._state_answers: bool | None = None
+        self._still_from: tuple[float, list[float]] | None = None
         # Cartesian poses read at rest, by (frame epoch, commanded joints): a
         # pose is known again when the arm rests at the same joints.
         self._poses_at: dict[tuple, tuple] = {}
@@ -858,25 +866,58 @@ class EnvelopeGuard:
 
     def _saw_state(self, record) -> None:
         if record.code != 0 or not record.outs:
+            self._state_answers = False
             return
         try:
             state = int(record.outs[0])
         except (TypeError, ValueError):
+            self._state_answers = False
             return
+        self._state_answers = True
         if (
             not state & (STATE_MOVING | STATE_PAUSED)
             and self._motions_in_flight == 0
             and record.t_start >= self._last_motion_end
         ):
-            self._rest_since = record.t_start
-            if self._end is not None and all(lo == hi for lo, hi in self._end):
-                self._reach = list(self._end)
-                if self._anchor is None:
-                    # (Every getState at rest comes here: no key to build when
-                    # no pose was ever read at rest.)
-                    if self._poses_at:
-                        self._anchor = self._poses_at.get(self._pose_key())
-                    self._cart_end = self._anchor_end()
+            self._rested(record.t_start)
+
+    def _saw_joints_still(self, record, joints: list[float]) -> None:
+        """Rest from the joints, where getState does not answer: readings
+        begun after the last motion's reply that keep within ``still_rad``
+        over ``still_window_s`` (the suite's own rest, by the same numbers)."""
+        lim = self.limits
+        if (
+            self._state_answers is not False
+            or lim.still_window_s <= 0
+            or self._motions_in_flight
+            or record.t_start < self._last_motion_end
+        ):
+            self._still_from = None
+            return
+        start = self._still_from
+        if (
+            start is None
+            or max(abs(a - b) for a, b in zip(start[1], joints, strict=False))
+            > lim.still_rad
+        ):
+            self._still_from = (record.t_start, joints)
+            return
+        if record.t_start - start[0] >= lim.still_window_s and (
+            self._rest_since is None or self._rest_since < start[0]
+        ):
+            self._rested(start[0])
+
+    def _rested(self, since: float) -> None:
+        """The arm is at rest as of ``since`` (a call's start)."""
+        self._rest_since = since
+        if self._end is not None and all(lo == hi for lo, hi in self._end):
+            self._reach = list(self._end)
+            if self._anchor is None:
+                # (Every getState at rest comes here: no key to build when
+                # no pose was ever read at rest.)
+                if self._poses_at:
+                    self._anchor = self._poses_at.get(self._pose_key())
+                self._cart_end = self._anchor_end()
 
     def _pose_key(self) -> tuple | None:
         if self._end is None or not all(lo == hi for lo, hi in self._end):
@@ -896,9 +937,16 @@ class EnvelopeGuard:
         )
 
     def _saw_feedback(self, op: str, record, outs: tuple) -> None:
+        value = outs[0] if outs else None
+        if op == "getFeedbackPosJoint" and self._state_answers is False:
+            try:
+                still = [float(v) for v in value][: self.limits.axis_num]
+            except (TypeError, ValueError):
+                still = []
+            if still and _finite(still):
+                self._saw_joints_still(record, still)
         if not self._at_rest_for(record):
             return
-        value = outs[0] if outs else None
         if op == "getFeedbackPosJoint":
             try:
                 joints = [float(v) for v in value][: self.limits.axis_num]

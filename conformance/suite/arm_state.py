@@ -620,6 +620,13 @@ class ArmState:
                 blocker = self.unmet[name]
                 raise ArmStateError(blocker.message, blocker)
 
+    def require(self, needs: frozenset[str]) -> None:
+        """From here on the case needs ``needs`` as well: established now
+        (ArmStateError, with its blocker, when it cannot be), and by every
+        later reset of the case."""
+        self.needs = self.needs | needs
+        self.reset()
+
     def establish(self, needs: frozenset[str]) -> dict[str, Blocker]:
         """Establish ``needs`` and what they rest on, in the vocabulary's
         order, carrying on past what fails; the unmet ones and why. A

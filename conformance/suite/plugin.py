@@ -463,6 +463,8 @@ def _install_guard(run: Session) -> None:
         base_offset=tuple(tuple(r) for r in base.base_offset)
         if base.base_offset
         else None,
+        still_window_s=run.timing.still_window_s,
+        still_rad=run.arm.still_rad,
     )
     run.guard = EnvelopeGuard(limits, base.start_joint)
     for client in (run.common, run.middle):

@@ -310,3 +310,34 @@ def test_arc_points_lie_on_the_circle_and_pass_the_via(radius, sweep, via_at):
     # The via point lies on the swept side: some sample is close to it.
     spacing = 2 * radius * math.sin(sweep / (2 * (len(points) - 1)))
     assert min(math.dist(p, on(sweep * via_at)) for p in points) <= spacing
+
+
+def test_where_get_state_fails_rest_is_read_from_joints_kept_still():
+    """An arm whose getState raises: the guard learns rest from joint readings
+    that keep still over the window, never from a single one."""
+    window_s = 0.02
+    guard = make_guard(still_window_s=window_s, still_rad=1e-5)
+    send(guard, "setSpeedJoint", CAP)
+    send(guard, "movePTPJointAbs", [0.4, 0.0])
+    send(guard, "stop")  # the arm stops anywhere between 0 and 0.4
+    send(guard, "getState", code=None)  # it raised
+    send(guard, "getFeedbackPosJoint", outs=[[0.1, 0.0]])
+    # One reading is no rest: the start is still anywhere up to 0.4.
+    with pytest.raises(EnvelopeRefusal):
+        guard.before("movePTPJointRel", ([0.35, 0.0],))
+    time.sleep(window_s * 1.5)
+    send(guard, "getFeedbackPosJoint", outs=[[0.1, 0.0]])
+    send(guard, "movePTPJointRel", [0.35, 0.0])  # from 0.1: ends at 0.45
+
+
+def test_joints_still_are_no_rest_while_get_state_answers():
+    guard = make_guard(still_window_s=0.0001, still_rad=1e-5)
+    send(guard, "setSpeedJoint", CAP)
+    send(guard, "movePTPJointAbs", [0.4, 0.0])
+    send(guard, "stop")
+    send(guard, "getState", outs=[0x01 | 0x02])  # it answers: still moving
+    for _ in range(3):
+        send(guard, "getFeedbackPosJoint", outs=[[0.1, 0.0]])
+        time.sleep(0.001)
+    with pytest.raises(EnvelopeRefusal):
+        guard.before("movePTPJointRel", ([0.35, 0.0],))
