@@ -12,6 +12,7 @@ keep quiet while a question waits for its answer.
 
 from __future__ import annotations
 
+import os
 import sys
 import threading
 from collections.abc import Callable
@@ -31,7 +32,21 @@ def line(text: str, err: bool = False) -> None:
     for callback in _before_output:
         callback()
     stream = sys.stderr if err else sys.stdout
-    print(text, file=stream, flush=True)
+    try:
+        print(text, file=stream, flush=True)
+    except BrokenPipeError:
+        _reader_gone(stream)
+
+
+def _reader_gone(stream) -> None:
+    """The reader of ``stream`` went away (``jara-conform list | head``): what
+    is left to say goes nowhere, and the command goes on (a run still writes
+    its reports), never a traceback."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, stream.fileno())
+    finally:
+        os.close(devnull)
 
 
 def answer(prompt: str) -> str:

@@ -340,3 +340,25 @@ def test_a_reference_file_with_a_byte_order_mark_is_read(tmp_path):
     assert done.returncode == 2, done.stdout + done.stderr
     assert "does not hold" not in done.stderr, done.stderr
     assert report_of(folder)["target"]["common"] == ref
+
+
+def test_a_reader_that_goes_away_gets_no_traceback() -> None:
+    """``jara-conform list | head -1``: the reader closes the pipe after one
+    line; the command ends quietly (exit 0), nothing on stderr."""
+    process = subprocess.Popen(
+        [sys.executable, "-m", "conformance.cli", "list"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        stdin=subprocess.DEVNULL,
+        text=True,
+    )
+    try:
+        assert process.stdout is not None and process.stdout.readline()
+        process.stdout.close()
+        _out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.wait()
+    assert process.returncode == 0, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err, err
