@@ -60,6 +60,9 @@ SYNC_MIN_DISPLACEMENT_RAD = 0.01
 DEPARTURE_THRESHOLD_RAD = 1e-5
 # Samples in a row that must agree before the arm counts as at rest.
 REST_CONFIRM_SAMPLES = 3
+# Joint readings in a row that must agree, with the moving bit clear, once the
+# bit has been seen working in the run (the known-state reset's rest).
+REST_SAMPLES_WITH_BIT = 2
 # Where the moving bit has not been seen working in the run, the joints must
 # keep still over this many command cycles (a window in time, not samples: a
 # decelerating arm's last few fast readings can agree to within the noise).

@@ -47,6 +47,7 @@ from conformance.spec.tolerances import (
     ALARM_JOINT_STEP_RAD,
     POSE_REACHED_RAD,
     REST_CONFIRM_SAMPLES,
+    REST_SAMPLES_WITH_BIT,
     Timing,
     still_rad,
 )
@@ -78,6 +79,16 @@ from conformance.suite.preconditions import (
     START_POSE,
     Blocker,
 )
+
+
+def _held(state: int) -> str:
+    """What keeps motions stored at rest, as the state bits show it ("" when
+    nothing does; 0, getState unread, shows nothing)."""
+    if state & STATE_PAUSED:
+        return "the arm stays paused (bit 0x10)"
+    if state & STATE_BUFFER_FULL:
+        return "its motion queue stays full (bit 0x08)"
+    return ""
 
 
 def _single_int(reply: Reply) -> int | None:
@@ -533,6 +544,8 @@ class ArmState:
                     f"({'the moving bit is set' if moving else 'its joints move'})",
                     Blocker("", "getState", f"moving for more than {wait_s:.1f} s"),
                 )
+            if self.moving_bit_seen and not moving and len(readings) == 1:
+                continue  # the bit, shown working, says rest: confirm it at once
             time.sleep(self.timing.poll_interval_s)
 
     def _still(
@@ -547,8 +560,10 @@ class ArmState:
         if not readings:
             return True
         if self.moving_bit_seen:
-            last = [q for _t, q in list(readings)[-REST_CONFIRM_SAMPLES:]]
-            return len(last) == REST_CONFIRM_SAMPLES and _spread(last) <= self.still_rad
+            last = [q for _t, q in list(readings)[-REST_SAMPLES_WITH_BIT:]]
+            return (
+                len(last) == REST_SAMPLES_WITH_BIT and _spread(last) <= self.still_rad
+            )
         if commanded and not departed and waited_s < self.timing.state_lag_s:
             return False
         window_s = self.timing.still_window_s
@@ -681,7 +696,7 @@ class ArmState:
             return
         stop = self._tolerant(self.middle, "stop")
         try:
-            self.wait_at_rest()
+            state = self.wait_at_rest()
         except ArmStateError as exc:
             blocker = exc.blocker
             if (
@@ -696,30 +711,17 @@ class ArmState:
                     f"{describe_reply(stop)}, yet the arm kept {blocker.reply}",
                 )
             raise
-        if self._held() and self.middle is not None:
+        if _held(state):
             # stop neither lifted the pause nor discarded the queue (MID.FLOW.3
             # judges that): resume lets the stored motions run out, the
             # suite's own small ones, and the arm comes to rest with none.
             self._tolerant(self.middle, "resume")
-            self.wait_at_rest()
-            held = self._held()
+            held = _held(self.wait_at_rest())
             if held:
                 raise ArmStateError(
                     f"{held} after stop and resume",
                     Blocker("", "stop", f"{describe_reply(stop)}, yet {held}"),
                 )
-
-    def _held(self) -> str:
-        """What keeps motions stored at rest, as getState shows it ("" when
-        nothing does, or getState does not say)."""
-        state = _single_int(self._tolerant(self.common, "getState"))
-        if state is None:
-            return ""
-        if state & STATE_PAUSED:
-            return "the arm stays paused (bit 0x10)"
-        if state & STATE_BUFFER_FULL:
-            return "its motion queue stays full (bit 0x08)"
-        return ""
 
     def _establish_no_alarm(self) -> None:
         clear = self._tolerant(self.common, "clearAlarms")
