@@ -38,14 +38,20 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
 )
 from conformance.suite.arm_state import AlarmAttempt, ArmStateError
-from conformance.suite.checks import describe_reply
+from conformance.suite.checks import Blocked, describe_reply
 from conformance.suite.link_timing import MotionTolerances
 from conformance.suite.motion_checks import (
     judge_finding,
     reached_joint,
     visits_in_order,
 )
-from conformance.suite.preconditions import AT_REST, JOINT_MOTION, NO_ALARM, SERVO_ON
+from conformance.suite.preconditions import (
+    AT_REST,
+    JOINT_MOTION,
+    NO_ALARM,
+    SERVO_ON,
+    Blocker,
+)
 from conformance.suite.sampling import Sampler, Trace, require_trace
 
 IGNORED = (OK, STATUS_ERR)
@@ -132,11 +138,16 @@ def _start_and_halt(
         arm.timing.settle_s,
     )
     if not moved:
-        judge.fail(
+        # No motion to halt part-way: the flow rule cannot be judged here (the
+        # motion's own rules judge the motion).
+        raise Blocked(
             rule,
-            f"movePTPJointAbs({target})",
-            f"the arm moves {HALT_AT_FRACTION:.0%} of its step",
-            "it did not move that far",
+            Blocker(
+                "",
+                "movePTPJointAbs",
+                f"OK (0), yet the arm was never seen {HALT_AT_FRACTION:.0%} of "
+                "its step along (a motion to halt part-way)",
+            ),
         )
     return target, middle.call(op)
 
