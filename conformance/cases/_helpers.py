@@ -15,6 +15,7 @@ from conformance.spec.vocabulary import (
     BROKEN_LINK,
     CARTESIAN_MOTION_OPERATIONS,
     MOTION_OPERATIONS,
+    NOT_IMPLEMENTED,
     OK,
     STATE_MOVING,
 )
@@ -117,8 +118,10 @@ def motion_kit(arm: ArmState, middle: ArmClient) -> MotionKit:
             raise ArmStateError(describe_reply(reply), link_broken=True)
         if reply.code == OK and len(reply.outs) == 1:
             pose = reply.outs[0]
-        else:
+        elif reply.code != NOT_IMPLEMENTED:
             blocker = Blocker("", "getFeedbackPosCartesian", describe_reply(reply))
+        # NOT_IMPLEMENTED: a joint-only arm; its Cartesian motions are not
+        # sent, and nothing is left unjudged by that.
     operations = tuple(
         op
         for op in MOTION_OPERATIONS
