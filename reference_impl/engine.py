@@ -28,6 +28,14 @@ Decisions where the spec leaves room:
 - a pause during a stop's deceleration is effective (0x10) and leaves nothing
   to resume.
 
+Benign options (``ArmOptions``), choices a real arm makes that the spec allows,
+all off by default: encoder noise on the joint feedback (seeded, bounded
+peak-to-peak, so two readings at rest differ by at most the figure; the
+Cartesian feedback is the forward kinematics of the noisy joints), a delay
+before every motion command is acknowledged, and state bits that show the arm
+as it was some servo cycles ago (sampled once a cycle, so the bits lag by
+between ``state_lag_cycles`` and one cycle more).
+
 Servo following (``follow_state``/``follow_to``/``raise_alarm``, used by the
 servo level): the caller moves the arm one step per cycle from a cycle hook;
 an epoch, bumped by servo on/off, alarms and clearAlarms, lets it drop a step
@@ -167,6 +175,38 @@ class _Snapshot:
     cp_inv: np.ndarray
 
 
+@dataclass(frozen=True)
+class ArmOptions:
+    """The benign options of the simulated arm (all off by default).
+
+    ``feedback_noise_rad``: peak-to-peak encoder noise on every axis of the
+    joint feedback (rad or m): each reading adds an independent uniform draw
+    in [-f/2, f/2]. ``ack_latency_s``: how long a motion command takes to be
+    acknowledged (queued). ``state_lag_cycles``: how many servo cycles the
+    state bits lag behind the arm. ``seed``: the noise's random seed.
+    """
+
+    feedback_noise_rad: float = 0.0
+    ack_latency_s: float = 0.0
+    state_lag_cycles: int = 0
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        if not (
+            math.isfinite(self.feedback_noise_rad) and self.feedback_noise_rad >= 0
+        ):
+            raise ValueError("feedback_noise_rad must be finite and >= 0")
+        if not (math.isfinite(self.ack_latency_s) and self.ack_latency_s >= 0):
+            raise ValueError("ack_latency_s must be finite and >= 0")
+        if self.state_lag_cycles < 0:
+            raise ValueError("state_lag_cycles must be >= 0")
+
+
+# The lagged state bits keep this many changes (far more than a lag of a few
+# cycles ever looks back over).
+STATE_HISTORY_LEN = 256
+
+
 class FollowState(NamedTuple):
     """The arm as servo following sees it (``Engine.follow_state``)."""
 
@@ -187,6 +227,7 @@ class Engine:
         kinematics: Kinematics,
         cmd_cycle_s: float = 0.002,
         queue_depth: int = 8,
+        options: ArmOptions | None = None,
     ) -> None:
         if not CMD_CYCLE_MIN_S - 1e-12 <= cmd_cycle_s <= CMD_CYCLE_MAX_S + 1e-12:
             raise ValueError(
@@ -198,6 +239,13 @@ class Engine:
         self.kin = kinematics
         self.cmd_cycle_s = float(cmd_cycle_s)
         self.queue_depth = int(queue_depth)
+        self.options = ArmOptions() if options is None else options
+        self._noise_rng = np.random.default_rng(self.options.seed)
+        self._state_lag_s = self.options.state_lag_cycles * self.cmd_cycle_s
+        # (time, bits) at each change of the state bits, for the lagged bits.
+        self._bit_changes: collections.deque[tuple[float, int]] = collections.deque(
+            maxlen=STATE_HISTORY_LEN
+        )
         self._n = model.axis_num
         # Only models with posture branches honour a structFlag (kinematics).
         self._has_flags = model.task in BRANCH_MODELS
@@ -280,6 +328,8 @@ class Engine:
             with self._lock:
                 self._cycle_starts.append(start)
                 self._advance(start)
+                if self._state_lag_s:
+                    self._record_bits(start)
             for hook in list(self._cycle_hooks):
                 try:
                     hook(start)
@@ -417,23 +467,53 @@ class Engine:
 
     def feedback_joint(self) -> list[float]:
         with self._lock:
-            return self._q_now(self._now()).tolist()
+            return self._measured(self._q_now(self._now())).tolist()
+
+    def _measured(self, q: np.ndarray) -> np.ndarray:
+        """What the encoders read of joints ``q``: ``q`` plus the noise."""
+        noise = self.options.feedback_noise_rad
+        if not noise:
+            return q
+        return q + self._noise_rng.uniform(-noise / 2.0, noise / 2.0, size=q.shape)
 
     def state_bits(self) -> int:
         with self._lock:
-            self._now()
-            bits = 0
-            if self._servo:
-                bits |= BIT_SERVO
-            if self._active or self._follow_moving:
-                bits |= BIT_MOVING
-            if self._alarms:
-                bits |= BIT_ALARM
-            if self._stored_count() >= self.queue_depth:
-                bits |= BIT_QUEUE_FULL
-            if self._paused:
-                bits |= BIT_PAUSED
-            return bits
+            now = self._now()
+            if not self._state_lag_s:
+                return self._bits_now()
+            self._record_bits(now)
+            return self._bits_at(now - self._state_lag_s)
+
+    def _record_bits(self, now: float) -> None:
+        """Note the bits of ``now`` if they changed since the last note."""
+        bits = self._bits_now()
+        if not self._bit_changes or self._bit_changes[-1][1] != bits:
+            self._bit_changes.append((now, bits))
+
+    def _bits_at(self, t: float) -> int:
+        """The bits as noted at the last change at or before ``t`` (the
+        oldest note if none is that old)."""
+        shown = self._bit_changes[0][1]
+        for when, bits in self._bit_changes:
+            if when > t:
+                break
+            shown = bits
+        return shown
+
+    def _bits_now(self) -> int:
+        """The state bits of this instant (under the lock, after _now)."""
+        bits = 0
+        if self._servo:
+            bits |= BIT_SERVO
+        if self._active or self._follow_moving:
+            bits |= BIT_MOVING
+        if self._alarms:
+            bits |= BIT_ALARM
+        if self._stored_count() >= self.queue_depth:
+            bits |= BIT_QUEUE_FULL
+        if self._paused:
+            bits |= BIT_PAUSED
+        return bits
 
     def servo_on(self) -> Reply:
         with self._lock:
@@ -534,6 +614,8 @@ class Engine:
 
     def _command(self, plan: Callable[[_Snapshot], tj.Motion | Reply]) -> Reply:
         """Check state, plan outside the state lock, then queue the motion."""
+        if self.options.ack_latency_s:
+            time.sleep(self.options.ack_latency_s)
         with self._cmd_lock:
             while True:
                 with self._lock:
@@ -1144,7 +1226,7 @@ class Engine:
 
     def feedback_cartesian(self) -> tuple[np.ndarray, float, int]:
         with self._lock:
-            q = self._q_now(self._now())[: self._n]
+            q = self._measured(self._q_now(self._now()))[: self._n]
             pose = self._cp_pose(q)
         elbow = float(self.kin.elbow(q)) if self.model.task == "full_elbow" else 0.0
         return pose, elbow, int(self.kin.struct_flag(q))

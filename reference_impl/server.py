@@ -32,6 +32,12 @@ DEFAULT_CMD_CYCLE_MS = 2.0
 MIN_CMD_CYCLE_MS = 1.0
 MAX_CMD_CYCLE_MS = 10.0
 DEFAULT_QUEUE_DEPTH = 8
+# Bounds of the benign options (reference_impl.engine.ArmOptions): beyond
+# them an option is a typo, not an arm.
+MAX_FEEDBACK_NOISE_RAD = 0.01
+MAX_ACK_LATENCY_MS = 1000.0
+MAX_STATE_LAG_CYCLES = 100
+MAX_SEED = 2**32 - 1
 PROG = "jara-conform serve"  # what a user types; it runs python -m reference_impl
 EXIT_USAGE = 2
 # TAG_INTERNET_IOP: the IIOP profile of an IOR, which holds host and port.
@@ -130,6 +136,36 @@ def _corbaloc(host: str, port: int, key: str) -> str:
     return f"corbaloc::{shown}:{port}/{key}"
 
 
+def _validate_options(
+    feedback_noise_rad: float, ack_latency_ms: float, state_lag_cycles: int, seed: int
+) -> None:
+    import math
+
+    if not (math.isfinite(feedback_noise_rad) and 0 <= feedback_noise_rad):
+        raise ServeError(
+            f"--feedback-noise-rad {feedback_noise_rad:g} must be a finite number >= 0"
+        )
+    if feedback_noise_rad > MAX_FEEDBACK_NOISE_RAD:
+        raise ServeError(
+            f"--feedback-noise-rad {feedback_noise_rad:g} is above "
+            f"{MAX_FEEDBACK_NOISE_RAD:g} rad"
+        )
+    if not (
+        math.isfinite(ack_latency_ms) and 0 <= ack_latency_ms <= MAX_ACK_LATENCY_MS
+    ):
+        raise ServeError(
+            f"--ack-latency-ms {ack_latency_ms:g} is outside 0 to "
+            f"{MAX_ACK_LATENCY_MS:g} ms"
+        )
+    if not 0 <= state_lag_cycles <= MAX_STATE_LAG_CYCLES:
+        raise ServeError(
+            f"--state-lag-cycles {state_lag_cycles} is outside 0 to "
+            f"{MAX_STATE_LAG_CYCLES}"
+        )
+    if not 0 <= seed <= MAX_SEED:
+        raise ServeError(f"--seed {seed} is outside 0 to {MAX_SEED}")
+
+
 def _validate(model: str, cmd_cycle_ms: float, queue_depth: int, port: int) -> None:
     from reference_impl.models import MODEL_NAMES
 
@@ -158,6 +194,10 @@ def serve_in_process(
     emergency_stop_pressed: bool = False,
     fault: str | None = None,
     servo: bool = False,
+    feedback_noise_rad: float = 0.0,
+    ack_latency_ms: float = 0.0,
+    state_lag_cycles: int = 0,
+    seed: int = 0,
 ) -> ServerHandle:
     """Serve one simulated arm from this process and return its handle.
 
@@ -172,13 +212,15 @@ def serve_in_process(
     ``servo`` serves a servo-level arm (``reference_impl.servo_level``): the
     Common object only, and the handle's ``servo_level`` for the data ports
     of its RT component (:func:`serve_component`); ``fault`` then names a
-    variant of ``reference_impl.servo_faults``.
+    variant of ``reference_impl.servo_faults``. ``feedback_noise_rad``,
+    ``ack_latency_ms``, ``state_lag_cycles`` and ``seed`` are the arm's benign
+    options (``reference_impl.engine.ArmOptions``).
     Raises ``ServeError`` for anything that cannot be served as asked.
     """
     import omniORB
     from omniORB import CORBA
 
-    from reference_impl.engine import Engine
+    from reference_impl.engine import ArmOptions, Engine
     from reference_impl.kinematics import Kinematics
     from reference_impl.models import DEFAULT_MODEL, ModelError, load_model
     from reference_impl.servants import CommonServant, MiddleServant
@@ -200,6 +242,13 @@ def serve_in_process(
         queue_depth = variant.serve.get("queue_depth", queue_depth)
         gripper = variant.serve.get("gripper", gripper)
     _validate(model, cmd_cycle_ms, queue_depth, port)
+    _validate_options(feedback_noise_rad, ack_latency_ms, state_lag_cycles, seed)
+    options = ArmOptions(
+        feedback_noise_rad=feedback_noise_rad,
+        ack_latency_s=ack_latency_ms / 1000.0,
+        state_lag_cycles=state_lag_cycles,
+        seed=seed,
+    )
     try:
         arm = load_model(model, gripper=gripper)
     except ModelError as exc:
@@ -222,7 +271,11 @@ def serve_in_process(
         raise ServeError(f"cannot listen on {host} port {port}: {exc}") from exc
 
     engine = engine_class(
-        arm, Kinematics(arm), cmd_cycle_s=cmd_cycle_ms / 1000.0, queue_depth=queue_depth
+        arm,
+        Kinematics(arm),
+        cmd_cycle_s=cmd_cycle_ms / 1000.0,
+        queue_depth=queue_depth,
+        options=options,
     )
     engine.start()
     if emergency_stop_pressed:
@@ -464,6 +517,38 @@ def build_parser() -> argparse.ArgumentParser:
         default=DEFAULT_QUEUE_DEPTH,
         help="motion queue depth (default %(default)s)",
     )
+    # -- benign options: choices a real arm makes that the spec allows
+    parser.add_argument(
+        "--feedback-noise-rad",
+        type=float,
+        default=0.0,
+        metavar="F",
+        help="encoder noise: every joint reading is off by a uniform draw in "
+        "[-F/2, F/2] per axis, so readings at rest differ by at most F (rad or "
+        f"m; default 0, at most {MAX_FEEDBACK_NOISE_RAD:g})",
+    )
+    parser.add_argument(
+        "--ack-latency-ms",
+        type=float,
+        default=0.0,
+        metavar="MS",
+        help="every motion command is acknowledged (queued) this long after it "
+        "arrives (default 0)",
+    )
+    parser.add_argument(
+        "--state-lag-cycles",
+        type=int,
+        default=0,
+        metavar="N",
+        help="getState shows the arm as it was N servo cycles ago (sampled once "
+        "a cycle: the bits lag by N to N+1 cycles; default 0)",
+    )
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="seed of the encoder noise (default 0)",
+    )
     parser.add_argument(
         "--emergency-stop-pressed",
         action="store_true",
@@ -615,6 +700,10 @@ def main(argv: list[str] | None = None) -> int:
             emergency_stop_pressed=args.emergency_stop_pressed,
             fault=args.fault,
             servo=args.servo,
+            feedback_noise_rad=args.feedback_noise_rad,
+            ack_latency_ms=args.ack_latency_ms,
+            state_lag_cycles=args.state_lag_cycles,
+            seed=args.seed,
         )
     except ServeError as exc:
         return _fail(str(exc))
