@@ -35,6 +35,8 @@ _FIELDS = (
     "lenient",
     "needs",
 )
+# Fields a rule may leave out (``subject`` defaults to ``operations``).
+_OPTIONAL_FIELDS = ("subject",)
 
 
 class CatalogueError(ValueError):
@@ -50,6 +52,13 @@ class Rule:
     alternatives the spec names; ``needs`` what the target must have for the
     rule to apply in full ("middle", "gripper", "data_ports",
     "operator_or_alarm").
+
+    ``subject`` are the operations whose replies the rule is about: a reply of
+    one of them that is no code at all (a CORBA exception, a reserved code)
+    may fail the rule. Every other operation of ``operations`` is a means of
+    the rule's evidence (a getState that reads the bits of a servoOFF rule):
+    such a reply blocks the rule instead (``error``, ``blocked_by``). An empty
+    subject makes every operation a means (RET.2, RET.3, the data-port rules).
     """
 
     id: str
@@ -60,6 +69,7 @@ class Rule:
     origin: str
     lenient: tuple[str, ...]
     needs: tuple[str, ...]
+    subject: tuple[str, ...] = ()
 
     @property
     def is_ruling(self) -> bool:
@@ -160,16 +170,24 @@ def _parse(data: dict[str, Any]) -> tuple[Catalogue, dict[str, tuple[str, ...]]]
     rules = []
     for entry in data.get("rule", []):
         missing = [f for f in _FIELDS if f not in entry]
-        extra = sorted(set(entry) - set(_FIELDS))
+        extra = sorted(set(entry) - set(_FIELDS) - set(_OPTIONAL_FIELDS))
         if missing or extra:
             raise CatalogueError(
                 f"rule {entry.get('id', '?')}: missing {missing}, unknown {extra}"
             )
-        for name in entry["operations"]:
+        operations = _expand(entry["operations"], groups)
+        for name in (*entry["operations"], *entry.get("subject", ())):
             if name.startswith("@") and name[1:] not in groups:
                 raise CatalogueError(f"rule {entry['id']}: unknown group {name}")
             if not name.startswith("@") and name not in known:
                 raise CatalogueError(f"rule {entry['id']}: unknown operation {name}")
+        subject = _expand(entry.get("subject", entry["operations"]), groups)
+        beyond = sorted(set(subject) - set(operations))
+        if beyond:
+            raise CatalogueError(
+                f"rule {entry['id']}: subject names operations it does not "
+                f"concern: {beyond}"
+            )
         if entry["origin"] not in ORIGINS:
             raise CatalogueError(f"rule {entry['id']}: origin {entry['origin']!r}")
         stray_needs = sorted(set(entry["needs"]) - set(NEEDS))
@@ -181,10 +199,11 @@ def _parse(data: dict[str, Any]) -> tuple[Catalogue, dict[str, tuple[str, ...]]]
                 section=entry["section"],
                 title=entry["title"],
                 sentence=entry["sentence"],
-                operations=_expand(entry["operations"], groups),
+                operations=operations,
                 origin=entry["origin"],
                 lenient=tuple(entry["lenient"]),
                 needs=tuple(entry["needs"]),
+                subject=subject,
             )
         )
     return Catalogue(rules), groups

@@ -113,9 +113,10 @@ class Judge:
     rule_ids: tuple[str, ...]
     level: str = "strict"
     optional_operations: frozenset[str] = frozenset()
-    # The operations each rule is about (the catalogue's); a rule missing
-    # here is about every operation. A non-conforming reply of any other
-    # operation blocks the rule instead of failing it (see usable).
+    # The operations each rule is about (its subject in rules.toml); a rule
+    # missing here is about every operation. A non-conforming reply of any
+    # other operation, or a getter of one that does not answer OK, blocks the
+    # rule instead of failing it (see usable, expect_code).
     rule_operations: dict[str, frozenset[str]] = field(default_factory=dict)
     outcomes: dict[str, RuleOutcome] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
@@ -176,6 +177,13 @@ class Judge:
         self._own(rule_id)
         self._stopping()
         raise NotApplicable(rule_id, reason)
+
+    def blocked(self, rule_id: str, operation: str, reply: str) -> None:
+        """Stop the case: ``operation``'s reply (``reply``, as said) left the
+        rule without evidence, and that operation's own rule judges it."""
+        self._own(rule_id)
+        self._stopping()
+        raise Blocked(rule_id, Blocker("", operation, reply))
 
     def error(self, rule_id: str, message: str) -> None:
         self._own(rule_id)
@@ -282,10 +290,18 @@ class Judge:
         if reply.code in allowed_set:
             self._pass(rule_id)
             return
-        if self.rule_operations.get(rule_id) == frozenset() and op in GETTERS:
-            # A rule of every operation (RET.2, RET.3) reads its evidence with
-            # getters; one that does not answer OK is its own rule's failure
-            # (MID.HOME.1 for getHome), and no evidence either way here.
+        about = self.rule_operations.get(rule_id)
+        if (
+            about is not None
+            and op not in about
+            and op in GETTERS
+            and reply.code != NOT_IMPLEMENTED
+        ):
+            # A getter the rule only reads its evidence with (RET.2 and RET.3
+            # read every one, STATE.RESERVED getState): one that does not
+            # answer OK is its own rule's failure (MID.HOME.1 for getHome) and
+            # no evidence either way here. NOT_IMPLEMENTED of a required one
+            # fails below, on that basis (the ladder reads it).
             self._stopping()
             raise Blocked(rule_id, Blocker("", op, describe_reply(reply)))
         expected = " or ".join(code_name(c) for c in sorted(allowed_set, reverse=True))

@@ -44,7 +44,6 @@ from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import LEVELS, Verdict
 from conformance.spec.vocabulary import (
-    ALL_OPERATIONS,
     BROKEN_LINK,
     NONCONFORMING_REPLIES,
 )
@@ -630,20 +629,11 @@ def case_rules(item: pytest.Item) -> tuple[str, ...]:
     return tuple(dict.fromkeys(ids))
 
 
-# The rule whose subject is the replies themselves: a non-conforming reply of
-# any operation is its evidence, never a blocker.
-REPLY_RULE = "RET.1"
-
-
 def about_operations(catalogue, rule_id: str) -> frozenset[str]:
     """The operations a rule's evidence may fail it by (Judge.usable): the
-    catalogue's, except that a rule of every operation (RET.2, RET.3) is about
-    what their codes do, not about replies that are no code at all (RET.1's)."""
-    rule = catalogue.get(base_rule_id(rule_id))
-    operations = frozenset(rule.operations)
-    if rule.id != REPLY_RULE and operations >= frozenset(ALL_OPERATIONS):
-        return frozenset()
-    return operations
+    rule's ``subject`` in rules.toml. A non-conforming reply of any other
+    operation the rule uses is a means that broke, and blocks the rule."""
+    return frozenset(catalogue.get(base_rule_id(rule_id)).subject)
 
 
 def case_needs(item: pytest.Item) -> frozenset[str]:

@@ -11,11 +11,14 @@ from omniORB import CORBA
 
 from conformance.link.client import ArmClient
 from conformance.link.records import Recorder
+from conformance.spec.rules import load_catalogue
 from conformance.spec.tolerances import Timing
 from conformance.spec.verdicts import Verdict
+from conformance.spec.vocabulary import ALL_OPERATIONS
 from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.case_verdicts import SetupBroken, from_exception
 from conformance.suite.checks import Blocked, CheckFailed, Judge
+from conformance.suite.plugin import about_operations
 from conformance.suite.preconditions import (
     ALL,
     AT_REST,
@@ -367,3 +370,40 @@ def test_a_pause_stop_did_not_lift_is_lifted_by_resume_or_blocks() -> None:
     assert caught.value.blocker.cause == (
         "stop answered OK (0), yet the arm stays paused (bit 0x10)"
     )
+
+
+def test_a_means_getter_that_answers_ng_blocks_the_rule_it_only_reads() -> None:
+    """COMMON.SERVO.1 reads its bit with getState (a means, not its subject):
+    a getState that answers NG blocks it; STATE.SERVO, whose subject it is,
+    fails on the same reply."""
+    arm = _Arm(getState=JARA_ARM.NG)
+    arm.getState = lambda: (arm._reply("getState"), 0)
+    common = ArmClient(arm, "common", Recorder(), DEADLINE_S)
+    reply = common.call("getState")
+    catalogue = load_catalogue()
+    rules = ("COMMON.SERVO.1", "STATE.SERVO")
+    judge = Judge(
+        rule_ids=rules,
+        rule_operations={r: about_operations(catalogue, r) for r in rules},
+    )
+    with pytest.raises(Blocked) as caught:
+        judge.value("COMMON.SERVO.1", reply)
+    assert caught.value.blocker.operation == "getState"
+    with pytest.raises(CheckFailed):
+        judge.value("STATE.SERVO", reply)
+
+
+def test_the_subject_of_a_rule_is_what_its_evidence_may_fail_it_by() -> None:
+    catalogue = load_catalogue()
+    # stop's rule: a pause that raises blocks it (MID.FLOW.1 and RET.1 judge
+    # the pause); a stop that raises fails it.
+    assert about_operations(catalogue, "MID.FLOW.3") == frozenset({"stop"})
+    assert "pause" in catalogue.get("MID.FLOW.3").operations
+    # Every operation is RET.1's subject, none RET.2's.
+    assert about_operations(catalogue, "RET.1") == frozenset(ALL_OPERATIONS)
+    assert about_operations(catalogue, "RET.2") == frozenset()
+    # Left out in rules.toml, the subject is every operation of the rule.
+    info = catalogue.get("COMMON.INFO.1")
+    assert info.subject == info.operations
+    for rule in catalogue:
+        assert set(rule.subject) <= set(rule.operations), rule.id

@@ -151,3 +151,23 @@ def test_base_rule_id() -> None:
     for bad in ("MID.SPEED", "MID.SPEED.9.joint", "NOPE", ""):
         with pytest.raises(KeyError):
             base_rule_id(bad)
+
+
+def test_a_subject_beyond_the_rules_operations_is_refused() -> None:
+    data = {
+        "rule": [
+            {
+                "id": "RET.1",
+                "section": "1.1",
+                "title": "t",
+                "sentence": "s",
+                "operations": ["getState"],
+                "subject": ["servoON"],
+                "origin": "original",
+                "lenient": [],
+                "needs": [],
+            }
+        ]
+    }
+    with pytest.raises(rules.CatalogueError, match="subject names operations"):
+        rules._parse(data)
