@@ -294,9 +294,7 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
             # getters answer NG without their values: their own rows
             "COMMON.FB.1",
             "COMMON.FB.2",
-            "COMMON.FB.3",
             "COMMON.LIMIT.1",
-            "COMMON.LIMIT.2",
             "MID.FB.1",
             "MID.HOME.1",
             # setters answer NG, to valid and to invalid values (VALUE_ERR due)
@@ -325,8 +323,13 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         # command may be sent at all, not even with the servo off (MID.MOVE.1,
         # COMMON.SERVO.3): setSpeedJoint and setSpeedCartesian answer NG, and a
         # client sets a speed ratio before it commands a motion (spec 3.4).
+        # Neither are the rules that compare two readings the arm never gives:
+        # COMMON.LIMIT.2 (no setSoftLimitJoint answers OK, so none is read
+        # back) and COMMON.FB.3 (neither feedback nor limits can be read).
         may_block=(
             *_RUNNING_MOTION_RULES,
+            "COMMON.LIMIT.2",
+            "COMMON.FB.3",
             "MID.MOVE.1",
             "COMMON.SERVO.3",
             "STATE.SERVO",

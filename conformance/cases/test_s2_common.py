@@ -56,10 +56,14 @@ from conformance.suite.preconditions import (
     NO_ALARM,
     SERVO_ON,
     SETTINGS_IN_LIMITS,
+    SETTINGS_ONLY,
 )
 from conformance.suite.results import OPERATOR, OptInMissing
 
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
+# The range each axis's invalid limits are drawn around when the arm's own
+# cannot be read (COMMON.LIMIT.3 needs only the axis count).
+STAND_IN_LIMIT_RAD = (-1.0, 1.0)
 
 
 # -- COMMON.INFO ---------------------------------------------------------------
@@ -263,17 +267,24 @@ def test_set_soft_limits_read_back(arm, common, judge, jara, data):
     )
 
 
-@pytest.mark.needs(*SETTINGS_IN_LIMITS)
+@pytest.mark.needs(*SETTINGS_ONLY, AXES)
 @pytest.mark.rules("COMMON.LIMIT.3", "RET.2")
 @given(data=st.data())
 def test_invalid_soft_limits_are_refused(arm, common, judge, jara, data):
+    """The refusal needs only the axis count: where the arm's limits cannot be
+    read, the invalid ranges are drawn around STAND_IN_LIMIT_RAD (invalid
+    whatever the arm's limits are), and what a refusal kept (RET.2) is
+    blocked by the getter instead of judged."""
     arm.reset()
-    before = limits(read(judge, "COMMON.LIMIT.3", common, "getSoftLimitJoint"))
-    bad = data.draw(gen.invalid_limit_seq(arm.baseline.soft_limit_joint), label="bad")
+    known = arm.baseline.soft_limit_joint or [STAND_IN_LIMIT_RAD] * arm.axis_num
+    before_reply = common.call("getSoftLimitJoint")
+    bad = data.draw(gen.invalid_limit_seq(known), label="bad")
     reply = common.call("setSoftLimitJoint", limit_seq(jara, bad.value))
     judge.expect_code(
         "COMMON.LIMIT.3", reply, VALUE_ERR, f"setSoftLimitJoint with {bad.reason}"
     )
+    judge.passed("COMMON.LIMIT.3")
+    before = limits(judge.value("RET.2", before_reply, "getSoftLimitJoint"))
     after = limits(read(judge, "RET.2", common, "getSoftLimitJoint"))
     judge.check(
         "RET.2",
@@ -282,7 +293,6 @@ def test_invalid_soft_limits_are_refused(arm, common, judge, jara, data):
         f"the old limits {before}",
         f"{after}",
     )
-    judge.passed("COMMON.LIMIT.3")
 
 
 @pytest.mark.needs(*JOINT_MOTION)
