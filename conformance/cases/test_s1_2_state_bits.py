@@ -28,6 +28,7 @@ from conformance.spec.vocabulary import (
     STATE_MOVING,
     STATE_PAUSED,
 )
+from conformance.suite.link_timing import MotionTolerances
 from conformance.suite.preconditions import JOINT_MOTION
 
 # Every case here moves the arm in joint space only.
@@ -123,6 +124,21 @@ def test_paused_at_rest_reads_not_moving(arm, common, middle, judge, session_):
     middle.call("stop")
 
 
+def _pause_took_effect(judge, rule, common, arm, session_, target) -> None:
+    """The bit reads 1 only from an effective pause: once the arm is at rest,
+    stop the case, blocked by pause, if the motion ran on to its target (the
+    pause's own rule, MID.FLOW.1, judges that)."""
+    wait_rest(common, rule, arm)
+    here = joints_of(judge, rule, common)[: arm.axis_num]
+    reached = MotionTolerances.for_session(session_).reached_rad
+    if max_abs_diff(here, target) <= reached:
+        judge.blocked(
+            rule,
+            "pause",
+            "OK (0), yet the motion it should have halted ran on to its target",
+        )
+
+
 @pytest.mark.rules("STATE.PAUSE")
 def test_pause_bit(arm, common, middle, judge, session_):
     rule = "STATE.PAUSE"
@@ -140,6 +156,8 @@ def test_pause_bit(arm, common, middle, judge, session_):
         arm.timing.state_lag_s,
         arm.timing.poll_interval_s,
     )
+    if state is None:
+        _pause_took_effect(judge, rule, common, arm, session_, target)
     judge.check(
         rule,
         state is not None,
