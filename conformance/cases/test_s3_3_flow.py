@@ -118,7 +118,9 @@ def _start_and_halt(
 ):
     """Move to a far target (and queue ``queue``), then ``op`` part-way.
 
-    Returns (target, the halting reply). The sampler runs throughout.
+    Returns (target, the halting reply, how many of ``queue`` were queued:
+    they stop at the first the arm's full queue refuses, see
+    :func:`_queue`). The sampler runs throughout.
     """
     start = arm.baseline.start_joint[: arm.axis_num]
     # The whole step even under --quick: the halt must reach the arm well short
@@ -130,8 +132,11 @@ def _start_and_halt(
     judge.expect_code(
         rule, middle.call("movePTPJointAbs", target), OK, f"movePTPJointAbs({target})"
     )
+    queued = 0
     for extra in queue:
-        _queue(judge, rule, middle, extra, "a queued movePTPJointAbs")
+        if not _queue(judge, rule, middle, extra, "a queued movePTPJointAbs"):
+            break
+        queued += 1
     step = max_abs_diff(target, start)
     moved = sampler.wait_for(
         lambda tr: _departed(tr, start, HALT_AT_FRACTION * step, arm.axis_num),
@@ -149,7 +154,7 @@ def _start_and_halt(
                 "its step along (a motion to halt part-way)",
             ),
         )
-    return target, middle.call(op)
+    return target, middle.call(op), queued
 
 
 def _rest(judge, rule: str, sampler: Sampler, arm, since: float) -> np.ndarray:
@@ -270,7 +275,7 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
     accel_s = _known_accel_time(judge, rule, middle)
     cap = _cap_speeds(judge, rule, middle, arm)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
@@ -289,22 +294,27 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
     _hold_still(judge, rule, common, arm, session_, "the paused arm")
 
 
-def _queue(judge, rule: str, middle, joints, what: str) -> None:
-    """Queue a motion behind the one the arm holds (running or halted).
+def _queue(judge, rule: str, middle, joints, what: str) -> bool:
+    """Queue a motion behind the one the arm holds (running or halted);
+    False when the arm's queue had no room for it.
 
     FULL_MOTION_QUEUE_ERR is the spec's answer when no motion fits: an arm
-    whose queue holds only the motion it runs has no room for this case's
-    second one, so the case has nothing to judge (MID.MOVE.3 and STATE.BUFFER
-    judge the full queue itself); any other refusal fails the rule.
+    whose queue holds only the motion it runs (a depth of 1 that counts the
+    running motion) has no room for a second one. The case then judges
+    everything that needs no second motion (the halt, the bits, where the arm
+    rests, what runs next) and says in a note what it left unjudged
+    (MID.MOVE.3 and STATE.BUFFER judge the full queue itself); any other
+    refusal fails the rule.
     """
     reply = middle.call("movePTPJointAbs", list(joints))
     if reply.code == FULL_MOTION_QUEUE_ERR:
-        judge.not_applicable(
-            rule,
-            f"{what}: the arm's motion queue is full with the motion it holds "
-            f"({describe_reply(reply)}); this case needs room for one more",
+        judge.notes.append(
+            f"{rule}: {what}: the arm's motion queue is full with the motion it "
+            f"holds ({describe_reply(reply)}); judged without a queued motion"
         )
+        return False
     judge.expect_code(rule, reply, OK, what)
+    return True
 
 
 @pytest.mark.needs(*JOINT_MOTION)
@@ -317,19 +327,19 @@ def test_motion_accepted_while_paused_waits_for_resume(
     cap = _cap_speeds(judge, rule, middle, arm)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
         what = "movePTPJointAbs while paused (accepted and queued)"
-        _queue(judge, rule, middle, start, what)
+        queued = _queue(judge, rule, middle, start, what)
         _hold_still(judge, rule, common, arm, session_, "the paused arm after a move")
         state = state_of(judge, rule, common)
         judge.check(
             rule,
             bool(state & STATE_PAUSED),
-            "getState after a motion was queued while paused",
+            "getState after a motion was sent while paused",
             "bit 0x10 = 1 (still paused)",
             f"0x{state:08x}",
         )
@@ -348,9 +358,10 @@ def test_motion_accepted_while_paused_waits_for_resume(
         "MID.FLOW.2",
         visits_in_order(
             after,
-            [target, start],
+            [target, start] if queued else [target],
             visit_tol,
-            "joints after resume: the halted motion's target, then the queued one",
+            "joints after resume: the halted motion's target"
+            + (", then the queued one" if queued else ""),
         ),
     )
     _bits_after(
@@ -422,7 +433,7 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
     tol = _tol(session_)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
@@ -514,7 +525,7 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
     rule = "MID.FLOW.2"
     tol = _tol(session_)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
@@ -569,7 +580,7 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
     )
     _hold_still(judge, rule, common, arm, session_, "the arm after resume at rest")
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "resume"
         )
         judge.expect_code(rule, reply, IGNORED, "resume while moving, not paused")
@@ -604,10 +615,10 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
     cap = _cap_speeds(judge, rule, middle, arm)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, queued = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "stop", queue=[start, start]
         )
-        judge.expect_code(rule, reply, OK, "stop while moving, two motions queued")
+        judge.expect_code(rule, reply, OK, f"stop while moving, {queued} queued")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
     stopped = _check_halt_distance(
         judge, rule, sampler.trace, reply, cap, accel_s, tol, arm
@@ -664,7 +675,7 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
     tol = _tol(session_)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply = _start_and_halt(
+        target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause", queue=[start]
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
