@@ -502,11 +502,6 @@ def test_accel_time_at_or_above_minimum_is_accepted(arm, middle, judge, kind, da
 # Spec MID.SPEED.2: a peak speed may exceed ratio × maximum by 5 % (plus the
 # measurement's own uncertainty, which the estimate carries).
 SPEED_MARGIN = 0.05
-# A peak acceleration may exceed its bound by this much over its fitted
-# uncertainty: a second derivative of samples whose timestamps jitter by a
-# few milliseconds on a loaded host overshoots by up to ~25 % (measured on the
-# reference). The time to cruise, judged apart, is the finer test of MID.ACCEL.3.
-ACCEL_MARGIN = 0.3
 # MID.SPEED.3/.4 lower the maximum speed to this fraction for one motion.
 LOWERED_MAX_FRACTION = 0.5
 # The acceleration time MID.ACCEL.3 sets: this many times the minimum.
@@ -542,6 +537,18 @@ def _accel_window_s(
     phases a window of the acceleration time would straddle or outlast)."""
     phase_s = min(accel_s, _duration(trace, axes, tol) / 2.0)
     return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * phase_s)
+
+
+def _accel_margin(session_, accel_s: float) -> float:
+    """How much a peak acceleration may exceed (max speed × ratio) / accel
+    time, beyond the estimate's own uncertainty (which carries the fits'
+    residuals and the worst case the timestamps allow, estimators.Fit): the
+    spec's "tolerance from the command cycle". An arm that plans its ramp in
+    whole command cycles may round the acceleration phase down by one, so
+    it accelerates up to T / (T - cycle) as hard: a share of cycle / (T -
+    cycle)."""
+    cycle_s = session_.timing.cmd_cycle_s
+    return cycle_s / max(accel_s - cycle_s, cycle_s)
 
 
 def _cruising_ratio(arm, target, vmax, accel_s: float) -> int:
@@ -855,11 +862,12 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
         peak = accel_within(
             peak_accel_joint(trace, n, tol, window_s),
             limit,
-            ACCEL_MARGIN,
+            _accel_margin(session_, accel_s),
             f"peak joint accelerations with accel time {accel_s:.3g} s",
             "rad/s²",
         )
         judge_finding(judge, rule, peak)
+        judge.passed(rule, f"peak acceleration: {peak.actual}")
         if _cruised(trace, n, tol, accel_s):
             finding = cruise_not_before(
                 trace,
@@ -870,6 +878,7 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
             )
             judge_finding(judge, "MID.ACCEL.2", finding)
             judge_finding(judge, rule, finding)
+            judge.passed(rule, f"time to cruise: {finding.actual}, {finding.expected}")
         else:
             # The refused value in force would have doubled the acceleration
             # at least: the peak shows it when no cruise does.
@@ -904,19 +913,17 @@ def test_tool_acceleration_time_is_honoured(
         _, target, elbow, flag = _linear_target(judge, rule, middle, session_)
         trace = _linear_move(judge, rule, session_, middle, jara, target, elbow, flag)
         require_trace(judge, rule, trace, "cartesian")
-        judge_finding(
-            judge,
-            rule,
-            accel_within(
-                peak_accel_cartesian(
-                    trace, tol, _accel_window_s(tol, accel_s, trace, None)
-                ),
-                vmax * _ratio_fraction(arm) / accel_s,
-                ACCEL_MARGIN,
-                f"peak tool acceleration with accel time {accel_s:.3g} s",
-                "m/s² or rad/s²",
+        peak = accel_within(
+            peak_accel_cartesian(
+                trace, tol, _accel_window_s(tol, accel_s, trace, None)
             ),
+            vmax * _ratio_fraction(arm) / accel_s,
+            _accel_margin(session_, accel_s),
+            f"peak tool acceleration with accel time {accel_s:.3g} s",
+            "m/s² or rad/s²",
         )
+        judge_finding(judge, rule, peak)
+        judge.passed(rule, f"peak acceleration: {peak.actual}")
     finally:
         _restore_accel_time(arm, middle, "Cartesian", accel_s)
 

@@ -5,8 +5,11 @@ their end. Speeds and accelerations come from least-squares fits over windows
 of samples (:func:`windowed_fits`), never from differencing two samples:
 :func:`peak_speed_joint`, :func:`peak_speed_cartesian`,
 :func:`peak_accel_joint`, :func:`peak_accel_cartesian` give an
-:class:`Estimate` (peak per channel and its uncertainty from the fits'
-residuals and the link). :func:`speed_reached` finds when a share of the
+:class:`Estimate` (peak per channel and its uncertainty). Each fit carries
+its own allowance, derived in one place (:class:`Fit`): its residuals'
+standard errors, and the worst case its samples' timestamps allow, from each
+call's own duration, the arm's cycle of staleness and the fit's weights over
+the samples actually taken. :func:`speed_reached` finds when a share of the
 peak speed was first reached, and bounds what that time can be for an arm
 that honours its acceleration time (:meth:`SpeedReached.least_conformant_s`).
 :func:`fastest_ptp_duration_s` is the duration a
@@ -77,25 +80,77 @@ def motion_window(trace: Trace, axes: int | None, threshold: float) -> MotionWin
 
 @dataclass(frozen=True)
 class Fit:
+    """One least-squares fit over a window, and what its figures may be off by.
+
+    Two kinds of error, each bounded where it arises:
+
+    - ``rate_se`` / ``curvature_se``: standard errors from the fit's
+      residuals (feedback noise, and the random part of the timestamps'
+      error, which shows in the residuals).
+    - ``rate_timing`` / ``curvature_timing``: the worst case the timestamps
+      allow, in two parts. (1) The call: a sample stamped t (its call's
+      midpoint) shows the arm at an instant within ``time_bound_s`` of t
+      (:meth:`MotionTolerances.sample_time_bound_s`, half the call's own
+      duration). Shifting sample i by δ_i moves its value by ẋ(t_i) δ_i, and
+      a fitted coefficient is a fixed linear combination h·x of the samples
+      (the rows of the design's pseudo-inverse, for the spacing actually
+      achieved), so that error is at most Σ |h_i| |ẋ(t_i)| bound_i. ẋ comes
+      from the fit itself (its rate, plus its curvature times the distance
+      from the middle). (2) The arm's staleness: its feedback may be up to
+      ``drift_s`` (one command cycle, :meth:`MotionTolerances.staleness_s`)
+      old. A staleness common to the window biases nothing; one that drifts
+      across the window (a sampler beating against the arm's cycle) by up
+      to ``drift_s`` is a ramp δ = k dt with k ≤ drift_s / span, which
+      scales the rate by k and adds 2 k a to the curvature. A drift that
+      wraps within the window is a step, which the residuals show.
+
+    ``rate_err`` and ``curvature_err`` are the allowance of each:
+    FIT_UNCERTAINTY_SIGMAS standard errors plus the timing bound.
+    """
+
     t_mid: float
     rate: np.ndarray  # first derivative per channel
     rate_se: np.ndarray  # its standard error
     curvature: np.ndarray  # second derivative per channel (quadratic fit)
     curvature_se: np.ndarray
     half_span_s: float = 0.0  # from t_mid to the window's first or last sample
+    rate_timing: np.ndarray | None = None  # worst-case error from the stamps
+    curvature_timing: np.ndarray | None = None
+
+    @property
+    def rate_err(self) -> np.ndarray:
+        timing = 0.0 if self.rate_timing is None else self.rate_timing
+        err = FIT_UNCERTAINTY_SIGMAS * self.rate_se + timing
+        return np.where(np.isfinite(err), err, math.inf)
+
+    @property
+    def curvature_err(self) -> np.ndarray:
+        timing = 0.0 if self.curvature_timing is None else self.curvature_timing
+        err = FIT_UNCERTAINTY_SIGMAS * self.curvature_se + timing
+        return np.where(np.isfinite(err), err, math.inf)
 
 
 def windowed_fits(
-    t: np.ndarray, x: np.ndarray, window_s: float, quadratic: bool = False
+    t: np.ndarray,
+    x: np.ndarray,
+    window_s: float,
+    quadratic: bool = False,
+    time_bound_s: np.ndarray | None = None,
+    drift_s: float = 0.0,
 ) -> list[Fit]:
     """Least-squares fits of ``x`` (n, channels) over windows of ``window_s``.
 
     Windows step by a quarter of their span. Each fit is linear (rate) or
     quadratic (rate at the middle and second derivative), with standard
-    errors from its residuals.
+    errors from its residuals and, given each sample's ``time_bound_s``
+    (n,) and the staleness ``drift_s``, the worst-case error its timestamps
+    allow (see :class:`Fit`).
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float).reshape(len(t), -1)
+    bound = (
+        np.zeros(len(t)) if time_bound_s is None else np.asarray(time_bound_s, float)
+    )
     fits: list[Fit] = []
     if len(t) < FIT_MIN_SAMPLES:
         return fits
@@ -105,12 +160,18 @@ def windowed_fits(
     while t0 + window_s <= float(t[-1]) + 1e-12:
         sel = (t >= t0) & (t <= t0 + window_s)
         if int(sel.sum()) >= max(FIT_MIN_SAMPLES, order + 2):
-            fits.append(_fit(t[sel], x[sel], quadratic))
+            fits.append(_fit(t[sel], x[sel], quadratic, bound[sel], drift_s))
         t0 += step
     return fits
 
 
-def _fit(t: np.ndarray, x: np.ndarray, quadratic: bool) -> Fit:
+def _fit(
+    t: np.ndarray,
+    x: np.ndarray,
+    quadratic: bool,
+    bound: np.ndarray | None = None,
+    drift_s: float = 0.0,
+) -> Fit:
     mid = float((t[0] + t[-1]) / 2.0)
     dt = t - mid
     cols = [np.ones_like(dt), dt] + ([dt**2] if quadratic else [])
@@ -121,11 +182,33 @@ def _fit(t: np.ndarray, x: np.ndarray, quadratic: bool) -> Fit:
     sigma2 = np.sum(resid**2, axis=0) / dof
     cov = np.linalg.pinv(design.T @ design)
     rate_se = np.sqrt(sigma2 * cov[1, 1])
+    # The weights of each coefficient on the samples: coef = weights @ x.
+    weights = cov @ design.T
     if quadratic:
         curv, curv_se = 2.0 * coef[2], 2.0 * np.sqrt(sigma2 * cov[2, 2])
+        speed = np.abs(coef[1][None, :] + curv[None, :] * dt[:, None])
     else:
         curv = curv_se = np.zeros(x.shape[1])
-    return Fit(mid, coef[1], rate_se, curv, curv_se, float(t[-1] - mid))
+        speed = np.repeat(np.abs(coef[1])[None, :], len(t), axis=0)
+    b = np.zeros(len(t)) if bound is None else np.asarray(bound, dtype=float)
+    shift = speed * b[:, None]  # (n, channels): how far a stamp's error moves x
+    k = drift_s / max(float(t[-1] - t[0]), 1e-12)  # the staleness's drift rate
+    rate_timing = np.abs(weights[1]) @ shift + k * np.max(speed, axis=0)
+    curv_timing = (
+        2.0 * np.abs(weights[2]) @ shift + 2.0 * k * np.abs(curv)
+        if quadratic
+        else np.zeros(x.shape[1])
+    )
+    return Fit(
+        mid,
+        coef[1],
+        rate_se,
+        curv,
+        curv_se,
+        float(t[-1] - mid),
+        rate_timing,
+        curv_timing,
+    )
 
 
 @dataclass(frozen=True)
@@ -144,19 +227,24 @@ class Estimate:
         )
 
 
-def _peak(fits: list[Fit], values, ses, extra: np.ndarray) -> Estimate:
+def _peak(fits: list[Fit], curvature: bool, channels: int) -> Estimate:
+    """The largest |rate| (or |curvature|) per channel over the fits, with
+    that fit's allowance (:attr:`Fit.rate_err` / :attr:`Fit.curvature_err`)."""
     if not fits:
-        n = len(extra)
-        return Estimate(np.zeros(n), np.full(n, math.inf), np.zeros(n), 0)
-    vals = np.abs(np.array(values))
-    err = np.array(ses)
+        return Estimate(
+            np.zeros(channels), np.full(channels, math.inf), np.zeros(channels), 0
+        )
+    vals = np.abs(np.array([f.curvature if curvature else f.rate for f in fits]))
+    err = np.array([f.curvature_err if curvature else f.rate_err for f in fits])
     idx = np.argmax(vals, axis=0)
     cols = np.arange(vals.shape[1])
-    peak = vals[idx, cols]
-    unc = FIT_UNCERTAINTY_SIGMAS * err[idx, cols] + extra * np.maximum(peak, 1e-300)
-    unc = np.where(np.isfinite(unc), unc, math.inf)
     at = np.array([fits[i].t_mid for i in idx])
-    return Estimate(peak, unc, at, len(fits))
+    return Estimate(vals[idx, cols], err[idx, cols], at, len(fits))
+
+
+def _time_bounds(samples, tol: MotionTolerances) -> np.ndarray:
+    """Each sample's timestamp bound (s): see :class:`Fit`."""
+    return np.array([tol.sample_time_bound_s(s.half_s) for s in samples], float)
 
 
 def peak_speed_joint(
@@ -166,16 +254,17 @@ def peak_speed_joint(
     trace = trace.timely()
     window = window_s or tol.fit_window_s
     t, q = trace.joint_array(axes)
-    fits = windowed_fits(t, q, window)
-    rel = np.full(axes, tol.rate_relative_uncertainty(window))
-    return _peak(fits, [f.rate for f in fits], [f.rate_se for f in fits], rel)
+    bounds = _time_bounds(trace.joints, tol)
+    fits = windowed_fits(t, q, window, False, bounds, tol.staleness_s)
+    return _peak(fits, False, axes)
 
 
 def _cartesian_fits(
-    trace: Trace, window: float, quadratic: bool
+    trace: Trace, window: float, quadratic: bool, tol: MotionTolerances
 ) -> tuple[list[Fit], list[Fit]]:
     t, p = trace.position_array()
-    pos_fits = windowed_fits(t, p, window, quadratic)
+    bounds = _time_bounds(trace.poses, tol)
+    pos_fits = windowed_fits(t, p, window, quadratic, bounds, tol.staleness_s)
     rot_fits: list[Fit] = []
     if len(t) >= FIT_MIN_SAMPLES:
         # Rotation vectors relative to each window's middle pose, so the
@@ -190,7 +279,9 @@ def _cartesian_fits(
                 vecs = np.array(
                     [rotation_vector(ref.T @ trace.poses[i].rotation) for i in sel]
                 )
-                rot_fits.append(_fit(t[sel], vecs, quadratic))
+                rot_fits.append(
+                    _fit(t[sel], vecs, quadratic, bounds[sel], tol.staleness_s)
+                )
             t0 += step
     return pos_fits, rot_fits
 
@@ -201,26 +292,26 @@ def peak_speed_cartesian(
     """Peak tool speed: channel 0 translation (m/s), 1 rotation (rad/s)."""
     trace = trace.timely()
     window = window_s or tol.fit_window_s
-    pos_fits, rot_fits = _cartesian_fits(trace, window, quadratic=False)
-    rel = tol.rate_relative_uncertainty(window)
-    trans = _norm_peak(pos_fits, False)
-    rot = _norm_peak(rot_fits, False)
-    return _combine(trans, rot, rel)
+    pos_fits, rot_fits = _cartesian_fits(trace, window, False, tol)
+    return _combine(_norm_peak(pos_fits, False), _norm_peak(rot_fits, False))
 
 
 def _norm_peak(fits: list[Fit], curvature: bool) -> tuple[float, float, float, int]:
+    """The largest norm of the fits' rate (or curvature) vectors: (value, its
+    allowance, when, windows). The allowance of a norm is at most the norm of
+    the channels' allowances."""
     best = (0.0, math.inf, 0.0, 0)
     for f in fits:
-        vec, se = (f.curvature, f.curvature_se) if curvature else (f.rate, f.rate_se)
+        vec, err = (f.curvature, f.curvature_err) if curvature else (f.rate, f.rate_err)
         value = float(np.linalg.norm(vec))
         if value >= best[0]:
-            best = (value, float(np.linalg.norm(se)), f.t_mid, len(fits))
+            best = (value, float(np.linalg.norm(err)), f.t_mid, len(fits))
     return best
 
 
-def _combine(trans, rot, rel: float) -> Estimate:
+def _combine(trans, rot) -> Estimate:
     peak = np.array([trans[0], rot[0]])
-    unc = FIT_UNCERTAINTY_SIGMAS * np.array([trans[1], rot[1]]) + rel * peak
+    unc = np.array([trans[1], rot[1]])
     return Estimate(peak, unc, np.array([trans[2], rot[2]]), min(trans[3], rot[3]))
 
 
@@ -231,9 +322,9 @@ def peak_accel_joint(
     trace = trace.timely()
     window = window_s or 2.0 * tol.fit_window_s
     t, q = trace.joint_array(axes)
-    fits = windowed_fits(t, q, window, quadratic=True)
-    rel = np.full(axes, tol.rate_relative_uncertainty(window))
-    return _peak(fits, [f.curvature for f in fits], [f.curvature_se for f in fits], rel)
+    bounds = _time_bounds(trace.joints, tol)
+    fits = windowed_fits(t, q, window, True, bounds, tol.staleness_s)
+    return _peak(fits, True, axes)
 
 
 def peak_accel_cartesian(
@@ -242,9 +333,8 @@ def peak_accel_cartesian(
     """Peak tool acceleration: 0 translation (m/s²), 1 rotation (rad/s²)."""
     trace = trace.timely()
     window = window_s or 2.0 * tol.fit_window_s
-    pos_fits, rot_fits = _cartesian_fits(trace, window, quadratic=True)
-    rel = tol.rate_relative_uncertainty(window)
-    return _combine(_norm_peak(pos_fits, True), _norm_peak(rot_fits, True), rel)
+    pos_fits, rot_fits = _cartesian_fits(trace, window, True, tol)
+    return _combine(_norm_peak(pos_fits, True), _norm_peak(rot_fits, True))
 
 
 # -- when a share of the peak speed was reached --------------------------------
@@ -256,9 +346,9 @@ class SpeedReached:
     its departure, and the bounds that measurement carries.
 
     Speeds are those of :func:`windowed_fits` (the largest |rate| of any axis
-    in a window); ``err`` of a fit is its rate's uncertainty, as for
+    in a window); ``err`` of a fit is its :attr:`Fit.rate_err`, as for
     :func:`peak_speed_joint` (``FIT_UNCERTAINTY_SIGMAS`` standard errors plus
-    the timestamps' jitter over the window). Times are sample timestamps
+    the worst case the samples' timestamps allow). Times are sample timestamps
     (monotonic s); ``time_s`` is how far one may be from the instant it shows.
     """
 
@@ -327,15 +417,19 @@ def reach_window_s(
     A window of span w costs two ways (see
     :meth:`SpeedReached.least_conformant_s`): its last sample lies about
     w/2 past the instant its mean speed shows, and windows step by w/4, so
-    :attr:`SpeedReached.took_s` runs up to 3w/4 long; and the timestamps'
-    jitter u at both ends of a window gives each rate a relative error 2u/w
-    (:meth:`MotionTolerances.rate_relative_uncertainty`), which at the share
-    and at the peak widens the bound by about 2 × fraction × (2u/w) × T.
-    Their sum 3w/4 + 4 fraction u T / w is least at w = √(16/3 fraction u
-    T); never narrower than the run's fit window.
+    :attr:`SpeedReached.took_s` runs up to 3w/4 long; and a typical call's
+    timestamp bound u (:meth:`MotionTolerances.sample_time_bound_s`) and the
+    feedback's staleness c (:attr:`MotionTolerances.staleness_s`) give each
+    rate a relative error up to 3u/w + c/w (evenly spaced samples;
+    :class:`Fit`), which at the share and at the peak widens the bound by
+    about 2 × fraction × (3u + c)/w × T. Their sum 3w/4 + 2 fraction (3u +
+    c) T / w is least at w = √(8 fraction (u + c/3) T); never narrower than
+    the run's fit window.
     """
-    jitter_s = tol.rate_relative_uncertainty(1.0) / 2.0  # u (s)
-    best = math.sqrt(16.0 / 3.0 * fraction * jitter_s * max(accel_time_s, 0.0))
+    u_s = tol.sample_time_bound_s(tol.link.rtt_median_s / 2.0)
+    best = math.sqrt(
+        8.0 * fraction * (u_s + tol.staleness_s / 3.0) * max(accel_time_s, 0.0)
+    )
     return max(tol.fit_window_s, best)
 
 
@@ -350,16 +444,16 @@ def speed_reached(
     over :func:`reach_window_s` for the ``accel_time_s`` being judged (None:
     no motion, or too few samples to fit)."""
     window = reach_window_s(tol, fraction, accel_time_s)
-    t, q = trace.timely().joint_array(axes)
-    fits = windowed_fits(t, q, window)
+    timely = trace.timely()
+    t, q = timely.joint_array(axes)
+    bounds = _time_bounds(timely.joints, tol)
+    fits = windowed_fits(t, q, window, False, bounds, tol.staleness_s)
     moved = motion_window(trace, axes, tol.departure)
     if not fits or moved.departed is None or moved.still_until is None:
         return None
     still = next(j for j in trace.joints if j.t == moved.still_until)
     speed = np.abs(np.array([f.rate for f in fits]))  # (windows, axes)
-    se = np.array([f.rate_se for f in fits])
-    err = FIT_UNCERTAINTY_SIGMAS * se + tol.rate_relative_uncertainty(window) * speed
-    err = np.where(np.isfinite(err), err, math.inf)
+    err = np.array([f.rate_err for f in fits])
     fastest = np.max(speed, axis=1)
     axis = np.argmax(speed, axis=1)
     peak = float(np.max(fastest))

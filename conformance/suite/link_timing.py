@@ -157,16 +157,18 @@ class MotionTolerances:
             FIT_WINDOW_CYCLES * self.timing.cmd_cycle_s, by_samples, FIT_WINDOW_MIN_S
         )
 
-    def rate_relative_uncertainty(self, window_s: float) -> float:
-        """Relative error a fitted rate may carry from the timestamps' jitter
-        at both ends of a window (a steady delay biases no rate; the fits'
-        residuals carry the rest)."""
-        return (
-            2.0
-            * self.link.time_uncertainty_s
-            * max(1.0, self.timing.scale)
-            / (window_s)
-        )
+    def sample_time_bound_s(self, half_call_s: float) -> float:
+        """How far a sample's timestamp (its call's midpoint) may be from the
+        instant the arm answered: within the call, ``half_call_s`` either
+        way; scaled by ``--timeout-scale`` as every timing tolerance. The
+        fits' worst-case rate and curvature errors follow (estimators.Fit)."""
+        return half_call_s * max(1.0, self.timing.scale)
+
+    @property
+    def staleness_s(self) -> float:
+        """How old the feedback may be when the arm answers: one command
+        cycle (the estimators' drift of it across a window, estimators.Fit)."""
+        return self.timing.cmd_cycle_s * max(1.0, self.timing.scale)
 
     @property
     def state_lag_s(self) -> float:

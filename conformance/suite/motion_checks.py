@@ -106,8 +106,12 @@ def synchronised(
     """Every axis's normalised progress agrees in every sample (synchronised PTP).
 
     Axes that move less than a small displacement are left out: their
-    progress is mostly noise. The tolerance widens by how far progress can
-    run during one sample's time uncertainty.
+    progress is mostly noise. The allowance beyond PROGRESS_TOLERANCE is what
+    the measurement explains: the axes of one sample come from one call, so
+    the link's timing moves them together; an arm may read its axes up to a
+    command cycle apart (:attr:`MotionTolerances.staleness_s`), over which a
+    trapezoid's progress runs at most 2 / duration; and the feedback noise
+    over the shortest moving axis's travel.
     """
     start_a = np.asarray(start, dtype=float)
     delta = np.asarray(target, dtype=float) - start_a
@@ -122,10 +126,9 @@ def synchronised(
         )
     progress = (q[:, moving] - start_a[moving]) / delta[moving]
     duration = max(window.duration_s, tol.time_s)
-    # A trapezoid's progress rate peaks below 2 / duration.
     allowed = (
         PROGRESS_TOLERANCE
-        + 2.0 * tol.time_s / duration
+        + 2.0 * tol.staleness_s / duration
         + tol.noise / float(np.min(np.abs(delta[moving])))
     )
     spread = np.max(progress, axis=1) - np.min(progress, axis=1)

@@ -159,7 +159,10 @@ def test_peak_speed_by_fits_matches_the_cruise_speed():
     est = peak_speed_joint(joint_trace(t, q), 1, TOL)
     assert est.windows > 5
     assert abs(est.peak[0] - V_MAX) <= 0.01 * V_MAX
-    assert est.uncertainty[0] < 0.05 * V_MAX
+    # The fits' own error and the feedback's staleness drifting by a cycle
+    # across the window (estimators.Fit).
+    staleness = TOL.staleness_s / TOL.fit_window_s
+    assert est.uncertainty[0] < (0.02 + staleness) * V_MAX
     assert speed_within(est, [V_MAX], 0.05, "speed", "rad/s").ok
     assert not speed_within(est, [0.8 * V_MAX], 0.05, "speed", "rad/s").ok
 
@@ -246,12 +249,13 @@ def test_a_ramp_shorter_than_the_accel_time_is_caught(accel_time_s, v):
 
 
 def test_the_reach_window_balances_its_span_against_the_jitter():
-    jitter_s = TOL.rate_relative_uncertainty(1.0) / 2
+    u = TOL.sample_time_bound_s(LINK.rtt_median_s / 2)
+    c = TOL.staleness_s
     assert reach_window_s(TOL, 0.95, 0.05) == TOL.fit_window_s
     wide = reach_window_s(TOL, 0.95, 11.0)
-    assert wide == pytest.approx(math.sqrt(16 / 3 * 0.95 * jitter_s * 11.0))
+    assert wide == pytest.approx(math.sqrt(8 * 0.95 * (u + c / 3) * 11.0))
     # At that span the two costs of the window are equal (the sum's minimum).
-    assert 3 * wide / 4 == pytest.approx(4 * 0.95 * jitter_s * 11.0 / wide)
+    assert 3 * wide / 4 == pytest.approx(2 * 0.95 * (3 * u + c) * 11.0 / wide)
 
 
 def test_least_conformant_time_term_by_term():

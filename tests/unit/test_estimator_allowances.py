@@ -1,0 +1,179 @@
+"""The estimators' allowances against exact trapezoids sampled as a run samples.
+
+An arm with a command cycle publishes its position once per cycle (feedback
+up to a cycle old); the sampler polls at about that cycle but not on it (its
+period beats against the arm's), and each call's stamp is its midpoint, the
+arm having answered at some instant within the call. Every allowance must
+then let an exact trapezoid at the limits pass, with margin, across
+acceleration times of 0.05-11 s and cycles of 1-10 ms; a profile faster than
+the limits must fail.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from conformance.spec.tolerances import Timing
+from conformance.suite.estimators import (
+    peak_accel_joint,
+    peak_speed_joint,
+    speed_reached,
+)
+from conformance.suite.link_timing import LinkStats, MotionTolerances
+from conformance.suite.motion_checks import (
+    accel_within,
+    cruise_not_before,
+    speed_within,
+)
+from conformance.suite.sampling import JointSample, Trace
+
+# Half a call's duration: between these (s), drawn per call.
+HALF_CALL_S = (1e-4, 4e-4)
+# The sampler's period against the arm's cycle: off it, so it beats.
+PERIOD_OVER_CYCLE = 1.07
+# The spec's speed margin (MID.SPEED.2) and the time-to-cruise share.
+SPEED_MARGIN = 0.05
+REACH_FRACTION = 0.95
+# The motions cruise for this share of their acceleration time.
+CRUISE_SHARE = 0.6
+ACCEL_TIMES_S = (0.05, 0.2, 2.0, 11.0)
+CYCLES_S = (0.001, 0.002, 0.01)
+SPEED_RAD_S = 0.4
+
+
+def tolerances(cycle_s: float) -> MotionTolerances:
+    half = sum(HALF_CALL_S) / 2
+    link = LinkStats(
+        rtt_median_s=2 * half,
+        rtt_p95_s=2 * HALF_CALL_S[1],
+        sample_period_s=cycle_s * PERIOD_OVER_CYCLE,
+        sample_jitter_s=HALF_CALL_S[1],
+    )
+    return MotionTolerances(Timing(cmd_cycle_s=cycle_s), link, noise=0.0)
+
+
+def trapezoid_at(t: np.ndarray, v: float, ramp_s: float, cruise_s: float) -> np.ndarray:
+    """Position of a rest-to-rest trapezoid (ramps of ``ramp_s`` to ``v``)."""
+    a = v / ramp_s
+    d_ramp = 0.5 * a * ramp_s**2
+    total = 2 * ramp_s + cruise_s
+    distance = 2 * d_ramp + v * cruise_s
+    r = np.clip(total - t, 0.0, None)
+    return np.where(
+        t <= 0,
+        0.0,
+        np.where(
+            t < ramp_s,
+            0.5 * a * t**2,
+            np.where(
+                t < ramp_s + cruise_s,
+                d_ramp + v * (t - ramp_s),
+                np.where(t < total, distance - 0.5 * a * r**2, distance),
+            ),
+        ),
+    )
+
+
+def sampled(
+    cycle_s: float, v: float, ramp_s: float, cruise_s: float, seed: int = 7
+) -> Trace:
+    """The trapezoid as the suite would see it of an arm with ``cycle_s``."""
+    rng = np.random.default_rng(seed)
+    period = cycle_s * PERIOD_OVER_CYCLE
+    end = 2 * ramp_s + cruise_s + 0.2
+    mids = np.arange(-0.05, end, period)
+    half = rng.uniform(*HALF_CALL_S, len(mids))
+    answered = mids + rng.uniform(-1.0, 1.0, len(mids)) * half
+    phase = 0.3 * cycle_s
+    published = np.floor((answered - phase) / cycle_s) * cycle_s + phase
+    q = trapezoid_at(published, v, ramp_s, cruise_s)
+    trace = Trace(t_start=float(mids[0]), t_end=float(mids[-1]))
+    trace.joints = [
+        JointSample(float(t), (float(x),), float(h))
+        for t, x, h in zip(mids, q, half, strict=True)
+    ]
+    return trace
+
+
+def accel_window_s(tol: MotionTolerances, accel_time_s: float) -> float:
+    """As the MID.ACCEL.3 case fits (half the acceleration phase)."""
+    return max(2.0 * tol.fit_window_s, 0.5 * accel_time_s)
+
+
+def accel_margin(cycle_s: float, accel_time_s: float) -> float:
+    """As the MID.ACCEL.3 case allows: one cycle of the ramp rounded down."""
+    return cycle_s / max(accel_time_s - cycle_s, cycle_s)
+
+
+CONFIGS = [(t, c) for t in ACCEL_TIMES_S for c in CYCLES_S]
+
+
+@pytest.mark.parametrize(("accel_time_s", "cycle_s"), CONFIGS)
+def test_an_exact_trapezoid_passes_every_allowance(accel_time_s, cycle_s):
+    tol = tolerances(cycle_s)
+    trace = sampled(cycle_s, SPEED_RAD_S, accel_time_s, CRUISE_SHARE * accel_time_s)
+    speed = peak_speed_joint(trace, 1, tol)
+    assert speed_within(speed, [SPEED_RAD_S], SPEED_MARGIN, "speed", "rad/s").ok
+    accel = peak_accel_joint(trace, 1, tol, accel_window_s(tol, accel_time_s))
+    limit = SPEED_RAD_S / accel_time_s
+    margin = accel_margin(cycle_s, accel_time_s)
+    finding = accel_within(accel, [limit], margin, "accel", "rad/s²")
+    assert finding.ok, finding.actual
+    cruise = cruise_not_before(trace, 1, accel_time_s, tol, "cruise")
+    assert cruise.ok, (cruise.expected, cruise.actual)
+    # With margin: a tenth of the acceleration time, or more than the window.
+    reached = speed_reached(trace, 1, tol, REACH_FRACTION, accel_time_s)
+    spare = reached.took_s - reached.least_conformant_s(accel_time_s)
+    assert spare >= min(0.1 * accel_time_s, reached.window_s)
+
+
+@pytest.mark.parametrize(("accel_time_s", "cycle_s"), CONFIGS)
+def test_a_faster_speed_fails(accel_time_s, cycle_s):
+    """1.5 times the maximum speed (the faults run at 2 times) fails, on a
+    cruise that outlasts a few fit windows (the suite's steps do)."""
+    tol = tolerances(cycle_s)
+    v = 1.5 * SPEED_RAD_S
+    cruise_s = max(CRUISE_SHARE * accel_time_s, 3 * tol.fit_window_s)
+    trace = sampled(cycle_s, v, accel_time_s, cruise_s)
+    speed = peak_speed_joint(trace, 1, tol)
+    assert not speed_within(speed, [SPEED_RAD_S], SPEED_MARGIN, "s", "rad/s").ok
+
+
+# A harder acceleration is seen where the acceleration phase spans enough
+# fit windows; shorter ones are the time to cruise's to judge.
+FAST_CONFIGS = [(t, c) for t, c in CONFIGS if t >= 20 * 10 * c]
+
+
+@pytest.mark.parametrize(("accel_time_s", "cycle_s"), FAST_CONFIGS)
+def test_a_ramp_in_half_the_time_fails(accel_time_s, cycle_s):
+    """The accel_time_ignored fault: the ramp in half the time set (twice the
+    acceleration) fails both the peak acceleration and the time to cruise."""
+    tol = tolerances(cycle_s)
+    ramp_s = 0.5 * accel_time_s
+    trace = sampled(cycle_s, SPEED_RAD_S, ramp_s, 2.0 * accel_time_s)
+    accel = peak_accel_joint(trace, 1, tol, accel_window_s(tol, ramp_s))
+    limit = SPEED_RAD_S / accel_time_s
+    margin = accel_margin(cycle_s, accel_time_s)
+    assert not accel_within(accel, [limit], margin, "accel", "rad/s²").ok
+    assert not cruise_not_before(trace, 1, accel_time_s, tol, "cruise").ok
+
+
+def test_the_timing_bound_follows_the_calls_and_the_cycle():
+    """Slower calls and a longer cycle widen the speed's allowance; the bound
+    is the estimator's, not a constant."""
+    fast = tolerances(0.002)
+    trace = sampled(0.002, SPEED_RAD_S, 0.2, 0.2)
+    base = peak_speed_joint(trace, 1, fast).uncertainty[0]
+    slow_calls = Trace(
+        joints=[JointSample(s.t, s.q, 10 * s.half_s) for s in trace.joints]
+    )
+    assert peak_speed_joint(slow_calls, 1, fast).uncertainty[0] > base
+    stale = MotionTolerances(Timing(cmd_cycle_s=0.004), fast.link, noise=0.0)
+    window = fast.fit_window_s
+    assert peak_speed_joint(trace, 1, stale, window).uncertainty[0] > base
+    # Staleness drifting by one cycle over the window, at the cruise speed.
+    assert base >= SPEED_RAD_S * fast.staleness_s / window * 0.9
+    assert math.isfinite(base)
