@@ -48,6 +48,7 @@ from conformance.spec.vocabulary import (
     code_name,
 )
 from conformance.suite.estimators import (
+    MotionWindow,
     fastest_ptp_duration_s,
     motion_window,
     peak_accel_cartesian,
@@ -630,6 +631,30 @@ def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
     return motion_window(trace, axes, tol.departure).duration_s
 
 
+def _window(trace: Trace, axes: int | None, tol: MotionTolerances) -> MotionWindow:
+    return motion_window(trace, axes, tol.departure)
+
+
+def _longer_at_the_lower_ratio(
+    judge, rule: str, what: str, first: tuple[int, MotionWindow], second
+) -> None:
+    """The motion at the lower ratio lasted longer: failed only when the
+    sampling achieved shows it cannot have (its longest possible duration
+    not above the other's shortest, MotionWindow.duration_bounds_s; a host
+    that stalls the sampler as a motion departs hides part of it)."""
+    (r1, w1), (r2, w2) = first, second
+    lo1, hi1 = w1.duration_bounds_s
+    lo2, hi2 = w2.duration_bounds_s
+    judge.check(
+        rule,
+        hi2 > lo1,
+        f"the same {what} at {r1} % and at {r2} %",
+        "a longer motion at the lower ratio",
+        f"{w1.duration_s:.3f} s ({lo1:.3f}-{hi1:.3f} s as sampled) at {r1} %, "
+        f"{w2.duration_s:.3f} s ({lo2:.3f}-{hi2:.3f} s) at {r2} %",
+    )
+
+
 @pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("MID.SPEED.2")
 def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
@@ -661,15 +686,10 @@ def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
             ),
         )
         fastest = fastest_ptp_duration_s(delta, limit, accel_s)
-        durations.append((ratio, _duration(trace, n, tol), fastest))
-    (r1, d1, f1), (r2, d2, f2) = durations
-    judge.check(
-        rule,
-        d2 > d1,
-        f"the same joint step at {r1} % and at {r2} %",
-        "a longer motion at the lower ratio",
-        f"{d1:.3f} s at {r1} %, {d2:.3f} s at {r2} %",
-    )
+        durations.append((ratio, _window(trace, n, tol), fastest))
+    (r1, w1, f1), (r2, w2, f2) = durations
+    _longer_at_the_lower_ratio(judge, rule, "joint step", (r1, w1), (r2, w2))
+    d1, d2 = w1.duration_s, w2.duration_s
     judge.passed(
         rule,
         f"duration {d1:.3f} s at {r1} % (fastest within the limits {f1:.3f} s), "
@@ -773,15 +793,8 @@ def test_tool_speed_follows_the_ratio_and_the_maximum(
                 "m/s or rad/s",
             ),
         )
-        durations.append((ratio, _duration(trace, None, tol)))
-    (r1, d1), (r2, d2) = durations
-    judge.check(
-        rule,
-        d2 > d1,
-        f"the same linear step at {r1} % and at {r2} %",
-        "a longer motion at the lower ratio",
-        f"{d1:.3f} s at {r1} %, {d2:.3f} s at {r2} %",
-    )
+        durations.append((ratio, _window(trace, arm.axis_num, tol)))
+    _longer_at_the_lower_ratio(judge, rule, "linear step", *durations)
     rule = "MID.SPEED.4"
     lowered = vmax * LOWERED_MAX_FRACTION
     judge.expect_code(

@@ -43,6 +43,9 @@ class MotionWindow:
     # The last sample still within the threshold before ``departed``: the
     # crossing happened between the two.
     still_until: float | None = None
+    # The last sample still beyond the threshold from the end, before
+    # ``arrived``: the arrival happened between the two.
+    arrived_after: float | None = None
 
     @property
     def moved(self) -> bool:
@@ -53,6 +56,19 @@ class MotionWindow:
         if self.departed is None or self.arrived is None:
             return 0.0
         return self.arrived - self.departed
+
+    @property
+    def duration_bounds_s(self) -> tuple[float, float]:
+        """The least and the most the motion can have lasted, given the
+        sampling achieved at its two ends: the departure lies between
+        ``still_until`` and ``departed``, the arrival between
+        ``arrived_after`` and ``arrived`` (a host that stalls the sampler for
+        a while at either end widens them by the gap it left)."""
+        if self.departed is None or self.arrived is None:
+            return 0.0, 0.0
+        first = self.departed if self.still_until is None else self.still_until
+        last = self.arrived if self.arrived_after is None else self.arrived_after
+        return max(0.0, last - self.departed), self.arrived - first
 
 
 def motion_window(trace: Trace, axes: int | None, threshold: float) -> MotionWindow:
@@ -67,12 +83,14 @@ def motion_window(trace: Trace, axes: int | None, threshold: float) -> MotionWin
     # q[0] is the start itself, so a departure is never the first sample.
     still_until = float(t[first_away - 1]) if departed is not None else None
     off_end = np.max(np.abs(q - end), axis=1) > threshold
+    arrived_after = None
     if not off_end.any():
         arrived = float(t[0]) if departed is None else departed
     else:
         last_off = int(np.nonzero(off_end)[0][-1])
         arrived = float(t[last_off + 1]) if last_off + 1 < len(t) else None
-    return MotionWindow(departed, arrived, start, end, still_until)
+        arrived_after = float(t[last_off])
+    return MotionWindow(departed, arrived, start, end, still_until, arrived_after)
 
 
 # -- speeds and accelerations ----------------------------------------------------

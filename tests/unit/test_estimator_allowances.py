@@ -18,6 +18,7 @@ import pytest
 
 from conformance.spec.tolerances import Timing
 from conformance.suite.estimators import (
+    motion_window,
     peak_accel_joint,
     peak_speed_joint,
     speed_reached,
@@ -177,3 +178,18 @@ def test_the_timing_bound_follows_the_calls_and_the_cycle():
     # Staleness drifting by one cycle over the window, at the cruise speed.
     assert base >= SPEED_RAD_S * fast.staleness_s / window * 0.9
     assert math.isfinite(base)
+
+
+def test_duration_bounds_follow_a_sampling_gap_at_departure():
+    """A sampler stalled as the motion departs hides its start: the duration
+    seen is short, and its bounds say by how much it may be."""
+    cycle_s = 0.002
+    tol = tolerances(cycle_s)
+    trace = sampled(cycle_s, SPEED_RAD_S, 0.1, 0.1)
+    whole = motion_window(trace, 1, tol.departure)
+    gap = Trace(joints=[s for s in trace.joints if not 0.0 < s.t < 0.15])
+    window = motion_window(gap, 1, tol.departure)
+    lo, hi = window.duration_bounds_s
+    assert window.duration_s < whole.duration_s - 0.1
+    assert lo <= whole.duration_s <= hi
+    assert hi - lo == pytest.approx(0.15, abs=2 * cycle_s * PERIOD_OVER_CYCLE)
