@@ -26,6 +26,10 @@ class Violation:
     actual: str
     evidence: str = ""
     duration_s: float = 0.0
+    # The rules whose own breach would explain this reply as well: when the
+    # traffic shows one of them broken by other evidence, this violation
+    # proves nothing of its rule and is set aside (:func:`settle`).
+    rests_on: tuple[str, ...] = ()
 
     def message(self) -> str:
         text = f"{self.what}\n  expected: {self.expected}\n  actual:   {self.actual}"
@@ -102,13 +106,49 @@ Finding = Violation | ClientFinding
 
 @dataclass
 class RuleTally:
+    """A rule's passes and violations; ``set_aside`` the violations
+    :func:`settle` found resting on a rule the traffic showed broken, each
+    with the violation that showed it."""
+
     passes: int = 0
     violations: list[Violation] = field(default_factory=list)
+    set_aside: list[tuple[Violation, Violation]] = field(default_factory=list)
+
+    @property
+    def counted(self) -> list[Violation]:
+        aside = {id(v) for v, _ in self.set_aside}
+        return [v for v in self.violations if id(v) not in aside]
 
     @property
     def verdict(self) -> Verdict:
-        if any(v.verdict is Verdict.FAIL for v in self.violations):
+        counted = self.counted
+        if any(v.verdict is Verdict.FAIL for v in counted):
             return Verdict.FAIL
-        if self.violations:
+        if counted:
             return Verdict.WARNING
         return Verdict.PASS if self.passes else Verdict.SKIPPED
+
+
+def settle(tallies: dict[str, RuleTally]) -> None:
+    """Set aside every violation whose evidence rests on a rule that the
+    traffic showed broken by a violation of its own, one that does not in
+    turn rest on the first rule (two rules that only accuse each other, as
+    servoON's reply and the servo bit do when the bit never follows, both
+    stand: the traffic cannot tell which one broke)."""
+    for rule_id, tally in tallies.items():
+        tally.set_aside = []
+        for v in tally.violations:
+            for other in v.rests_on:
+                shown = next(
+                    (
+                        w
+                        for w in tallies[other].violations
+                        if w.verdict is Verdict.FAIL and rule_id not in w.rests_on
+                    )
+                    if other in tallies
+                    else (),
+                    None,
+                )
+                if shown is not None:
+                    tally.set_aside.append((v, shown))
+                    break

@@ -61,6 +61,8 @@ class FlowRules(Model):
         if op == "pause":
             self._watch_pause(obs)
         elif op == "resume":
+            if self._rest_after_stop is not None:
+                self._resume_after_rest = obs
             self._expect(
                 obs,
                 ("MID.FLOW.2", "STATE.PAUSE"),
@@ -92,6 +94,42 @@ class FlowRules(Model):
                 True,
                 "bit 0x02 = 0 once the stopped arm is at rest",
             )
+
+    def _judge_motion_after_stop(self, g: Obs, state: int) -> None:
+        """stop discards every stored command (MID.FLOW.3), and a resume then
+        has nothing to continue: once a reading after the stop showed the arm
+        at rest, a later reading of motion after an OK resume, with no
+        motion command or servoON since the stop, shows a command the stop
+        kept. It rests on the moving bit (STATE.MOVING) being true."""
+        lag = self.timing.state_lag_s
+        stop_end = self._last_stop_end
+        if (
+            stop_end <= self._last_ok_move_end
+            or self._latest.get("servo_on", -math.inf) > stop_end - lag
+        ):
+            self._rest_after_stop = self._resume_after_rest = None
+            return
+        if not state & STATE_MOVING:
+            if self._rest_after_stop is None and g.t_start >= stop_end + lag:
+                self._rest_after_stop = g
+            return
+        resume = self._resume_after_rest
+        rest = self._rest_after_stop
+        if resume is None or rest is None or g.t_start < resume.t_end:
+            return
+        self._rest_after_stop = self._resume_after_rest = None
+        self._violate(
+            "MID.FLOW.3",
+            g,
+            f"getState {g.t_start - resume.t_end:.3f} s after resume",
+            "at rest: stop discarded every stored motion, so resume has none "
+            "to continue",
+            state_text(state),
+            f"call #{rest.seq} read the stopped arm at rest, then call "
+            f"#{resume.seq} resume answered OK; no motion command or servoON "
+            "since the stop",
+            rests_on=("STATE.MOVING",),
+        )
 
     def _watch_pause(self, pause: Obs) -> None:
         """An OK pause: watched when a motion may have run at the time (a

@@ -219,12 +219,50 @@ class GetterRules(Model):
         if len(first) != len(nums):
             return
         drift = max((abs(a - b) for a, b in zip(first, nums, strict=True)), default=0.0)
-        self._check(
+        if drift <= self.feedback_noise:
+            self._pass("COMMON.FB.2")
+            return
+        if self._toward_last_target(obs, rest, first, nums):
+            return
+        # A still arm that moves: unless the moving bit hid a motion still
+        # running (STATE.MOVING, when other evidence shows that bit broken).
+        self._violate(
             "COMMON.FB.2",
-            drift <= self.feedback_noise,
             obs,
             "getFeedbackPosJoint at rest",
             f"the same as before within {self.feedback_noise:g}",
             f"moved by {drift:.3g}",
             f"at rest since call #{rest.seq}, no motion command since",
+            rests_on=("STATE.MOVING",) if self._last_motion is not None else (),
         )
+
+    def _toward_last_target(
+        self, obs: Obs, rest: Obs, first: list[float], nums: list[float]
+    ) -> bool:
+        """Joints that moved toward the target of the last motion accepted
+        (before a getState read the arm at rest, ``lag`` after it) show that
+        motion still running: bit 0x02 read 0 while it ran (STATE.MOVING),
+        which the rest reading rested on; COMMON.FB.2 is then not judged."""
+        motion = self._last_motion
+        if motion is None or motion[1] is None:
+            return False
+        command, target = motion
+        n = min(len(target), len(nums))
+        before = max(abs(a - b) for a, b in zip(first[:n], target[:n], strict=True))
+        now = max(abs(a - b) for a, b in zip(nums[:n], target[:n], strict=True))
+        if before - now <= 2.0 * self.feedback_noise:
+            return False
+        self.not_judged += 1
+        if self._moving_bit_shown_for == command.seq:
+            return True  # this motion's hidden run is told once
+        self._moving_bit_shown_for = command.seq
+        self._violate(
+            "STATE.MOVING",
+            rest,
+            "getState while a motion ran",
+            "bit 0x02 = 1 while the arm executes a motion",
+            "bit 0x02 = 0",
+            f"call #{obs.seq} read the joints {before - now:.3g} closer to the "
+            f"target of call #{command.seq} {command.op} than after that reading",
+        )
+        return True

@@ -32,7 +32,7 @@ from conformance.verifier.alarms import AlarmRules
 from conformance.verifier.arguments import ArgumentRules
 from conformance.verifier.client import ClientView
 from conformance.verifier.codes import ReturnCodeRules
-from conformance.verifier.findings import Finding, Violation
+from conformance.verifier.findings import Finding, Violation, settle
 from conformance.verifier.flow import FlowRules
 from conformance.verifier.frames import FrameRules
 from conformance.verifier.getters import GetterRules
@@ -110,20 +110,26 @@ class Verifier(
 
     @property
     def exercised(self) -> list[str]:
+        settle(self.tallies)
         return [r for r, t in self.tallies.items() if t.verdict is not Verdict.SKIPPED]
 
     def violations(self) -> list[Violation]:
-        return [v for t in self.tallies.values() for v in t.violations]
+        """The violations that count (those set aside by :func:`settle` not)."""
+        settle(self.tallies)
+        return [v for t in self.tallies.values() for v in t.counted]
 
     def rule_entries(self, catalogue_ids: Iterable[str]) -> list[dict]:
         """One entry per rule id (report.json's ``rules``, without the
         catalogue's text): verdict, cases (each violation, and one for the
         passes), and why a rule was not judged."""
+        settle(self.tallies)
         entries = []
         for rule_id in catalogue_ids:
             tally = self.tallies.get(rule_id)
             if tally is None or tally.verdict is Verdict.SKIPPED:
                 reason = NOT_EXERCISED if tally is not None else NOT_JUDGEABLE
+                if tally is not None and tally.set_aside:
+                    reason = _set_aside_text(tally)
                 entries.append(
                     {
                         "id": rule_id,
@@ -133,6 +139,7 @@ class Verifier(
                     }
                 )
                 continue
+            counted = tally.counted
             cases = [
                 {
                     "id": f"call #{v.seq} {v.op}",
@@ -141,13 +148,17 @@ class Verifier(
                     "duration_s": round(v.duration_s, 6),
                     "operations": [v.op],
                 }
-                for v in tally.violations[:MAX_LISTED_PER_RULE]
+                for v in counted[:MAX_LISTED_PER_RULE]
             ]
             entry: dict = {"id": rule_id, "verdict": tally.verdict.value}
-            if len(tally.violations) > MAX_LISTED_PER_RULE:
+            if len(counted) > MAX_LISTED_PER_RULE:
                 entry["message"] = (
-                    f"{len(tally.violations)} violations; the first "
+                    f"{len(counted)} violations; the first "
                     f"{MAX_LISTED_PER_RULE} are listed"
+                )
+            if tally.set_aside:
+                entry["message"] = " ".join(
+                    filter(None, [entry.get("message"), _set_aside_text(tally)])
                 )
             if tally.passes:
                 cases.append(
@@ -190,6 +201,16 @@ class Verifier(
             self._on_flow(obs, code)
         if op in SETTINGS or op.startswith(("setSpeed", "setAccelTime")):
             self._on_setter(obs, code, args, invalid)
+
+
+def _set_aside_text(tally) -> str:
+    """Why a rule's violations were set aside (the first of them)."""
+    v, shown = tally.set_aside[0]
+    return (
+        f"{len(tally.set_aside)} violation(s) set aside: call #{v.seq} {v.op} "
+        f"is explained as well by {shown.rule_id}, which call #{shown.seq} "
+        f"{shown.op} showed broken ({shown.what})"
+    )
 
 
 def in_spec_order(rule_ids: Iterable[str]) -> tuple[str, ...]:

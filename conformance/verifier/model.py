@@ -193,11 +193,19 @@ class Model:
         self._paused: Obs | None = None
         self._rest: Obs | None = None
         self._rest_reading: tuple[Obs, list[float]] | None = None
+        # The latest motion command answered OK, and its joint target when it
+        # gives one (movePTPJointAbs): what a still arm may still be doing.
+        self._last_motion: tuple[Obs, list[float] | None] | None = None
+        self._moving_bit_shown_for = 0  # the motion whose hidden run was told
         self._last_state: Obs | None = None
         self._last_alarms: Obs | None = None
         self._vendor_bits_seen: set[int] = set()
         self._last_stop_end = -math.inf
         self._last_ok_move_end = -math.inf
+        # After an OK stop: a reading of the arm at rest, then an OK resume
+        # (MID.FLOW.3: a motion after both was stored before the stop).
+        self._rest_after_stop: Obs | None = None
+        self._resume_after_rest: Obs | None = None
         # MID.GRIP.1 and MID.FRAME.1 from readings at rest.
         self._motion_causes = 0  # accepted or unanswered calls of REST_BREAKERS
         self._frame_calls = 0  # calls of FRAME_OPERATIONS, whatever they answered
@@ -251,10 +259,13 @@ class Model:
         evidence: str = "",
         lenient_ok: bool = False,
         warning_only: bool = False,
+        rests_on: tuple[str, ...] = (),
     ) -> None:
         """Record a violation: FAIL, or WARNING when ``lenient_ok`` and the
         level is lenient, or WARNING at any level when ``warning_only`` (a
-        finding the spec reports as a warning, never as a failure)."""
+        finding the spec reports as a warning, never as a failure).
+        ``rests_on``: the rules whose breach would explain the reply as well
+        (:func:`~.findings.settle`)."""
         verdict = (
             Verdict.WARNING
             if warning_only or (lenient_ok and self.level == "lenient")
@@ -270,6 +281,7 @@ class Model:
             actual,
             evidence,
             obs.t_end - obs.t_start,
+            rests_on,
         )
         self.tallies[rule_id].violations.append(violation)
         self._found.append(violation)

@@ -29,6 +29,7 @@ from conformance.spec.vocabulary import (
     code_name,
 )
 from conformance.verifier.model import PAUSE_ENDERS, Model, Obs, Pending
+from conformance.verifier.values import as_numbers
 
 RULES: tuple[str, ...] = (
     "MID.MOVE.1",
@@ -63,6 +64,9 @@ class MotionRules(Model):
             extra.add(VALUE_ERR)
         if axis_rule:
             extra.add(NG)
+        if code == OK:
+            target = as_numbers(args[0]) if op == "movePTPJointAbs" and args else None
+            self._last_motion = (obs, None if invalid else target)
         if code == NOT_IMPLEMENTED or code <= VENDOR_CODE_MAX:
             self.not_judged += 1
         elif self._servo_off_held(obs):

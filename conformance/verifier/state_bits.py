@@ -135,6 +135,7 @@ class StateBitRules(Model):
                     f"call #{paused.seq} read paused; no resume or stop since",  # type: ignore[union-attr]
                 )
         self._judge_pause(g, state)
+        self._judge_motion_after_stop(g, state)
         # What this reading establishes.
         self._last_state = g
         self._servo_off = None if state & STATE_SERVO else g
@@ -179,6 +180,8 @@ class StateBitRules(Model):
                 kept.append(e)  # the bit may still be on its way
                 continue
             if conditions_hold:
+                # An expectation of several rules is the command's and the
+                # bit's: either one broken explains the reading.
                 for rule in e.rules:
                     self._violate(
                         rule,
@@ -188,6 +191,7 @@ class StateBitRules(Model):
                         e.expected,
                         state_text(state),
                         f"call #{e.source.seq} {e.source.op} answered OK",
+                        rests_on=tuple(r for r in e.rules if r != rule),
                     )
         self._expectations = kept
 

@@ -816,3 +816,69 @@ def test_base_offset_feedback_not_judged_when_unsure():
 @pytest.mark.parametrize("rule_id", JUDGED_RULES)
 def test_judged_rules_are_spec_ids(rule_id):
     assert rule_id in load_catalogue()
+
+
+def test_joints_running_on_to_the_target_while_the_moving_bit_reads_zero():
+    """The moving bit never set: a getState reads rest while the joints still
+    move toward the accepted target. That is STATE.MOVING's breach, told once
+    per motion; COMMON.FB.2 (still feedback at rest) is not accused."""
+    t = Traffic()
+    t.state(SERVO_ON)
+    t.call("movePTPJointAbs", args=[[0.5, 0.6]])
+    t.state(SERVO_ON)  # a second later: rest, says the bit
+    t.call("getFeedbackPosJoint", outs=[[0.2, 0.3]])
+    t.call("getFeedbackPosJoint", outs=[[0.3, 0.4]])
+    t.call("getFeedbackPosJoint", outs=[[0.4, 0.5]])
+    assert [f.rule_id for f in t.found if isinstance(f, Violation)] == ["STATE.MOVING"]
+    assert "COMMON.FB.2" not in {v.rule_id for v in t.verifier.violations()}
+    # Drift away from the target proves no motion: FB.2's own breach, set
+    # aside only if other evidence shows the moving bit broken.
+    t2 = Traffic()
+    t2.state(SERVO_ON)
+    t2.call("movePTPJointAbs", args=[[0.5, 0.6]])
+    t2.state(SERVO_ON)
+    t2.call("getFeedbackPosJoint", outs=[[0.5, 0.6]])
+    t2.call("getFeedbackPosJoint", outs=[[0.4, 0.6]])
+    assert {v.rule_id for v in t2.verifier.violations()} == {"COMMON.FB.2"}
+
+
+def test_a_violation_resting_on_a_rule_shown_broken_is_set_aside():
+    """stop ignored: after an OK stop the pause bit still reads 1. Either the
+    stop failed (MID.FLOW.3) or the bit lies (STATE.PAUSE); once the stopped
+    arm is also seen moving with nothing to start a motion (MID.FLOW.3 alone), the
+    bit's accusation rests on a stop shown broken and is set aside."""
+    t = Traffic()
+    t.state(SERVO_ON | PAUSED)
+    t.call("stop")
+    t.state(SERVO_ON | PAUSED)  # a second later
+    both = {v.rule_id for v in t.verifier.violations()}
+    assert {"MID.FLOW.3", "STATE.PAUSE"} <= both  # the traffic cannot tell
+    # moving, with nothing to start a motion since the arm read at rest
+    t.state(SERVO_ON | PAUSED | MOVING, gap_s=SERVO_SETTLE_PASSED_S)
+    counted = {v.rule_id for v in t.verifier.violations()}
+    assert "MID.FLOW.3" in counted and "STATE.PAUSE" not in counted
+    entry = {e["id"]: e for e in t.verifier.rule_entries(["STATE.PAUSE", "MID.FLOW.3"])}
+    assert "set aside" in entry["STATE.PAUSE"]["message"]
+    assert "MID.FLOW.3" in entry["STATE.PAUSE"]["message"]
+
+
+def test_a_motion_resumed_after_a_stop_shows_a_command_the_stop_kept():
+    t = Traffic()
+    t.state(SERVO_ON)
+    t.call("movePTPJointAbs", args=[[0.5, 0.6]])
+    t.call("pause", gap_s=CLOSE_S)
+    t.call("stop")
+    t.state(SERVO_ON)  # the stopped arm at rest
+    t.call("resume")
+    t.state(SERVO_ON | MOVING)
+    flow = [v for v in t.verifier.violations() if v.rule_id == "MID.FLOW.3"]
+    assert flow and flow[0].rests_on == ("STATE.MOVING",)
+    # A motion command after the stop explains the motion.
+    t2 = Traffic()
+    t2.state(SERVO_ON)
+    t2.call("stop")
+    t2.state(SERVO_ON)
+    t2.call("movePTPJointAbs", args=[[0.5, 0.6]])
+    t2.call("resume")
+    t2.state(SERVO_ON | MOVING)
+    assert "MID.FLOW.3" not in {v.rule_id for v in t2.verifier.violations()}
