@@ -171,6 +171,8 @@ class Sampler:
             if on
         )
         self.trace = Trace()
+        # Replies per kind that gave no sample (not OK, or malformed).
+        self.unanswered: dict[str, int] = {}
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
         self._lock = threading.Lock()
@@ -228,7 +230,9 @@ class Sampler:
         (default: now) and the joints stay put; False on timeout.
 
         Does not rely on the bit alone: when the bit never showed motion, the
-        joints must also have kept still for a few samples.
+        joints must also have kept still for a few samples. Where getState
+        gives no sample at all (it raises, or answers NG), the joints alone
+        decide, still over ``Timing.still_window_s``.
         """
         since = time.monotonic() if since is None else since
         limit = time.monotonic() + (timeout_s or self.timing.settle_s)
@@ -242,7 +246,8 @@ class Sampler:
         with self._lock:
             states = [s for s in self.trace.states if s.t >= since]
             joints = [s for s in self.trace.joints if s.t >= since]
-        if "state" in self.kinds:
+        bit_missing = "state" in self.kinds and self._state_unanswered()
+        if "state" in self.kinds and not bit_missing:
             if len(states) < REST_CONFIRM_SAMPLES:
                 return False
             if any(s.bits & STATE_MOVING for s in states[-REST_CONFIRM_SAMPLES:]):
@@ -251,11 +256,27 @@ class Sampler:
             if len(joints) < REST_CONFIRM_SAMPLES:
                 return False
             last = joints[-REST_CONFIRM_SAMPLES:]
+            if bit_missing:
+                # No moving bit to confirm with: the joints must keep still
+                # over the window the bit's absence calls for.
+                window = self.timing.still_window_s
+                last = [s for s in joints if s.t >= joints[-1].t - window]
+                if joints[-1].t - joints[0].t < window:
+                    return False
             ref = np.asarray(last[-1].q)
             spread = max(float(np.max(np.abs(np.asarray(s.q) - ref))) for s in last)
             if spread > DEPARTURE_THRESHOLD_RAD:
                 return False
         return True
+
+    def _state_unanswered(self) -> bool:
+        """getState has given no sample, and failed as often as a rest
+        confirmation would need: the moving bit cannot be had (the getter's
+        own rules judge why), so rest is judged from the joints alone."""
+        return (
+            not self.trace.states
+            and self.unanswered.get("state", 0) >= REST_CONFIRM_SAMPLES
+        )
 
     def wait_for(self, predicate: Callable[[Trace], bool], timeout_s: float) -> bool:
         """Block until ``predicate(trace)`` holds; False on timeout."""
@@ -301,6 +322,7 @@ class Sampler:
             self.trace.link_error = f"{reply.record.op}: {describe_reply(reply)}"
             return False
         if reply.code != OK or len(reply.outs) != 1:
+            self.unanswered[kind] = self.unanswered.get(kind, 0) + 1
             return True
         rec = reply.record
         t = (rec.t_start + rec.t_end) / 2.0
@@ -308,7 +330,9 @@ class Sampler:
         try:
             sample, jsonable = _sample(kind, t, value, (rec.t_end - rec.t_start) / 2)
         except (TypeError, ValueError):
-            return True  # a malformed value: the getter cases judge it
+            # a malformed value: the getter cases judge it
+            self.unanswered[kind] = self.unanswered.get(kind, 0) + 1
+            return True
         with self._lock:
             if kind == "joint":
                 self.trace.joints.append(sample)

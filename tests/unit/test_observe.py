@@ -466,3 +466,29 @@ def test_sampler_keeps_a_broken_link():
         "getState" in (sampler.trace.link_error or "")
     )
     assert not sampler.running
+
+
+class _NoStateArm(FakeArm):
+    """getState raises (CORBA.UNKNOWN); the joints ramp as FakeArm's."""
+
+    def call(self, op: str, *args):
+        if op == "getState":
+            t0 = time.monotonic()
+            rec = _Record(op, t0, t0, time.time())
+            return _Reply(None, (), ReplyClass.UNKNOWN, rec, exception="UNKNOWN")
+        return super().call(op, *args)
+
+
+def test_sampler_judges_rest_from_the_joints_when_get_state_gives_nothing():
+    recorder = Recorder()
+    sampler = Sampler(_NoStateArm(recorder), None, recorder, TIMING)
+    with sampler:
+        start = time.monotonic()
+        assert sampler.wait_rest(timeout_s=2.0)
+        waited = time.monotonic() - start
+    trace = sampler.trace
+    assert not trace.states and sampler.unanswered["state"] >= 3
+    # Still over the window: not before the ramp ended plus that window.
+    still = [s for s in trace.joints if s.q[0] >= 0.05 - 1e-9]
+    assert still and still[-1].t - still[0].t >= TIMING.still_window_s * 0.9
+    assert waited < 2.0
