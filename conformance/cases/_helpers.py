@@ -57,12 +57,20 @@ def max_abs_diff(a, b) -> float:
 
 
 def watch_state(
-    common: ArmClient, rule_id: str, predicate, timeout_s: float, poll_s: float
+    common: ArmClient,
+    rule_id: str,
+    predicate,
+    timeout_s: float,
+    poll_s: float,
+    judge: Judge | None = None,
 ) -> tuple[int | None, list[int]]:
     """Poll getState until ``predicate(state)`` or the timeout.
 
     Returns the state that satisfied it (None if none did) and every state
-    seen. A broken link stops the case as an error.
+    seen. A broken link stops the case as an error. With ``judge``, a
+    getState that does not answer OK stops the case at once, judged for
+    ``rule_id`` (a failure where getState is the rule's subject, else the
+    rule blocked by it) instead of being waited out.
     """
     seen: list[int] = []
     limit = time.monotonic() + timeout_s
@@ -70,6 +78,8 @@ def watch_state(
         reply = common.call("getState")
         if reply.reply_class in BROKEN_LINK:
             raise CaseError(rule_id, f"getState: {describe_reply(reply)}")
+        if judge is not None and reply.code != OK:
+            judge.expect_code(rule_id, reply, OK, "getState")
         if reply.code == OK:
             state = int(reply.value)
             seen.append(state)

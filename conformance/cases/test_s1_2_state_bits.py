@@ -45,13 +45,14 @@ def _target(arm, session_, fraction: float = 1.0):
     )
 
 
-def _see_moving(common, rule, arm):
+def _see_moving(common, rule, arm, judge):
     state, _ = watch_state(
         common,
         rule,
         lambda s: bool(s & STATE_MOVING),
         arm.timing.state_lag_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     return state
 
@@ -65,7 +66,7 @@ def test_moving_bit_follows_the_motion(arm, common, middle, judge, session_):
         OK,
         f"movePTPJointAbs({target})",
     )
-    state = _see_moving(common, "STATE.MOVING", arm)
+    state = _see_moving(common, "STATE.MOVING", arm, judge)
     judge.check(
         "STATE.MOVING",
         state is not None,
@@ -98,7 +99,7 @@ def test_paused_at_rest_reads_not_moving(arm, common, middle, judge, session_):
     judge.expect_code(
         "STATE.MOVING", middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
     )
-    if _see_moving(common, "STATE.MOVING", arm) is None:
+    if _see_moving(common, "STATE.MOVING", arm, judge) is None:
         judge.not_applicable("STATE.MOVING", "the motion ended before it was seen")
     judge.expect_code("STATE.MOVING", middle.call("pause"), OK, "pause while moving")
     # Wait until the arm has come to rest (the feedback stops changing).
@@ -146,7 +147,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
     judge.expect_code(
         rule, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
     )
-    if _see_moving(common, rule, arm) is None:
+    if _see_moving(common, rule, arm, judge) is None:
         judge.not_applicable(rule, "the motion ended before it was seen")
     judge.expect_code(rule, middle.call("pause"), OK, "pause while moving")
     state, seen = watch_state(
@@ -155,6 +156,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
         lambda s: bool(s & STATE_PAUSED),
         arm.timing.state_lag_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     if state is None:
         _pause_took_effect(judge, rule, common, arm, session_, target)
@@ -172,6 +174,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
         lambda s: not s & STATE_PAUSED,
         arm.timing.state_lag_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     judge.check(
         rule,
@@ -180,7 +183,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
         "bit 0x10 = 0",
         f"states {[hex(s) for s in seen[-3:]]}",
     )
-    if _see_moving(common, rule, arm) is not None:
+    if _see_moving(common, rule, arm, judge) is not None:
         judge.expect_code(rule, middle.call("pause"), OK, "pause again")
         watch_state(
             common,
@@ -188,6 +191,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
             lambda s: bool(s & STATE_PAUSED),
             arm.timing.state_lag_s,
             arm.timing.poll_interval_s,
+            judge=judge,
         )
         judge.expect_code(rule, middle.call("stop"), (OK,), "stop while paused")
         state, seen = watch_state(
@@ -196,6 +200,7 @@ def test_pause_bit(arm, common, middle, judge, session_):
             lambda s: not s & STATE_PAUSED,
             arm.timing.state_lag_s,
             arm.timing.poll_interval_s,
+            judge=judge,
         )
         judge.check(
             rule,
@@ -260,6 +265,7 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
         lambda s: not s & STATE_BUFFER_FULL,
         arm.timing.state_lag_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     judge.check(
         "STATE.BUFFER",
@@ -279,7 +285,7 @@ def test_vendor_bits_are_warnings(arm, common, middle, judge, session_):
     state_of(judge, "STATE.RESERVED", common)
     common.call("servoON")
     if middle.call("movePTPJointAbs", target).code == OK:
-        _see_moving(common, "STATE.RESERVED", arm)
+        _see_moving(common, "STATE.RESERVED", arm, judge)
         wait_rest(common, "STATE.RESERVED", arm)
     seen = 0
     for record in session_.recorder.records:

@@ -464,6 +464,7 @@ def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
         lambda s: bool(s & STATE_SERVO),
         arm.timing.settle_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     judge.check(
         "COMMON.SERVO.2",
@@ -495,6 +496,7 @@ def test_servo_off_clears_bit(arm, common, judge):
         lambda s: not s & STATE_SERVO,
         arm.timing.settle_s,
         arm.timing.poll_interval_s,
+        judge=judge,
     )
     judge.check(
         "COMMON.SERVO.1",
@@ -556,6 +558,8 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
     kit = motion_kit(arm, middle)
     pose = kit.pose
     judge.expect_code(rule, common.call("servoOFF"), OK, "servoOFF")
+    # Wait for the bit (no judge: where getState gives no state, the settle
+    # time is waited out; the replies below are the rule's evidence).
     watch_state(
         common,
         rule,
