@@ -566,9 +566,14 @@ class ArmState:
             )
         if commanded and not departed and waited_s < self.timing.state_lag_s:
             return False
+        # Still over the window, and over REST_CONFIRM_SAMPLES readings at
+        # least: where one reading takes longer than the window (a slow link,
+        # a 1 ms cycle), the readings span more than the window.
         window_s = self.timing.still_window_s
         newest = readings[-1][0]
-        while len(readings) > 1 and readings[1][0] <= newest - window_s:
+        while (
+            len(readings) > REST_CONFIRM_SAMPLES and readings[1][0] <= newest - window_s
+        ):
             readings.popleft()
         if newest - readings[0][0] < window_s or len(readings) < REST_CONFIRM_SAMPLES:
             return False

@@ -5,6 +5,8 @@ results.py)."""
 
 from __future__ import annotations
 
+import time
+
 import jara_idl
 import pytest
 from omniORB import CORBA
@@ -273,6 +275,28 @@ class _NoMovingBitArm(_Arm):
 
 def test_rest_is_known_from_the_joints_when_the_moving_bit_never_shows() -> None:
     arm = _NoMovingBitArm()
+    state = _state(arm)
+    state.go_to([0.1] * AXES)
+    assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
+
+
+class _SlowReadingArm(_NoMovingBitArm):
+    """Each joint reading takes longer than the whole still window (a slow
+    link in front of a 1 ms arm)."""
+
+    def getFeedbackPosJoint(self):
+        time.sleep(SLOW_READING_S)
+        return super().getFeedbackPosJoint()
+
+
+# Longer than Timing(cmd_cycle_s=0.01).still_window_s (10 cycles, 0.1 s).
+SLOW_READING_S = 0.12
+
+
+def test_rest_is_known_when_one_reading_outlasts_the_still_window() -> None:
+    """Three readings still are needed however long each takes (a sweep's
+    drawn arm was never seen at rest: two readings fitted the window)."""
+    arm = _SlowReadingArm(steps=2)
     state = _state(arm)
     state.go_to([0.1] * AXES)
     assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
