@@ -1,0 +1,209 @@
+"""The suite against many drawn benign arms: its false-positive rate.
+
+    python benchmarks/benign_sweep.py --arms N --seed S [--only I,J,...]
+                                      [--quick] [--suite-seed K] [--keep DIR]
+                                      [--json] [--findings FILE]
+
+Draws N arms from ``reference_impl.benign_arms`` (Hypothesis, seed S: the
+same N arms for the same N, S and Hypothesis version), and for each one in
+turn serves it (``reference_impl.benign_harness``: the reference with the
+arm's serve options, its settings made through CORBA, the delay link in
+front), runs ``jara-conform run`` against it at strict with every rule (seed
+K, default S), and stops it by its pids. ``--only`` runs just those indices
+of the N drawn (the same arms as in the full sweep).
+
+Prints per arm its index, configuration, time and every rule the suite
+accused (``fail`` or ``error``) with its message and the rerun command of the
+rule, the command that serves the arm again exactly as drawn and the
+``jara-conform run`` command; then the false-positive rate (arms accused /
+arms run) and its exact 95 % one-sided upper bound (Clopper-Pearson; with no
+accusation that is 1 - 0.05^(1/n), about 3/n, the rule of three). An arm the
+harness could not serve is counted apart, never as a pass. Exit status 0
+exactly when no arm was accused and every arm was served.
+
+Each arm's files (serve and link logs, profile, report) are kept in
+``--keep DIR/arm-I`` when given (else a temporary folder, removed at the end
+unless the arm was accused, in which case its folder is named). ``--findings
+FILE`` appends each accused arm's configuration, accusations and commands to
+FILE as it is found.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import shutil
+import signal
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(REPO_ROOT))
+
+from reference_impl.benign_arms import draw_arms  # noqa: E402
+from reference_impl.benign_harness import (  # noqa: E402
+    HarnessError,
+    ServedBenignArm,
+    render_outcome,
+)
+
+CONFIDENCE = 0.95
+
+
+def clopper_pearson_upper(
+    accused: int, n: int, confidence: float = CONFIDENCE
+) -> float:
+    """The exact one-sided upper bound of a binomial rate (``accused`` of
+    ``n``) at ``confidence``: the p with P(X <= accused | n, p) = 1 - confidence,
+    found by bisection on the binomial distribution function."""
+    if n <= 0:
+        return 1.0
+    if accused >= n:
+        return 1.0
+    alpha = 1.0 - confidence
+
+    def cdf(p: float) -> float:
+        term, total = (1.0 - p) ** n, 0.0
+        for k in range(accused + 1):
+            if k:
+                term *= (n - k + 1) / k * p / (1.0 - p)
+            total += term
+        return total
+
+    lo, hi = accused / n, 1.0
+    for _ in range(200):
+        mid = (lo + hi) / 2.0
+        if cdf(mid) > alpha:
+            lo = mid
+        else:
+            hi = mid
+    return hi
+
+
+def _indices(text: str | None, count: int) -> list[int]:
+    if text is None:
+        return list(range(count))
+    try:
+        chosen = [int(part) for part in text.split(",") if part.strip()]
+    except ValueError:
+        raise SystemExit(
+            f"benign_sweep: --only {text!r}: give indices, I,J,..."
+        ) from None
+    bad = [i for i in chosen if not 0 <= i < count]
+    if bad or not chosen:
+        raise SystemExit(f"benign_sweep: --only {text!r}: indices 0 to {count - 1}")
+    return chosen
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[1])
+    parser.add_argument("--arms", type=int, required=True, help="arms to draw")
+    parser.add_argument("--seed", type=int, required=True, help="the draw's seed")
+    parser.add_argument("--suite-seed", type=int, help="jara-conform --seed")
+    parser.add_argument("--only", help="run only these indices, I,J,...")
+    parser.add_argument("--quick", action="store_true", help="jara-conform --quick")
+    parser.add_argument("--keep", type=Path, help="keep every arm's folder here")
+    parser.add_argument("--json", action="store_true", help="a JSON summary too")
+    parser.add_argument(
+        "--findings", type=Path, help="append each accused arm's text to this file"
+    )
+    args = parser.parse_args()
+    # SIGTERM unwinds like Ctrl-C: the suite run is killed (subprocess.run
+    # does so on any exception) and the arm's processes are stopped.
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
+    if args.arms < 1:
+        raise SystemExit("benign_sweep: --arms must be at least 1")
+    if not 0 <= args.seed <= 2**32 - 1:
+        raise SystemExit("benign_sweep: --seed must be 0 to 4294967295")
+    suite_seed = args.seed if args.suite_seed is None else args.suite_seed
+    arms = draw_arms(args.seed, args.arms)
+    chosen = _indices(args.only, len(arms))
+    base = args.keep or Path(tempfile.mkdtemp(prefix="benign-sweep-"))
+    print(
+        f"benign sweep: {len(chosen)} of {len(arms)} arms drawn with seed "
+        f"{args.seed}; suite seed {suite_seed}, strict"
+        f"{', quick' if args.quick else ''}; files in {base}",
+        flush=True,
+    )
+    t_start = time.monotonic()
+    ran, accused, unserved = 0, [], []
+    results = []
+    for index in chosen:
+        arm = arms[index]
+        served = ServedBenignArm(arm, base / f"arm-{index}")
+        try:
+            served.start()
+        except HarnessError as exc:
+            unserved.append(index)
+            print(f"[{index}] NOT SERVED: {exc}\n  arm: {arm.describe()}", flush=True)
+            results.append({"index": index, "served": False, "error": str(exc)})
+            continue
+        try:
+            outcome = served.run_suite(suite_seed, quick=args.quick)
+        finally:
+            served.stop()
+        ran += 1
+        verdict = "ACCUSED" if outcome.accusations else "pass"
+        print(
+            f"[{index}] {verdict} in {outcome.seconds:.0f} s (exit "
+            f"{outcome.exit_status}, {outcome.counts})",
+            flush=True,
+        )
+        print(render_outcome(served, outcome), flush=True)
+        if outcome.accusations:
+            accused.append(index)
+            if args.findings is not None:
+                with args.findings.open("a") as findings:
+                    findings.write(
+                        f"\n## sweep --arms {args.arms} --seed {args.seed}: arm {index}"
+                        f"\n\n```\n{render_outcome(served, outcome)}\n```\n"
+                    )
+        results.append(
+            {
+                "index": index,
+                "served": True,
+                "arm": json.loads(arm.to_json()),
+                "seconds": round(outcome.seconds, 1),
+                "exit_status": outcome.exit_status,
+                "accused": [a.__dict__ for a in outcome.accusations],
+                "serve_command": shlex.join(served.serve_command()),
+                "suite_command": shlex.join(outcome.command),
+            }
+        )
+    elapsed = time.monotonic() - t_start
+    upper = clopper_pearson_upper(len(accused), ran)
+    rate = len(accused) / ran if ran else float("nan")
+    print(
+        f"\nfalse-positive rate: {len(accused)}/{ran} arms accused = {rate:.1%}; "
+        f"95 % upper bound {upper:.1%} (Clopper-Pearson, one-sided)"
+    )
+    if accused:
+        print(f"accused arms: {', '.join(map(str, accused))} (folders kept in {base})")
+    if unserved:
+        print(f"not served (not counted): {', '.join(map(str, unserved))}")
+    print(f"time: {elapsed:.0f} s for {len(chosen)} arms")
+    if args.json:
+        summary = {
+            "seed": args.seed,
+            "arms": args.arms,
+            "suite_seed": suite_seed,
+            "quick": args.quick,
+            "ran": ran,
+            "accused": accused,
+            "unserved": unserved,
+            "false_positive_rate": rate if ran else None,
+            "upper_bound_95": upper,
+            "seconds": round(elapsed, 1),
+            "results": results,
+        }
+        print(json.dumps(summary, indent=1))
+    if args.keep is None and not accused and not unserved:
+        shutil.rmtree(base, ignore_errors=True)
+    return 0 if not accused and not unserved and ran else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
