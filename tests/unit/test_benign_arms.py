@@ -120,3 +120,12 @@ def test_clopper_pearson_upper_bound(accused: int, n: int, upper: float) -> None
 def test_the_bound_lies_above_the_rate(accused: int, extra: int) -> None:
     n = accused + extra
     assert accused / n <= _SWEEP.clopper_pearson_upper(accused, n) <= 1.0
+
+
+def test_the_harness_refuses_a_bad_config_in_one_line(tmp_path, capsys) -> None:
+    from reference_impl.benign_harness import main
+
+    assert main(["serve", "--config", "{", "--dir", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--config: not JSON" in err
+    assert not (tmp_path / "target.txt").exists()

@@ -1,0 +1,100 @@
+"""The suite never accuses a conformant arm: drawn benign arms at strict.
+
+Each case draws one arm of ``reference_impl.benign_arms`` (a fixed seed and
+index of ``draw_arms``), serves it the way ``benchmarks/benign_sweep.py``
+does (``reference_impl.benign_harness``: the reference with the arm's serve
+options, its settings made through CORBA, a delay link in front), runs
+``jara-conform run`` against it at strict, and stops both processes by their
+pids. A rule ``fail`` or ``error`` fails the test with the configuration, the
+accused rules with their rerun commands, and the two commands that serve the
+arm again and run the suite against it.
+
+The default tier runs a few arms of the fast draw (``draw_arms(..., fast=True)``:
+acceleration times and speeds narrowed to what CI's time allows, every other
+dimension in full) with ``--quick``; ``-m slow`` runs one arm of every model,
+with and without gripper, of the full draw at full depth. The
+sweep over many arms is ``benchmarks/benign_sweep.py``.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import pytest
+
+from reference_impl.benign_arms import MODEL_NAMES, draw_arms
+from reference_impl.benign_harness import ServedBenignArm, render_outcome
+
+# The arms of the default tier: (index of draw_arms(DEFAULT_SEED,
+# DEFAULT_COUNT, fast=True), the rules it runs): a six-axis arm with its
+# gripper (cmdCycle 7 ms), a seven-axis arm with its gripper (4 ms, queue 4)
+# and a five-axis arm without (5 ms, queue 1, state lag 4 cycles). The whole
+# suite on each would not fit CI's time (a --quick run of one of these arms
+# takes 60-90 s here); the Cartesian path, gripper and axis-count rules are
+# left to the slow tier and the sweep.
+DEFAULT_SEED = 19
+DEFAULT_COUNT = 14
+DEFAULT_TIER = (
+    (0, "STATE.*,MID.MOVE.*,MID.PTP.*"),
+    (6, "RET.*,COMMON.*,MID.HOME.*,MID.FB.*"),
+    (12, "MID.FLOW.*,MID.SPEED.*,MID.ACCEL.*,MID.FRAME.*,MID.LIMIT.*"),
+)
+SLOW_TIER_SEED = 20
+SUITE_SEED = 1
+# Accusations of drawn arms already written up as suite findings (issue 19,
+# /tmp/benign_findings.md of the session that found them): rule -> finding.
+# Such an accusation is reported as a warning, not a failure; any other fails
+# the test. Remove an entry once the suite no longer makes it.
+KNOWN_ACCUSATIONS = {
+    "MID.FRAME.1": "F2: the suite judges the never-set base offset on an arm "
+    "whose offset a client set before the run",
+}
+
+
+def _run(
+    tmp_path: Path,
+    seed: int,
+    count: int,
+    index: int,
+    quick: bool,
+    fast: bool,
+    rules: str | None = None,
+) -> None:
+    arm = draw_arms(seed, count, fast=fast)[index]
+    served = ServedBenignArm(arm, tmp_path / "arm")
+    served.start()
+    try:
+        outcome = served.run_suite(SUITE_SEED, quick=quick, rules=rules)
+    finally:
+        served.stop()
+    known = [a for a in outcome.accusations if a.rule in KNOWN_ACCUSATIONS]
+    for accusation in known:
+        warnings.warn(
+            f"known suite finding {KNOWN_ACCUSATIONS[accusation.rule]}: "
+            f"{accusation.rule} on drawn arm {index}: {accusation.message}",
+            stacklevel=1,
+        )
+    unknown = [a for a in outcome.accusations if a.rule not in KNOWN_ACCUSATIONS]
+    if unknown:
+        outcome.accusations = unknown
+        pytest.fail(
+            f"the suite accused drawn arm {index} of draw_arms({seed}, {count}, "
+            f"fast={fast}):\n{render_outcome(served, outcome)}\n"
+            f"(suite log: {served.folder / 'suite.log'})",
+            pytrace=False,
+        )
+    assert outcome.exit_status in ((1,) if known else (0,)), (
+        f"jara-conform exited {outcome.exit_status} with the accusations {known}"
+    )
+
+
+@pytest.mark.parametrize(("index", "rules"), DEFAULT_TIER)
+def test_drawn_arm_passes_quick_strict(tmp_path, index, rules):
+    _run(tmp_path, DEFAULT_SEED, DEFAULT_COUNT, index, True, True, rules)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("index", range(2 * len(MODEL_NAMES)))
+def test_drawn_arm_passes_full_strict(tmp_path, index):
+    _run(tmp_path, SLOW_TIER_SEED, 2 * len(MODEL_NAMES), index, False, False)
