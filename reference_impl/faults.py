@@ -783,7 +783,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "no_implement_exception",
-        ("RET.1",),
+        # MID.ACCEL.1 too: the profile full requires the getter, which never
+        # gives the minimum (MID.ACCEL.2 and .3 are blocked by it instead).
+        ("RET.1", "MID.ACCEL.1"),
         "getMinAccelTimeCartesian raises CORBA.NO_IMPLEMENT instead of "
         "answering NOT_IMPLEMENTED (-6)",
         middle=_NoImplementMiddle,
