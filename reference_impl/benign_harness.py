@@ -395,10 +395,15 @@ def _accusations(
 def render_outcome(served: ServedBenignArm, outcome: SuiteOutcome) -> str:
     """The configuration, every accused rule, and the commands to rerun."""
     lines = [f"arm: {served.arm.describe()}"]
+    # The suite's rerun names its own copy of the target file, whose link
+    # port dies with this serving; the serve command below writes the file
+    # the rerun must read.
+    copy = str(outcome.report_dir / "target.txt")
     for a in outcome.accusations:
         lines.append(f"  ACCUSED {a.rule} ({a.verdict}): {a.message}")
         if a.rerun:
-            lines.append(f"    rerun the rule: {a.rerun}")
+            rerun = a.rerun.replace(copy, str(served.target_file))
+            lines.append(f"    rerun the rule (serve it first): {rerun}")
     if outcome.accusations:
         lines.append(f"  serve it: {shlex.join(served.serve_command())}")
         lines.append(f"  run the suite: {shlex.join(outcome.command)}")

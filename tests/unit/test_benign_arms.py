@@ -129,3 +129,26 @@ def test_the_harness_refuses_a_bad_config_in_one_line(tmp_path, capsys) -> None:
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--config: not JSON" in err
     assert not (tmp_path / "target.txt").exists()
+
+
+def test_an_accusation_is_printed_with_the_commands_that_rerun_it(tmp_path) -> None:
+    from reference_impl.benign_harness import (
+        Accusation,
+        ServedBenignArm,
+        SuiteOutcome,
+        render_outcome,
+    )
+
+    arm = ba.draw_arms(5, 1)[0]
+    served = ServedBenignArm(arm, tmp_path / "arm")
+    report = served.folder / "report"
+    command = served.suite_command(9, report)
+    rerun = f"jara-conform run --target-file {report / 'target.txt'} --rules X.1"
+    outcome = SuiteOutcome(
+        1, [Accusation("X.1", "fail", "bad", rerun)], 1.0, report, command
+    )
+    text = render_outcome(served, outcome)
+    assert arm.describe() in text and "ACCUSED X.1 (fail): bad" in text
+    assert f"--target-file {served.target_file} --rules X.1" in text
+    assert arm.to_json() in text  # the serve command, exactly as drawn
+    assert "--seed 9" in text and "--allow-invalid-motions" in text
