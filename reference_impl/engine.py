@@ -329,7 +329,8 @@ class Engine:
                 self._cycle_starts.append(start)
                 self._advance(start)
                 if self._state_lag_s:
-                    self._record_bits(start)
+                    # Stamped under the lock: the notes stay in time order.
+                    self._record_bits(time.monotonic())
             for hook in list(self._cycle_hooks):
                 try:
                     hook(start)
