@@ -355,6 +355,33 @@ def peak_accel_cartesian(
     return _combine(_norm_peak(pos_fits, True), _norm_peak(rot_fits, True))
 
 
+# -- how long after its arrival an arm may still be moving -----------------------
+
+
+def arrival_lag_s(trace: Trace, axes: int, tol: MotionTolerances) -> float:
+    """How long the joints may still have been moving after
+    :attr:`MotionWindow.arrived`, the first sample within the departure
+    threshold of their end: the detector's own lag at arrival.
+
+    Decelerating at a to rest, an axis is ½ a τ² from its end τ before it
+    stops, so it covers the last ``tol.departure`` in √(2 threshold / a). The
+    axis that decides the arrival is the one farthest from its end, the one
+    decelerating hardest for a synchronised motion, so a is the largest
+    per-axis peak acceleration the fits allow at least (peak less its
+    allowance, :func:`peak_accel_joint`). Where no acceleration can be told
+    from the samples (too short to fit, or lost in the noise), 0: nothing is
+    allowed that the measurement does not show.
+    """
+    estimate = peak_accel_joint(trace, axes, tol)
+    if estimate.windows == 0:
+        return 0.0
+    low = estimate.peak - estimate.uncertainty
+    a = float(np.max(low)) if len(low) else 0.0
+    if not (math.isfinite(a) and a > 0.0):
+        return 0.0
+    return math.sqrt(2.0 * (tol.departure + 2.0 * tol.noise) / a)
+
+
 # -- when a share of the peak speed was reached --------------------------------
 
 

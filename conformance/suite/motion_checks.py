@@ -23,7 +23,12 @@ import numpy as np
 from conformance.spec.tolerances import PROGRESS_TOLERANCE, SYNC_MIN_DISPLACEMENT_RAD
 from conformance.spec.vocabulary import STATE_MOVING
 from conformance.suite.checks import Judge
-from conformance.suite.estimators import Estimate, motion_window, speed_reached
+from conformance.suite.estimators import (
+    Estimate,
+    arrival_lag_s,
+    motion_window,
+    speed_reached,
+)
 from conformance.suite.geometry import (
     circle_through,
     pose_error,
@@ -387,13 +392,18 @@ def moving_bit_over_motion(
             f"{window.duration_s:.3f} s motion",
         )
     if last and window.arrived is not None:
-        after = trace.states_between(window.arrived + lag, trace.t_end)
+        # ``arrived`` is when the joints came within the departure threshold
+        # of their end; the arm covers that last stretch after it.
+        settle_s = arrival_lag_s(trace, axes, tol)
+        after = trace.states_between(window.arrived + lag + settle_s, trace.t_end)
         still = [s for s in after if s.bits & STATE_MOVING]
         if still:
             return Finding(
                 False,
                 what,
-                f"bit 0x02 = 0 within {lag:.3f} s of the arm coming to rest",
+                f"bit 0x02 = 0 within {lag:.3f} s of the arm coming to rest "
+                f"(seen {settle_s:.3f} s after the joints came within "
+                f"{tol.departure:.2g} of their end)",
                 f"0x{still[-1].bits:08x} {still[-1].t - window.arrived:.3f} s after",
             )
     return Finding(

@@ -37,12 +37,12 @@ import numpy as np
 from conformance.link.client import ArmClient, Reply
 from conformance.link.records import Recorder, SampleRecord
 from conformance.spec.tolerances import (
-    DEPARTURE_THRESHOLD_RAD,
     FIT_MIN_SAMPLES,
     REST_CONFIRM_SAMPLES,
     TIMELY_FACTOR,
     TIMELY_FLOOR_S,
     Timing,
+    still_rad,
 )
 from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
 from conformance.suite.checks import Judge, describe_reply
@@ -156,8 +156,12 @@ class Sampler:
         joints: bool = True,
         cartesian: bool = True,
         state: bool = True,
+        feedback_noise: float = 0.0,
     ) -> None:
         self.common = common
+        # How far joint readings of an arm at rest may spread (rad or m): the
+        # profile's feedback noise, as the known-state reset judges rest.
+        self.still_rad = still_rad(feedback_noise)
         self.middle = middle
         self.recorder = recorder
         self.timing = timing
@@ -184,6 +188,7 @@ class Sampler:
             session_.middle,
             session_.recorder,
             session_.timing,
+            feedback_noise=float(session_.profile.feedback_noise),
             **kinds,
         )
 
@@ -265,7 +270,7 @@ class Sampler:
                     return False
             ref = np.asarray(last[-1].q)
             spread = max(float(np.max(np.abs(np.asarray(s.q) - ref))) for s in last)
-            if spread > DEPARTURE_THRESHOLD_RAD:
+            if spread > self.still_rad:
                 return False
         return True
 

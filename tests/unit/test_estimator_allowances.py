@@ -18,6 +18,7 @@ import pytest
 
 from conformance.spec.tolerances import Timing
 from conformance.suite.estimators import (
+    arrival_lag_s,
     motion_window,
     peak_accel_joint,
     peak_speed_joint,
@@ -27,9 +28,10 @@ from conformance.suite.link_timing import LinkStats, MotionTolerances
 from conformance.suite.motion_checks import (
     accel_within,
     cruise_not_before,
+    moving_bit_over_motion,
     speed_within,
 )
-from conformance.suite.sampling import JointSample, Trace
+from conformance.suite.sampling import JointSample, Sampler, StateSample, Trace
 
 # Half a call's duration: between these (s), drawn per call.
 HALF_CALL_S = (1e-4, 4e-4)
@@ -193,3 +195,46 @@ def test_duration_bounds_follow_a_sampling_gap_at_departure():
     assert window.duration_s < whole.duration_s - 0.1
     assert lo <= whole.duration_s <= hi
     assert hi - lo == pytest.approx(0.15, abs=2 * cycle_s * PERIOD_OVER_CYCLE)
+
+
+def test_the_arrival_lag_follows_the_deceleration_and_the_threshold():
+    """The joints come within the departure threshold of their end before
+    they stop; how long before is the detector's lag at arrival, and a noisy
+    arm's threshold makes it long (issue 19's benign finding F3)."""
+    cycle_s = 0.003
+    noise = 6.5e-5
+    tol = MotionTolerances(Timing(cmd_cycle_s=cycle_s), tolerances(cycle_s).link, noise)
+    ramp_s, v = 0.37, 0.25
+    trace = sampled(cycle_s, v, ramp_s, 0.3)
+    rng = np.random.default_rng(5)
+    trace.joints = [
+        JointSample(s.t, (s.q[0] + rng.uniform(-noise / 2, noise / 2),), s.half_s)
+        for s in trace.joints
+    ]
+    lag = arrival_lag_s(trace, 1, tol)
+    true = math.sqrt(2 * (tol.departure + 2 * noise) / (v / ramp_s))
+    assert true <= lag <= 1.5 * true
+    window = motion_window(trace, 1, tol.departure)
+    assert window.arrived + lag >= 2 * ramp_s + 0.3  # the true rest
+    # A moving bit that clears at the true rest plus the arm's lag passes.
+    end_s = 2 * ramp_s + 0.3 + tol.timing.arm_lag_s
+    trace.states = [
+        StateSample(s.t, 0x3 if 0.0 < s.t < end_s else 0x1) for s in trace.joints
+    ]
+    assert moving_bit_over_motion(trace, 1, tol, "bit").ok
+
+
+def test_the_sampler_judges_rest_within_the_feedback_noise():
+    """Readings of a noisy arm at rest spread by its noise: still for the
+    sampler, as for the known-state reset (issue 19's benign finding F4)."""
+    noise = 6.5e-5
+    timing = Timing(cmd_cycle_s=0.003)
+    rng = np.random.default_rng(2)
+    joints = [
+        JointSample(0.01 * i, (0.3 + rng.uniform(-noise / 2, noise / 2),))
+        for i in range(10)
+    ]
+    for level, expected in ((noise, True), (0.0, False)):
+        sampler = Sampler(None, None, None, timing, state=False, feedback_noise=level)
+        sampler.trace.joints = joints
+        assert sampler._at_rest_since(0.0) is expected
