@@ -69,6 +69,11 @@ from conformance.suite.preconditions import (
     SETTINGS_ONLY,
 )
 from conformance.suite.sampling import Trace, require_trace, watch_motion
+from conformance.suite.speed_bounds import (
+    accel_bound_joint,
+    bound_within,
+    speed_bound_joint,
+)
 
 # Base and control-point offsets drawn: small, so that the control point seen
 # in the new frame stays well inside the Cartesian box (m, rad).
@@ -594,18 +599,37 @@ def _watched(
     cartesian: bool = True,
     timeout_s: float | None = None,
 ) -> Trace:
+    return _watched_since(judge, rule, session_, command, what, cartesian, timeout_s)[0]
+
+
+def _watched_since(
+    judge,
+    rule,
+    session_,
+    command,
+    what: str,
+    cartesian: bool = True,
+    timeout_s: float | None = None,
+) -> tuple[Trace, float]:
+    """The motion's trace and when its command's call began (monotonic s)."""
     reply, trace = watch_motion(
         session_, command, cartesian=cartesian, timeout_s=timeout_s
     )
     judge.expect_code(rule, reply, OK, what)
     require_trace(judge, rule, trace)
-    return trace
+    return trace, reply.record.t_start
 
 
 def _joint_move(
     judge, rule, session_, middle, target, timeout_s: float | None = None
 ) -> Trace:
-    return _watched(
+    return _joint_move_since(judge, rule, session_, middle, target, timeout_s)[0]
+
+
+def _joint_move_since(
+    judge, rule, session_, middle, target, timeout_s: float | None = None
+) -> tuple[Trace, float]:
+    return _watched_since(
         judge,
         rule,
         session_,
@@ -625,6 +649,28 @@ def _require_arrival(judge, rule, trace: Trace, axes: int, tol, waited_s: float)
             f"the motion had not ended after {waited_s:.1f} s of sampling "
             "(the fastest profile within the limits plus the settling time)",
         )
+
+
+def _joint_speed_within(
+    judge, rule: str, trace: Trace, axes: int, tol, limit, what: str
+) -> None:
+    """Peak joint speeds within ``limit`` (SPEED_MARGIN): the fits' estimate
+    with its allowance, and the least the samples prove (speed_bounds: a
+    motion that jumps between two samples leaves the fits nothing to show)."""
+    judge_finding(
+        judge,
+        rule,
+        speed_within(
+            peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
+        ),
+    )
+    judge_finding(
+        judge,
+        rule,
+        bound_within(
+            speed_bound_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
+        ),
+    )
 
 
 def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
@@ -674,16 +720,14 @@ def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
         )
         trace = _joint_move(judge, rule, session_, middle, goal)
         limit = vmax * ratio / 100.0
-        judge_finding(
+        _joint_speed_within(
             judge,
             rule,
-            speed_within(
-                peak_speed_joint(trace, n, tol),
-                limit,
-                SPEED_MARGIN,
-                f"peak joint speeds at {ratio} % of {vmax.tolist()}",
-                "rad/s",
-            ),
+            trace,
+            n,
+            tol,
+            limit,
+            f"peak joint speeds at {ratio} % of {vmax.tolist()}",
         )
         fastest = fastest_ptp_duration_s(delta, limit, accel_s)
         durations.append((ratio, _window(trace, n, tol), fastest))
@@ -715,17 +759,15 @@ def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_)
     target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
     trace = _joint_move(judge, rule, session_, middle, target)
     limit = np.asarray(lowered) * _ratio_fraction(arm)
-    judge_finding(
+    _joint_speed_within(
         judge,
         rule,
-        speed_within(
-            peak_speed_joint(trace, n, tol),
-            limit,
-            SPEED_MARGIN,
-            f"peak joint speeds with the maximum lowered to {lowered} at "
-            f"{arm.speed_ratio_percent} %",
-            "rad/s",
-        ),
+        trace,
+        n,
+        tol,
+        limit,
+        f"peak joint speeds with the maximum lowered to {lowered} at "
+        f"{arm.speed_ratio_percent} %",
     )
 
 
@@ -868,7 +910,9 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
         waited_s = session_.timing.settle_s + fastest_ptp_duration_s(
             delta, vmax * ratio / 100.0, accel_s
         )
-        trace = _joint_move(judge, rule, session_, middle, target, waited_s)
+        trace, sent_s = _joint_move_since(
+            judge, rule, session_, middle, target, waited_s
+        )
         _require_arrival(judge, rule, trace, n, tol, waited_s)
         limit = vmax * (ratio / 100.0) / accel_s
         window_s = _accel_window_s(tol, accel_s, trace, n)
@@ -881,6 +925,14 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
         )
         judge_finding(judge, rule, peak)
         judge.passed(rule, f"peak acceleration: {peak.actual}")
+        proved = bound_within(
+            accel_bound_joint(trace, n, tol, sent_s),
+            limit,
+            _accel_margin(session_, accel_s),
+            f"joint accelerations with accel time {accel_s:.3g} s",
+            "rad/s²",
+        )
+        judge_finding(judge, rule, proved)
         if _cruised(trace, n, tol, accel_s):
             finding = cruise_not_before(
                 trace,
@@ -896,6 +948,7 @@ def test_joint_acceleration_time_is_honoured(arm, middle, judge, session_):
             # The refused value in force would have doubled the acceleration
             # at least: the peak shows it when no cruise does.
             judge_finding(judge, "MID.ACCEL.2", peak)
+            judge_finding(judge, "MID.ACCEL.2", proved)
             judge.passed(
                 rule,
                 f"the step did not cruise at {ratio} % with accel time "
