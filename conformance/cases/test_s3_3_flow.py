@@ -198,8 +198,32 @@ def _check_halt_distance(
     return rest
 
 
-def _never_reached(judge, rule: str, trace: Trace, since: float, target, tol, arm):
-    """No sample after ``since`` came within the reach tolerance of ``target``."""
+def _never_reached(judge, rule: str, trace: Trace, reply, target, tol, arm, cap):
+    """No sample after ``reply``'s command was sent came within the reach
+    tolerance of ``target``.
+
+    Judged only where the samples show the arm still short of the target
+    when the command reached it: from the last sample before the command
+    was sent, the remaining way at the capped speeds takes at least
+    ``remaining / cap``; if that ends before the command's reply (a host
+    that stalled the sampler or the call), the arm may have arrived before
+    it was halted, and the case is an error, not the arm's failure.
+    """
+    since = reply.record.t_start
+    before = [s for s in trace.joints if s.t <= since]
+    if before:
+        last = before[-1]
+        remaining = np.abs(np.asarray(target) - np.asarray(last.q[: arm.axis_num]))
+        speeds = np.maximum(np.asarray(cap, dtype=float), 1e-12)
+        arrive_s = float(np.max(remaining / speeds))
+        if last.t + arrive_s <= reply.record.t_end + tol.time_s:
+            judge.error(
+                rule,
+                f"{reply.record.op} was sent {since - last.t:.3f} s after the last "
+                f"sample, which showed the arm {arrive_s:.3f} s from its target at "
+                "the capped speeds: it may have arrived before the command reached "
+                "it (the host stalled the sampling or the call)",
+            )
     gaps = [
         max_abs_diff(s.q[: arm.axis_num], target) for s in trace.joints if s.t >= since
     ]
@@ -281,7 +305,7 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
         judge.expect_code(rule, reply, OK, "pause while moving")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
     _check_halt_distance(judge, rule, sampler.trace, reply, cap, accel_s, tol, arm)
-    _never_reached(judge, rule, sampler.trace, reply.record.t_start, target, tol, arm)
+    _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
     _bits_after(
         judge,
         rule,
@@ -623,7 +647,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
     stopped = _check_halt_distance(
         judge, rule, sampler.trace, reply, cap, accel_s, tol, arm
     )
-    _never_reached(judge, rule, sampler.trace, reply.record.t_start, target, tol, arm)
+    _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
     # The two queued motions lead back to the start: an arm that ran them
     # after the stop rests there, its net travel from the stop point small.
     judge.check(

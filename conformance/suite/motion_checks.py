@@ -267,12 +267,17 @@ def on_arc(
             f"{dists[worst]:.3g} m off at {_fmt(pts[worst])}",
             dists[worst],
         )
-    # Passing the via point: the nearest sample, allowing half the largest
-    # step between samples.
+    # Passing the via point: the nearest sample, allowing what the sampling
+    # achieved leaves unseen. Between two samples a chord s apart the arm ran
+    # an arc of angle θ = 2 asin(s / 2R); the via point on it is at most
+    # 2R sin(θ / 4) from the nearer sample (its middle), which is more than
+    # s / 2 on a curved arc.
     steps = [float(np.linalg.norm(b - a)) for a, b in zip(pts, pts[1:], strict=False)]
     via_p = proj(via)
     nearest = min(float(np.linalg.norm(p - via_p)) for p in pts)
-    allowed_via = tol.path_m + max(steps, default=0.0) / 2.0
+    step = max(steps, default=0.0)
+    theta = 2.0 * math.asin(min(1.0, step / (2.0 * circle.radius)))
+    allowed_via = tol.path_m + 2.0 * circle.radius * math.sin(theta / 4.0)
     if nearest > allowed_via:
         return Finding(
             False,

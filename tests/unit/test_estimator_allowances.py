@@ -29,9 +29,16 @@ from conformance.suite.motion_checks import (
     accel_within,
     cruise_not_before,
     moving_bit_over_motion,
+    on_arc,
     speed_within,
 )
-from conformance.suite.sampling import JointSample, Sampler, StateSample, Trace
+from conformance.suite.sampling import (
+    JointSample,
+    PoseSample,
+    Sampler,
+    StateSample,
+    Trace,
+)
 
 # Half a call's duration: between these (s), drawn per call.
 HALF_CALL_S = (1e-4, 4e-4)
@@ -238,3 +245,25 @@ def test_the_sampler_judges_rest_within_the_feedback_noise():
         sampler = Sampler(None, None, None, timing, state=False, feedback_noise=level)
         sampler.trace.joints = joints
         assert sampler._at_rest_since(0.0) is expected
+
+
+def test_a_sparsely_sampled_arc_passes_its_via_point():
+    """A stalled host leaves few samples on an arc; the via point midway
+    between two is farther from either than half their chord (the arc
+    bulges), which the allowance follows."""
+    centre, r = np.array([0.4, 0.0, 0.3]), 0.05
+
+    def at(phi: float) -> np.ndarray:
+        return centre + r * np.array([math.cos(phi), math.sin(phi), 0.0])
+
+    angles = [0.0, 0.2, 1.8, 2.0]  # the via at 1.0, midway between two samples
+    trace = Trace()
+    for i, phi in enumerate(angles):
+        pose = np.hstack([np.eye(3), at(phi).reshape(3, 1)])
+        trace.poses.append(PoseSample(0.1 * i, pose, 0.0, 0))
+    poses = [np.hstack([np.eye(3), at(p).reshape(3, 1)]) for p in (0.0, 1.0, 2.0)]
+    tol = tolerances(0.002)
+    assert on_arc(trace, *poses, tol, "arc").ok
+    # Half the largest chord would not have allowed it.
+    chord = float(np.linalg.norm(at(1.8) - at(0.2)))
+    assert float(np.linalg.norm(at(1.0) - at(0.2))) > tol.path_m + chord / 2
