@@ -3,6 +3,7 @@
     python benchmarks/benign_sweep.py --arms N --seed S [--only I,J,...]
                                       [--quick] [--suite-seed K] [--keep DIR]
                                       [--json] [--findings FILE]
+                                      [--known RULE,...]
 
 Draws N arms from ``reference_impl.benign_arms`` (Hypothesis, seed S: the
 same N arms for the same N, S and Hypothesis version), and for each one in
@@ -25,7 +26,9 @@ Each arm's files (serve and link logs, profile, report) are kept in
 ``--keep DIR/arm-I`` when given (else a temporary folder, removed at the end
 unless the arm was accused, in which case its folder is named). ``--findings
 FILE`` appends each accused arm's configuration, accusations and commands to
-FILE as it is found.
+FILE as it is found. ``--known RULE,...`` names rules already reported as
+suite findings: the summary then also gives the rate over the arms accused
+of any other rule (the exit status still counts every accusation).
 """
 
 from __future__ import annotations
@@ -110,6 +113,14 @@ def main() -> int:
     parser.add_argument(
         "--findings", type=Path, help="append each accused arm's text to this file"
     )
+    parser.add_argument(
+        "--known",
+        default="",
+        metavar="RULE,...",
+        help="rules already reported as suite findings: the rate is also given "
+        "counting only the arms accused of another rule (the exit status and the "
+        "first rate count every accusation)",
+    )
     args = parser.parse_args()
     # SIGTERM unwinds like Ctrl-C: the suite run is killed (subprocess.run
     # does so on any exception) and the arm's processes are stopped.
@@ -129,7 +140,8 @@ def main() -> int:
         flush=True,
     )
     t_start = time.monotonic()
-    ran, accused, unserved = 0, [], []
+    known = {rule.strip() for rule in args.known.split(",") if rule.strip()}
+    ran, accused, unserved, accused_beyond = 0, [], [], []
     results = []
     for index in chosen:
         arm = arms[index]
@@ -153,6 +165,8 @@ def main() -> int:
             flush=True,
         )
         print(render_outcome(served, outcome), flush=True)
+        if any(a.rule not in known for a in outcome.accusations):
+            accused_beyond.append(index)
         if outcome.accusations:
             accused.append(index)
             if args.findings is not None:
@@ -180,6 +194,14 @@ def main() -> int:
         f"\nfalse-positive rate: {len(accused)}/{ran} arms accused = {rate:.1%}; "
         f"95 % upper bound {upper:.1%} (Clopper-Pearson, one-sided)"
     )
+    if known:
+        upper_beyond = clopper_pearson_upper(len(accused_beyond), ran)
+        rate_beyond = len(accused_beyond) / ran if ran else float("nan")
+        print(
+            f"leaving out the known findings ({', '.join(sorted(known))}): "
+            f"{len(accused_beyond)}/{ran} arms accused = {rate_beyond:.1%}; 95 % "
+            f"upper bound {upper_beyond:.1%}"
+        )
     if accused:
         print(f"accused arms: {', '.join(map(str, accused))} (folders kept in {base})")
     if unserved:
@@ -193,6 +215,8 @@ def main() -> int:
             "quick": args.quick,
             "ran": ran,
             "accused": accused,
+            "known": sorted(known),
+            "accused_beyond_known": accused_beyond,
             "unserved": unserved,
             "false_positive_rate": rate if ran else None,
             "upper_bound_95": upper,
