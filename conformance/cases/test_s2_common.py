@@ -31,6 +31,7 @@ from conformance.cases._helpers import (
     watch_state,
 )
 from conformance.spec import strategies as gen
+from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
     ALARM_JOINT_SOFT_LIMIT,
@@ -648,13 +649,6 @@ def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
         "an empty list",
     )
     _check_alarm_list(judge, "COMMON.ALARM.2", jara, alarms)
-    judge.check(
-        "STATE.ALARM",
-        bool(state & STATE_ALARM),
-        "getState with an alarm listed",
-        "bit 0x04 = 1",
-        f"state 0x{state:08x}",
-    )
     codes = [int(a.code) for a in alarms]
     judge.check(
         "COMMON.ALARM.2",
@@ -662,6 +656,23 @@ def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
         "getActiveAlarm after the arm stopped at its Cartesian soft limit",
         "alarm 0x00000005 listed",
         f"codes {[hex(c) for c in codes]}",
+    )
+    if not state & STATE_ALARM:
+        # The list is right (the suite raised that alarm); it must also agree
+        # with the bit, which both rules say: each fails, the bit first.
+        judge.record(
+            "COMMON.ALARM.2",
+            Verdict.FAIL,
+            f"COMMON.ALARM.2: getActiveAlarm listed {len(alarms)} alarm(s) while "
+            f"getState read 0x{state:08x}: the list is empty exactly when bit "
+            "0x04 is 0",
+        )
+    judge.check(
+        "STATE.ALARM",
+        bool(state & STATE_ALARM),
+        "getState with an alarm listed",
+        "bit 0x04 = 1",
+        f"state 0x{state:08x}",
     )
 
 

@@ -349,6 +349,7 @@ MACHINE_RULES = (
     "STATE.PAUSE",
     "STATE.MOVING",
     "STATE.SERVO",
+    "STATE.ALARM",
     "COMMON.ALARM.3",
     "RET.2",
 )
@@ -435,6 +436,10 @@ def _bits_rule(model: Model, bits: int) -> str:
     states = advance(model.states)
     if all(bool(bits & STATE_SERVO) != p.servo for p in states):
         return "STATE.SERVO"
+    if all(bool(bits & STATE_ALARM) != p.alarm for p in states):
+        # The alarm the suite raised and cleared itself (getActiveAlarm
+        # agrees, COMMON.ALARM.2): the bit is STATE.ALARM's alone.
+        return "STATE.ALARM"
     if any(p.paused for p in states) or bits & STATE_PAUSED:
         return "STATE.PAUSE"
     return "STATE.MOVING"
@@ -541,6 +546,9 @@ def _machine(ctx: _Context) -> type[RuleBasedStateMachine]:
             bits = read_state()
             rule_id = _bits_rule(self.model, bits)
             before = self.model.describe()
+            alarms = {p.alarm for p in advance(self.model.states)}
+            if alarms == {bool(bits & STATE_ALARM)}:
+                judge.passed("STATE.ALARM")  # the one alarm state it can be in
             judge.check(
                 rule_id,
                 self.model.observe(bits),
