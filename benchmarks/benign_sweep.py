@@ -19,8 +19,9 @@ rule, the command that serves the arm again exactly as drawn and the
 ``jara-conform run`` command; then the false-positive rate (arms accused /
 arms run) and its exact 95 % one-sided upper bound (Clopper-Pearson; with no
 accusation that is 1 - 0.05^(1/n), about 3/n, the rule of three). An arm the
-harness could not serve is counted apart, never as a pass. Exit status 0
-exactly when no arm was accused and every arm was served.
+harness could not serve is counted apart, never as a pass. SIGTERM or Ctrl-C
+stops the arm under test and sums up the arms that ran. Exit status 0
+exactly when every chosen arm ran, was served, and none was accused.
 
 Each arm's files (serve and link logs, profile, report) are kept in
 ``--keep DIR/arm-I`` when given (else a temporary folder, removed at the end
@@ -143,50 +144,57 @@ def main() -> int:
     known = {rule.strip() for rule in args.known.split(",") if rule.strip()}
     ran, accused, unserved, accused_beyond = 0, [], [], []
     results = []
-    for index in chosen:
-        arm = arms[index]
-        served = ServedBenignArm(arm, base / f"arm-{index}")
-        try:
-            served.start()
-        except HarnessError as exc:
-            unserved.append(index)
-            print(f"[{index}] NOT SERVED: {exc}\n  arm: {arm.describe()}", flush=True)
-            results.append({"index": index, "served": False, "error": str(exc)})
-            continue
-        try:
-            outcome = served.run_suite(suite_seed, quick=args.quick)
-        finally:
-            served.stop()
-        ran += 1
-        verdict = "ACCUSED" if outcome.accusations else "pass"
-        print(
-            f"[{index}] {verdict} in {outcome.seconds:.0f} s (exit "
-            f"{outcome.exit_status}, {outcome.counts})",
-            flush=True,
-        )
-        print(render_outcome(served, outcome), flush=True)
-        if any(a.rule not in known for a in outcome.accusations):
-            accused_beyond.append(index)
-        if outcome.accusations:
-            accused.append(index)
-            if args.findings is not None:
-                with args.findings.open("a") as findings:
-                    findings.write(
-                        f"\n## sweep --arms {args.arms} --seed {args.seed}: arm {index}"
-                        f"\n\n```\n{render_outcome(served, outcome)}\n```\n"
-                    )
-        results.append(
-            {
-                "index": index,
-                "served": True,
-                "arm": json.loads(arm.to_json()),
-                "seconds": round(outcome.seconds, 1),
-                "exit_status": outcome.exit_status,
-                "accused": [a.__dict__ for a in outcome.accusations],
-                "serve_command": shlex.join(served.serve_command()),
-                "suite_command": shlex.join(outcome.command),
-            }
-        )
+    interrupted = False
+    try:
+        for index in chosen:
+            arm = arms[index]
+            served = ServedBenignArm(arm, base / f"arm-{index}")
+            try:
+                served.start()
+            except HarnessError as exc:
+                unserved.append(index)
+                print(
+                    f"[{index}] NOT SERVED: {exc}\n  arm: {arm.describe()}", flush=True
+                )
+                results.append({"index": index, "served": False, "error": str(exc)})
+                continue
+            try:
+                outcome = served.run_suite(suite_seed, quick=args.quick)
+            finally:
+                served.stop()
+            ran += 1
+            verdict = "ACCUSED" if outcome.accusations else "pass"
+            print(
+                f"[{index}] {verdict} in {outcome.seconds:.0f} s (exit "
+                f"{outcome.exit_status}, {outcome.counts})",
+                flush=True,
+            )
+            print(render_outcome(served, outcome), flush=True)
+            if any(a.rule not in known for a in outcome.accusations):
+                accused_beyond.append(index)
+            if outcome.accusations:
+                accused.append(index)
+                if args.findings is not None:
+                    with args.findings.open("a") as findings:
+                        findings.write(
+                            f"\n## sweep --arms {args.arms} --seed {args.seed}: "
+                            f"arm {index}\n\n```\n{render_outcome(served, outcome)}\n```\n"
+                        )
+            results.append(
+                {
+                    "index": index,
+                    "served": True,
+                    "arm": json.loads(arm.to_json()),
+                    "seconds": round(outcome.seconds, 1),
+                    "exit_status": outcome.exit_status,
+                    "accused": [a.__dict__ for a in outcome.accusations],
+                    "serve_command": shlex.join(served.serve_command()),
+                    "suite_command": shlex.join(outcome.command),
+                }
+            )
+    except KeyboardInterrupt:
+        # SIGTERM or Ctrl-C: the arm under test was stopped; sum up what ran.
+        interrupted = True
     elapsed = time.monotonic() - t_start
     upper = clopper_pearson_upper(len(accused), ran)
     rate = len(accused) / ran if ran else float("nan")
@@ -206,7 +214,9 @@ def main() -> int:
         print(f"accused arms: {', '.join(map(str, accused))} (folders kept in {base})")
     if unserved:
         print(f"not served (not counted): {', '.join(map(str, unserved))}")
-    print(f"time: {elapsed:.0f} s for {len(chosen)} arms")
+    if interrupted:
+        print(f"interrupted: {ran} of {len(chosen)} arms ran")
+    print(f"time: {elapsed:.0f} s for {ran} arms")
     if args.json:
         summary = {
             "seed": args.seed,
@@ -220,13 +230,14 @@ def main() -> int:
             "unserved": unserved,
             "false_positive_rate": rate if ran else None,
             "upper_bound_95": upper,
+            "interrupted": interrupted,
             "seconds": round(elapsed, 1),
             "results": results,
         }
         print(json.dumps(summary, indent=1))
     if args.keep is None and not accused and not unserved:
         shutil.rmtree(base, ignore_errors=True)
-    return 0 if not accused and not unserved and ran else 1
+    return 0 if not accused and not unserved and ran and not interrupted else 1
 
 
 if __name__ == "__main__":
