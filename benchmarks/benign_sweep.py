@@ -176,9 +176,10 @@ def main() -> int:
                 accused.append(index)
                 if args.findings is not None:
                     with args.findings.open("a") as findings:
+                        text = render_outcome(served, outcome)
                         findings.write(
                             f"\n## sweep --arms {args.arms} --seed {args.seed}: "
-                            f"arm {index}\n\n```\n{render_outcome(served, outcome)}\n```\n"
+                            f"arm {index}\n\n```\n{text}\n```\n"
                         )
             results.append(
                 {
