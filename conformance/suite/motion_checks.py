@@ -48,9 +48,13 @@ class Finding:
     expected: str
     actual: str
     value: float = 0.0  # the measured figure, for notes and benchmarks
+    # Why the samples cannot decide (the case is an error, not a verdict).
+    unjudged: str = ""
 
 
 def judge_finding(judge: Judge, rule_id: str, finding: Finding) -> None:
+    if finding.unjudged:
+        judge.error(rule_id, f"{finding.what}: {finding.unjudged}")
     judge.check(rule_id, finding.ok, finding.what, finding.expected, finding.actual)
 
 
@@ -441,6 +445,7 @@ def visits_in_order(
                 f"target {k + 1} {_fmt(target)} never reached after target {k} "
                 f"(closest {closest:.3g})",
                 float(k),
+                _gap_at_closest(t, index, err),
             )
         index += int(hits[0])
         reached_at.append(float(t[index]) - float(t[0]))
@@ -450,6 +455,33 @@ def visits_in_order(
         "the targets reached in order",
         "reached at " + ", ".join(f"{x:.3f}" for x in reached_at) + " s",
     )
+
+
+# A pause in the sampling this many times its median period, next to the
+# closest approach to a target, may hide the visit (a stalled host).
+SAMPLING_GAP_FACTOR = 4.0
+
+
+def _gap_at_closest(t, index: int, err) -> str:
+    """Why a target not seen reached may still have been (else ""): a gap in
+    the sampling next to the closest sample. The case is then an error, never
+    a pass: a stall proves nothing either way."""
+    if len(err) == 0 or len(t) < 3:
+        return ""
+    i = index + int(np.argmin(err))
+    period = float(np.median(np.diff(t)))
+    for j in (i - 1, i):
+        if j < 0 or j + 1 >= len(t):
+            continue
+        gap = float(t[j + 1] - t[j])
+        if gap > SAMPLING_GAP_FACTOR * period:
+            return (
+                f"no joint sample for {gap:.3f} s next to the closest approach "
+                f"(the sampling's median period {period:.4f} s): the visit may "
+                "have fallen in that gap (the host stalled the sampling); not "
+                "judged"
+            )
+    return ""
 
 
 def stayed_in_box(

@@ -263,11 +263,14 @@ class Sampler:
             last = joints[-REST_CONFIRM_SAMPLES:]
             if bit_missing:
                 # No moving bit to confirm with: the joints must keep still
-                # over the window the bit's absence calls for.
+                # over the window the bit's absence calls for, from the last
+                # sample at or before its start.
                 window = self.timing.still_window_s
-                last = [s for s in joints if s.t >= joints[-1].t - window]
-                if joints[-1].t - joints[0].t < window:
+                start = joints[-1].t - window
+                older = [k for k, s in enumerate(joints) if s.t <= start]
+                if not older:
                     return False
+                last = joints[min(older[-1], len(joints) - REST_CONFIRM_SAMPLES) :]
             ref = np.asarray(last[-1].q)
             spread = max(float(np.max(np.abs(np.asarray(s.q) - ref))) for s in last)
             if spread > self.still_rad:

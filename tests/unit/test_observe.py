@@ -309,6 +309,23 @@ def test_visits_in_order():
     assert not visits_in_order(trace, [[-0.1], [0.2]], 1e-3, "order").ok
 
 
+def test_a_visit_hidden_by_a_sampling_stall_is_not_judged():
+    """The host stalled the sampler for 80 ms as the arm turned at the first
+    target: no sample within tolerance of it, yet it was visited. That is no
+    evidence of a wrong order; an arm that stops short is still a failure."""
+    t = times(0.6)
+    law = np.clip(t / 0.3, 0, 1)
+    back = np.clip((t - 0.3) / 0.3, 0, 1)
+    q = (0.2 * law - 0.3 * back).reshape(-1, 1)
+    keep = (t < 0.26) | (t > 0.34)
+    stalled = joint_trace(t[keep], q[keep])
+    finding = visits_in_order(stalled, [[0.2], [-0.1]], 1e-3, "order")
+    assert not finding.ok and "stalled" in finding.unjudged
+    short = joint_trace(t, np.minimum(q, 0.15))
+    finding = visits_in_order(short, [[0.2], [-0.1]], 1e-3, "order")
+    assert not finding.ok and not finding.unjudged
+
+
 # -- line and arc ------------------------------------------------------------------
 
 
