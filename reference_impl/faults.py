@@ -911,7 +911,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "reserved_alarm_code",
-        ("COMMON.ALARM.2",),
+        # MID.MOVE.6 and MID.LIMIT.1 name the code of the Cartesian box's
+        # alarm (0x00000005): an arm that stops there with 0x6 breaks them too.
+        ("COMMON.ALARM.2", "MID.MOVE.6", "MID.LIMIT.1"),
         f"soft-limit alarms carry the reserved code 0x{RESERVED_ALARM_CODE:08x}",
         engine=_ReservedAlarmCodeEngine,
     ),
