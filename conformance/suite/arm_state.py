@@ -307,6 +307,22 @@ class AlarmAttempt:
     alarms: list = field(default_factory=list)
 
 
+# The setters of the settings the baseline holds (restore_settings puts
+# each back).
+BASELINE_SETTERS = frozenset(
+    {
+        "setSoftLimitJoint",
+        "setSoftLimitCartesian",
+        "setHome",
+        "setMaxSpeedJoint",
+        "setMaxSpeedCartesian",
+        "setMinAccelTimeJoint",
+        "setMinAccelTimeCartesian",
+        "setBaseOffset",
+    }
+)
+
+
 class ArmState:
     def __init__(
         self,
@@ -334,6 +350,12 @@ class ArmState:
         # has, rest is judged by the joints alone (see wait_at_rest).
         self.moving_bit_seen = False
         self.baseline: Baseline | None = None
+        # The baseline settings' setters called (by anyone: a case, the
+        # machine) since each was last put back: those are set back whatever
+        # their getter reads, which may be the very thing that is broken
+        # (a stale read-back, COMMON.LIMIT.2).
+        self._touched: set[str] = set()
+        common.recorder.subscribe(self._note_setter)
         # Where getManipInfo could not be read: the axes taken from elsewhere
         # (then axis_num is theirs), or why the cases that need them are blocked.
         self.axes_guess: AxesGuess | None = None
@@ -600,16 +622,25 @@ class ArmState:
                 f"{op} answered {describe_reply(reply)}", blocker_of("", reply)
             )
 
+    def _note_setter(self, record) -> None:
+        """A subscriber of the recorder (on every call's path: one look-up)."""
+        op = getattr(record, "op", None)
+        if op in BASELINE_SETTERS:
+            self._touched.add(op)
+
     def _restore(self, client: ArmClient, getter: str, setter: str, want, *args):
-        """Set a baseline value back if the arm now reports another one."""
+        """Set a baseline value back if the arm now reports another one, or
+        if its setter was called since it was last put back."""
         if want is None:
             return
-        reply = self._get(client, getter)
-        if reply.code == OK:
-            now = reply.outs[0] if len(reply.outs) == 1 else reply.outs
-            if _same(self._plain(getter, now), want):
-                return
+        if setter not in self._touched:
+            reply = self._get(client, getter)
+            if reply.code == OK:
+                now = reply.outs[0] if len(reply.outs) == 1 else reply.outs
+                if _same(self._plain(getter, now), want):
+                    return
         self._must(client, setter, *args)
+        self._touched.discard(setter)
 
     def _plain(self, getter: str, value):
         if getter == "getSoftLimitJoint":
@@ -862,10 +893,9 @@ class ArmState:
             # An all-zero offset read at the start means "no offset" (MID.FRAME.1,
             # lenient); it is not a transform an arm must accept back.
             offset = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
-            if self._plain("getBaseOffset", self._value(m, "getBaseOffset")) in (
-                base.base_offset,
-                offset,
-            ):
+            if "setBaseOffset" not in self._touched and self._plain(
+                "getBaseOffset", self._value(m, "getBaseOffset")
+            ) in (base.base_offset, offset):
                 return
         self._restore(m, "getBaseOffset", "setBaseOffset", offset, offset)
 

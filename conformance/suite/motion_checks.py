@@ -445,7 +445,7 @@ def visits_in_order(
                 f"target {k + 1} {_fmt(target)} never reached after target {k} "
                 f"(closest {closest:.3g})",
                 float(k),
-                _gap_at_closest(t, index, err),
+                _hiding_gap(t, q, tolerance),
             )
         index += int(hits[0])
         reached_at.append(float(t[index]) - float(t[0]))
@@ -457,29 +457,29 @@ def visits_in_order(
     )
 
 
-# A pause in the sampling this many times its median period, next to the
-# closest approach to a target, may hide the visit (a stalled host).
+# A pause in the sampling this many times its median period, across which the
+# joints moved more than the tolerance, may hide a visit (a stalled host).
 SAMPLING_GAP_FACTOR = 4.0
 
 
-def _gap_at_closest(t, index: int, err) -> str:
-    """Why a target not seen reached may still have been (else ""): a gap in
-    the sampling next to the closest sample. The case is then an error, never
-    a pass: a stall proves nothing either way."""
-    if len(err) == 0 or len(t) < 3:
+def _hiding_gap(t, q, tolerance: float) -> str:
+    """Why targets not all seen reached in order may still have been (else
+    ""): a gap in the sampling across which the joints moved. A visit may
+    have fallen in it, and a later pass through that target (the way back
+    crosses it) then looks like the visit. The case is an error, never a
+    pass: a stall proves nothing either way."""
+    if len(t) < 3:
         return ""
-    i = index + int(np.argmin(err))
     period = float(np.median(np.diff(t)))
-    for j in (i - 1, i):
-        if j < 0 or j + 1 >= len(t):
-            continue
+    for j in range(len(t) - 1):
         gap = float(t[j + 1] - t[j])
-        if gap > SAMPLING_GAP_FACTOR * period:
+        moved = float(np.max(np.abs(q[j + 1] - q[j])))
+        if gap > SAMPLING_GAP_FACTOR * period and moved > tolerance:
             return (
-                f"no joint sample for {gap:.3f} s next to the closest approach "
-                f"(the sampling's median period {period:.4f} s): the visit may "
-                "have fallen in that gap (the host stalled the sampling); not "
-                "judged"
+                f"no joint sample for {gap:.3f} s (the sampling's median period "
+                f"{period:.4f} s) while the joints moved {moved:.3g}: a visit "
+                "may have fallen in that gap (the host stalled the sampling); "
+                "not judged"
             )
     return ""
 

@@ -324,6 +324,13 @@ def test_a_visit_hidden_by_a_sampling_stall_is_not_judged():
     short = joint_trace(t, np.minimum(q, 0.15))
     finding = visits_in_order(short, [[0.2], [-0.1]], 1e-3, "order")
     assert not finding.ok and not finding.unjudged
+    # The way out to 0.2 passes 0.1 in a stall; the way back passes 0.1 again
+    # and looks like its visit, so 0.2 seems never reached after it.
+    out = np.clip(t / 0.3, 0, 1) * 0.2 - np.clip((t - 0.3) / 0.3, 0, 1) * 0.2
+    hidden = (t < 0.1) | (t > 0.2)
+    trace = joint_trace(t[hidden], out[hidden].reshape(-1, 1))
+    finding = visits_in_order(trace, [[0.1], [0.2], [0.0]], 1e-3, "order")
+    assert not finding.ok and "stalled" in finding.unjudged
 
 
 # -- line and arc ------------------------------------------------------------------

@@ -431,3 +431,21 @@ def test_the_subject_of_a_rule_is_what_its_evidence_may_fail_it_by() -> None:
     assert info.subject == info.operations
     for rule in catalogue:
         assert set(rule.subject) <= set(rule.operations), rule.id
+
+
+def test_a_setting_set_during_a_case_is_put_back_whatever_its_getter_reads() -> None:
+    """soft_limit_read_back_stale: getSoftLimitJoint still reads the start's
+    limits after a case narrowed them; the reset must set them back anyway,
+    or every later motion meets the narrowed limits."""
+    arm = _Arm()  # getSoftLimitJoint always reads the start's limits
+    state = _state(arm)
+    state.reset(SETTINGS_ONLY)
+    assert "setSoftLimitJoint" not in arm.calls  # nothing to put back
+    narrow = state.limit_seq([(-0.1, 0.1)] * AXES)
+    state.common.call("setSoftLimitJoint", narrow)  # the case's own call
+    arm.calls.clear()
+    state.reset(SETTINGS_ONLY)
+    assert arm.calls.count("setSoftLimitJoint") == 1
+    arm.calls.clear()
+    state.reset(SETTINGS_ONLY)  # put back once: not again
+    assert "setSoftLimitJoint" not in arm.calls
