@@ -657,18 +657,19 @@ def _joint_speed_within(
     """Peak joint speeds within ``limit`` (SPEED_MARGIN): the fits' estimate
     with its allowance, and the least the samples prove (speed_bounds: a
     motion that jumps between two samples leaves the fits nothing to show)."""
-    judge_finding(
-        judge,
-        rule,
-        speed_within(
-            peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
-        ),
-    )
+    # The proof first: a motion too short for the fits is still caught by it.
     judge_finding(
         judge,
         rule,
         bound_within(
             speed_bound_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
+        ),
+    )
+    judge_finding(
+        judge,
+        rule,
+        speed_within(
+            peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
         ),
     )
 

@@ -329,7 +329,12 @@ def speed_within(
     lim = np.asarray(limits, dtype=float)
     if estimate.windows == 0:
         return Finding(
-            False, what, "enough samples for a fit", "the motion was too short to fit"
+            False,
+            what,
+            "enough samples for a fit",
+            "the motion was too short to fit",
+            unjudged="the motion was too short for a fit window of samples: the "
+            "estimate shows nothing either way; not judged",
         )
     allowed = lim * (1.0 + margin) + estimate.uncertainty
     over = estimate.peak - allowed
