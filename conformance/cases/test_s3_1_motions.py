@@ -56,7 +56,6 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
-    STATE_ALARM,
     STATE_SERVO,
     STATUS_ERR,
     VALUE_ERR,
@@ -650,12 +649,14 @@ def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
         "nothing moved",
         f"moved by {max_abs_diff(after, before):.3g}",
     )
+    # The alarm still active, by its list (the bit is STATE.ALARM's to judge).
+    alarms = read(judge, rule, common, "getActiveAlarm")
     judge.check(
         rule,
-        bool(state_of(judge, rule, common) & STATE_ALARM),
-        "getState",
-        "the alarm still active (bit 0x04)",
-        "cleared by itself",
+        len(alarms) >= 1,
+        "getActiveAlarm after the refused motion",
+        "the alarm still listed",
+        "an empty list: cleared by itself",
     )
 
 
