@@ -198,17 +198,13 @@ def _check_halt_distance(
     return rest
 
 
-def _never_reached(judge, rule: str, trace: Trace, reply, target, tol, arm, cap):
-    """No sample after ``reply``'s command was sent came within the reach
-    tolerance of ``target``.
-
-    Judged only where the samples show the arm still short of the target
-    when the command reached it: from the last sample before the command
-    was sent, the remaining way at the capped speeds takes at least
-    ``remaining / cap``; if that ends before the command's reply (a host
-    that stalled the sampler or the call), the arm may have arrived before
-    it was halted, and the case is an error, not the arm's failure.
-    """
+def _halted_in_time(judge, rule: str, trace: Trace, reply, target, tol, arm, cap):
+    """Stop the case as an error unless the samples show the arm still short
+    of ``target`` when ``reply``'s command reached it: from the last sample
+    before the command was sent, the remaining way at the capped speeds
+    takes at least ``remaining / cap``; if that ends before the command's
+    reply (a host that stalled the sampler or the call), the arm may have
+    arrived before it was halted, which is no failure of the arm."""
     since = reply.record.t_start
     before = [s for s in trace.joints if s.t <= since]
     if before:
@@ -224,6 +220,14 @@ def _never_reached(judge, rule: str, trace: Trace, reply, target, tol, arm, cap)
                 "the capped speeds: it may have arrived before the command reached "
                 "it (the host stalled the sampling or the call)",
             )
+
+
+def _never_reached(judge, rule: str, trace: Trace, reply, target, tol, arm, cap):
+    """No sample after ``reply``'s command was sent came within the reach
+    tolerance of ``target``; judged only where the arm was halted in time
+    (:func:`_halted_in_time`)."""
+    _halted_in_time(judge, rule, trace, reply, target, tol, arm, cap)
+    since = reply.record.t_start
     gaps = [
         max_abs_diff(s.q[: arm.axis_num], target) for s in trace.joints if s.t >= since
     ]
@@ -548,12 +552,16 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
     _full_only(session_, "motion_accepted_while_paused_waits_for_resume")
     rule = "MID.FLOW.2"
     tol = _tol(session_)
+    cap = _cap_speeds(judge, rule, middle, arm)
     with Sampler.for_session(session_, cartesian=False) as sampler:
         target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
         halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        # "Short of the target" below needs a pause that reached the arm
+        # before it arrived (a stalled host once sent it 0.009 rad short).
+        _halted_in_time(judge, rule, sampler.trace, reply, target, tol, arm, cap)
         resumed = middle.call("resume")
         judge.expect_code(rule, resumed, OK, "resume")
         _bits_after(
@@ -566,13 +574,15 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
             "bit 0x10 = 0",
         )
         _rest(judge, rule, sampler, arm, since=resumed.record.t_end)
-    judge.check(
-        rule,
-        max_abs_diff(halted, target) > tol.reached_rad,
-        "where the paused arm rested",
-        "short of the target (something left to resume)",
-        f"at {halted.tolist()}",
-    )
+    if max_abs_diff(halted, target) <= tol.reached_rad:
+        # Nothing was left to resume: the pause's own rule (MID.FLOW.1)
+        # judges a pause that let the motion run on.
+        judge.blocked(
+            rule,
+            "pause",
+            "OK (0), yet the motion it should have halted ran on to its target "
+            f"{halted.tolist()}",
+        )
     judge_finding(
         judge,
         rule,
