@@ -1315,6 +1315,13 @@ def test_control_point_offset_changes_feedback(
     arm.reset()
     rule = "MID.FRAME.2"
     tolerance = _frame_tolerance(session_)
+    first = middle.call("getFeedbackPosCartesian")
+    if first.code != OK:
+        # Without the feedback the rule has no evidence and the offset found
+        # could not be put back anyway; the setter's own reply is still the
+        # rule's (one that is no code at all fails it), then the feedback
+        # blocks it.
+        judge.usable(rule, middle.call("setControlPointOffset", IDENTITY_HG))
     t0, _, _ = _pose(judge, rule, middle)
     judge.expect_code(
         rule,
