@@ -37,6 +37,7 @@ from conformance.spec.tolerances import (
     CARTESIAN_REACHED_M,
     FRAME_NOISE_LEVER_M,
     FRAME_TOLERANCE_M,
+    ORTHONORMAL_TOLERANCE,
     READBACK_RELATIVE,
 )
 from conformance.spec.vocabulary import (
@@ -1166,6 +1167,22 @@ def test_base_offset_default_is_identity(arm, middle, judge):
     # A run starts from the arm as found; the baseline is what it read then.
     identity = _pose_gap(got, np.eye(4)) <= READBACK_RELATIVE
     zero = float(np.max(np.abs(got[:3, :]))) <= READBACK_RELATIVE
+    rigid = (
+        float(np.max(np.abs(got[:3, :3].T @ got[:3, :3] - np.eye(3))))
+        <= (ORTHONORMAL_TOLERANCE)
+        and abs(float(np.linalg.det(got[:3, :3])) - 1.0) <= ORTHONORMAL_TOLERANCE
+    )
+    if not identity and rigid:
+        # A proper offset other than the identity: the spec speaks only of an
+        # offset never set, and an integrator (or an earlier client) may have
+        # set this one; the suite cannot tell. Judged on a freshly started arm.
+        judge.not_applicable(
+            "MID.FRAME.1",
+            f"getBaseOffset read {_hg_list(got)} at the start, a rigid transform "
+            "other than the identity: it may have been set before the run, and "
+            "the default is judged only of an offset never set (start the arm "
+            "afresh to judge it)",
+        )
     judge.lenient(
         "MID.FRAME.1",
         identity,
