@@ -241,7 +241,16 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
         reply = middle.call("movePTPJointAbs", near if i % 2 == 0 else start)
         if reply.code == FULL_MOTION_QUEUE_ERR:
             refused = i
-            full_state = state_of(judge, "STATE.BUFFER", common)
+            # The bit may follow the queue by the state lag the spec allows.
+            shown, seen = watch_state(
+                common,
+                "STATE.BUFFER",
+                lambda s: bool(s & STATE_BUFFER_FULL),
+                arm.timing.state_lag_s,
+                arm.timing.poll_interval_s,
+                judge=judge,
+            )
+            full_state = seen[-1] if shown is None else shown
             break
         judge.expect_code("MID.MOVE.3", reply, (OK,), f"motion {i + 1} into the queue")
     if refused is None:
@@ -253,7 +262,8 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
     judge.check(
         "STATE.BUFFER",
         bool(full_state & STATE_BUFFER_FULL),
-        f"getState right after motion {refused + 1} was refused for a full queue",
+        f"getState within the state lag after motion {refused + 1} was refused "
+        "for a full queue",
         "bit 0x08 = 1",
         f"state 0x{full_state:08x}",
     )

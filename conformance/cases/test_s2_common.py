@@ -407,7 +407,6 @@ def test_clear_alarms_clears(arm, common, judge, session_):
         "clearAlarms after a soft-limit alarm (its cause has passed)",
     )
     alarms = read(judge, "COMMON.ALARM.1", common, "getActiveAlarm")
-    state = state_of(judge, "STATE.ALARM", common)
     judge.check(
         "COMMON.ALARM.1",
         len(alarms) == 0,
@@ -415,12 +414,21 @@ def test_clear_alarms_clears(arm, common, judge, session_):
         "an empty list",
         f"{len(alarms)} alarms",
     )
+    # The bit may follow by the state lag the spec allows.
+    state, seen = watch_state(
+        common,
+        "STATE.ALARM",
+        lambda s: not s & STATE_ALARM,
+        arm.timing.state_lag_s,
+        arm.timing.poll_interval_s,
+        judge=judge,
+    )
     judge.check(
         "STATE.ALARM",
-        not state & STATE_ALARM,
-        "getState after clearAlarms",
+        state is not None,
+        "getState after clearAlarms, within the state lag",
         "bit 0x04 = 0",
-        f"state 0x{state:08x}",
+        f"states {[hex(s) for s in seen[-3:]]}",
     )
 
 
@@ -458,6 +466,16 @@ def test_soft_limits_refused_during_alarm(arm, common, judge, jara, session_):
 @pytest.mark.rules("COMMON.SERVO.2", "STATE.SERVO")
 def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
     judge.expect_code("COMMON.SERVO.2", common.call("servoOFF"), OK, "servoOFF")
+    # Let the off show first (within the state lag), so that the servo bit
+    # judged below is the servoON's and not a lagging one from before.
+    watch_state(
+        common,
+        "STATE.SERVO",
+        lambda s: not s & STATE_SERVO,
+        arm.timing.state_lag_s,
+        arm.timing.poll_interval_s,
+        judge=judge,
+    )
     judge.expect_code("COMMON.SERVO.2", common.call("servoON"), OK, "servoON")
     state, seen = watch_state(
         common,
@@ -477,13 +495,20 @@ def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
     judge.expect_code(
         "COMMON.SERVO.2", common.call("servoON"), OK, "servoON on a servo that is on"
     )
-    state = state_of(judge, "STATE.SERVO", common)
+    state, seen = watch_state(
+        common,
+        "STATE.SERVO",
+        lambda s: bool(s & STATE_SERVO),
+        arm.timing.state_lag_s,
+        arm.timing.poll_interval_s,
+        judge=judge,
+    )
     judge.check(
         "STATE.SERVO",
-        bool(state & STATE_SERVO),
-        "getState after a second servoON",
+        state is not None,
+        "getState after a second servoON, within the state lag",
         "bit 0x01 = 1",
-        f"state 0x{state:08x}",
+        f"states {[hex(s) for s in seen[-3:]]}",
     )
 
 
