@@ -519,9 +519,9 @@ class ArmState:
         unless the joints left where they stood and stopped elsewhere.
 
         Until the bit has been seen set in the run, it is not relied on: the
-        joints must keep still over :attr:`Timing.still_window_s`, and after
-        a motion was just ``commanded``, must have left or kept still for the
-        state lag (a motion may start late). The bit's own rules
+        joints must keep still over :attr:`Timing.still_window_s`. After a
+        motion was just ``commanded`` they must have left, or kept still for
+        the state lag (a motion may start late), bit or no bit. The bit's own rules
         (STATE.MOVING, MID.MOVE.4) judge the bit. Returns the last state read
         (0 where getState does not answer)."""
         wait_s = timeout_s or self.timing.settle_s
@@ -581,13 +581,17 @@ class ArmState:
         True where there are none to go by (the bit decides)."""
         if not readings:
             return True
+        # A motion just commanded may show late, in the bit (its lag) as in
+        # the joints (a long acceleration moves less than the noise at first):
+        # whatever the bit says, joints that have not left are not at rest
+        # until the state lag has passed.
+        if commanded and not departed and waited_s < self.timing.state_lag_s:
+            return False
         if self.moving_bit_seen:
             last = [q for _t, q in list(readings)[-REST_SAMPLES_WITH_BIT:]]
             return (
                 len(last) == REST_SAMPLES_WITH_BIT and _spread(last) <= self.still_rad
             )
-        if commanded and not departed and waited_s < self.timing.state_lag_s:
-            return False
         # Still over the window, and over REST_CONFIRM_SAMPLES readings at
         # least: where one reading takes longer than the window (a slow link,
         # a 1 ms cycle), the readings span more than the window.

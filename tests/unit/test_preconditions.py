@@ -449,3 +449,38 @@ def test_a_setting_set_during_a_case_is_put_back_whatever_its_getter_reads() -> 
     arm.calls.clear()
     state.reset(SETTINGS_ONLY)  # put back once: not again
     assert "setSoftLimitJoint" not in arm.calls
+
+
+class _LateBitArm(_NoMovingBitArm):
+    """Its moving bit works, but lags: for the first readings after a motion
+    command neither the bit nor the joints show the motion (benign finding
+    F9: a lagging bit and a long acceleration)."""
+
+    def __init__(self, quiet: int = 2) -> None:
+        super().__init__(steps=4)
+        self.quiet = quiet
+        self.quiet_left = 0
+
+    def movePTPJointAbs(self, target):
+        self.quiet_left = self.quiet
+        return super().movePTPJointAbs(target)
+
+    def getState(self):
+        moving = self.steps_left > 0 and self.quiet_left == 0
+        return self._reply("getState"), 0x01 | (0x02 if moving else 0)
+
+    def getFeedbackPosJoint(self):
+        if self.quiet_left:
+            self.quiet_left -= 1
+            self.calls.append("getFeedbackPosJoint")
+            return _ok(), list(self.q)
+        return super().getFeedbackPosJoint()
+
+
+def test_a_motion_that_shows_late_is_not_taken_for_rest_once_the_bit_is_known():
+    arm = _LateBitArm()
+    state = _state(arm)
+    state.moving_bit_seen = True  # the bit has been seen working earlier
+    state.middle.call("movePTPJointAbs", [0.1] * AXES)  # the case's own motion
+    state.wait_at_rest(commanded=True)  # as the cases' wait_rest asks
+    assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
