@@ -12,6 +12,10 @@ from dataclasses import dataclass
 # A motion the suite commands while bringing the arm to a known state is small;
 # it may take this long at the lowest speed the suite uses, before scaling.
 SETTLE_MOTION_LIMIT_S = 10.0
+# ... and at least this many times the longest motion the suite commands, at
+# the speeds and acceleration times the arm reports (motion_time_s): an arm
+# slowed by its settings (a legal 0.1 x its rated speeds) takes longer.
+SETTLE_MOTION_FACTOR = 2.0
 # How many command cycles a state bit may lag behind the event it reports.
 STATE_LAG_CYCLES = 5
 # What the suite adds to that lag where it judges a bit against its own clock
@@ -85,12 +89,28 @@ FIT_WINDOW_MIN_S = 0.02
 FIT_UNCERTAINTY_SIGMAS = 3.0
 
 
+def motion_time_s(
+    distance: float, max_speeds, ratio_percent: float, accel_time_s: float
+) -> float:
+    """How long a PTP motion of ``distance`` (rad or m on every axis) takes
+    on its slowest axis: at ``ratio_percent`` of that axis's maximum speed,
+    plus an acceleration and a deceleration of ``accel_time_s`` each."""
+    slowest = min(float(v) for v in max_speeds) * ratio_percent / 100.0
+    return distance / slowest + 2.0 * accel_time_s
+
+
 @dataclass(frozen=True)
 class Timing:
-    """Time limits of one run, from the arm's cycle and the scale factor."""
+    """Time limits of one run, from the arm's cycle and the scale factor.
+
+    ``motion_s``: the longest motion the suite commands on this arm, from
+    what it reports (:func:`motion_time_s`; 0 when unknown), which the settle
+    time covers SETTLE_MOTION_FACTOR times over.
+    """
 
     cmd_cycle_s: float
     scale: float = 1.0
+    motion_s: float = 0.0
 
     @property
     def poll_interval_s(self) -> float:
@@ -116,7 +136,9 @@ class Timing:
     @property
     def settle_s(self) -> float:
         """The longest the suite waits for a small motion to come to rest."""
-        return SETTLE_MOTION_LIMIT_S * self.scale
+        return max(SETTLE_MOTION_LIMIT_S, SETTLE_MOTION_FACTOR * self.motion_s) * (
+            self.scale
+        )
 
     @property
     def still_window_s(self) -> float:

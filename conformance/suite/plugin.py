@@ -19,6 +19,7 @@ import gc
 import random
 import shlex
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -41,7 +42,7 @@ from conformance.openrtm.data_ports import (
 )
 from conformance.spec.profile import for_bundled_reference, load_profile
 from conformance.spec.rules import base_rule_id, load_catalogue
-from conformance.spec.tolerances import Timing
+from conformance.spec.tolerances import Timing, motion_time_s
 from conformance.spec.verdicts import LEVELS, Verdict
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
@@ -366,6 +367,8 @@ def _open(run: Session) -> None:
         base = run.arm.read_baseline()
     except ArmStateError as exc:
         raise _ArmSetupError(f"could not read the arm's settings: {exc}") from exc
+    run.timing = _timing_for_motions(run, base)
+    run.arm.timing = run.timing
     if info is not None and info["axisNum"] < 1:
         unreadable = f"getManipInfo answered axisNum {info['axisNum']}"
     if unreadable:
@@ -375,6 +378,23 @@ def _open(run: Session) -> None:
     _measure_link(run)
     _install_guard(run)
     run.recorder.case_id = None
+
+
+def _timing_for_motions(run, base) -> Timing:
+    """The run's timing with the longest motion the suite commands on this
+    arm: two of the envelope's largest steps at the slowest axis's reported
+    maximum speed and the speed ratio cap, with the longer of the minimum
+    acceleration times (the one in effect cannot be read; the suite's cases
+    set it where they depend on it). Unchanged where the speeds are unknown."""
+    speeds = base.max_speed_joint
+    if not speeds or min(speeds) <= 0:
+        return run.timing
+    envelope = run.profile.envelope
+    accel = max(base.min_accel_time_joint or 0.0, base.min_accel_time_cartesian or 0.0)
+    motion = motion_time_s(
+        2.0 * envelope.max_step_rad, speeds, envelope.speed_ratio_cap_percent, accel
+    )
+    return replace(run.timing, motion_s=motion)
 
 
 # The command cycle (s) the run's timing assumes when getManipInfo cannot say:
