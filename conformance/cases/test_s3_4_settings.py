@@ -1027,7 +1027,9 @@ def _tool_position(judge, rule, middle) -> list[float]:
 @given(data=st.data())
 def test_cartesian_box_round_trip(arm, middle, judge, jara, data):
     arm.reset()
-    here = _tool_position(judge, "MID.LIMIT.1", middle)
+    # Read once: the case moves nothing, and the draw's bounds must not follow
+    # the feedback's noise from one example to the next.
+    here = judge.once("tool", lambda: _tool_position(judge, "MID.LIMIT.1", middle))
     base = arm.baseline.soft_limit_cartesian
     # Sub-boxes of the arm's own box holding the tool: setting one can neither
     # widen the arm's limits nor leave the tool outside them.

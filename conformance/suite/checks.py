@@ -15,8 +15,9 @@ had not reached are reported as not judged by it, never as passed.
 
 from __future__ import annotations
 
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field
+from typing import Any
 
 from conformance.spec.ladder import Basis, StopBasis
 from conformance.spec.verdicts import Verdict, worst
@@ -120,6 +121,17 @@ class Judge:
     rule_operations: dict[str, frozenset[str]] = field(default_factory=dict)
     outcomes: dict[str, RuleOutcome] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    # Values a Hypothesis case reads once and draws around in every example
+    # (see once): a strategy whose bounds follow a noisy live reading changes
+    # between replays, which Hypothesis refuses (FlakyStrategyDefinition).
+    memo: dict[str, Any] = field(default_factory=dict)
+
+    def once(self, key: str, read: Callable[[], Any]) -> Any:
+        """``read()`` the first time this case asks for ``key``; the same value
+        in every later example of it."""
+        if key not in self.memo:
+            self.memo[key] = read()
+        return self.memo[key]
 
     # -- bookkeeping -------------------------------------------------------
     def _own(self, rule_id: str) -> str:

@@ -108,3 +108,10 @@ def test_code_names():
     assert code_name(-7) == "reserved code -7"
     assert code_name(-10001) == "vendor code -10001"
     assert code_name(3) == "undefined code 3"
+
+
+def test_once_reads_a_value_the_first_time_and_keeps_it():
+    judge = Judge(rule_ids=("MID.LIMIT.1",))
+    readings = iter([0.1, 0.2])
+    assert judge.once("tool", lambda: next(readings)) == 0.1
+    assert judge.once("tool", lambda: next(readings)) == 0.1  # no second read
