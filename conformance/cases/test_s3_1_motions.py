@@ -45,6 +45,7 @@ from conformance.cases._helpers import (
 )
 from conformance.cases._motion import start_joints, step, task_of, tolerances
 from conformance.link.urdf_model import UrdfError, UrdfModel
+from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
 from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
@@ -482,25 +483,66 @@ def test_circular_rel(arm, common, middle, judge, jara, session_):
 
 @pytest.mark.rules("MID.CIRC.2")
 def test_collinear_arc_is_refused(arm, common, middle, judge, jara, session_):
+    """Three points on one line, refused with VALUE_ERR and nothing moves.
+
+    The relative form is collinear by construction (via d/2 and target d
+    from where the arm is). The absolute one is built on the Cartesian
+    feedback, which is only as exact as its noise: judged where the profile
+    declares no more than the spec's default noise (a noisier reading puts
+    the three points only nearly on a line, which the arm may rightly run).
+    """
     rule = "MID.CIRC.2"
     cartesian_or_na(judge, rule, arm.axis_num, ops=CIRCULAR_MOTION_OPERATIONS)
     start, elbow, flag = current_pose(judge, rule, middle)
     target, t_elbow, t_flag = teach(arm, judge, rule, middle, step(arm, session_))
+    delta = np.asarray(target[:3, 3] - start[:3, 3], dtype=float)
+    via_rel = np.hstack([np.eye(3), (delta / 2.0).reshape(3, 1)])
+    target_rel = np.hstack([np.eye(3), delta.reshape(3, 1)])
+    _refused_arc(
+        judge,
+        rule,
+        common,
+        middle,
+        arm,
+        session_,
+        "moveCircularCartesianRel",
+        car_pos(jara, via_rel, elbow, flag),
+        car_pos(jara, target_rel, t_elbow, t_flag),
+    )
+    if session_.profile.feedback_noise > DEFAULT_FEEDBACK_NOISE_RAD:
+        judge.passed(
+            rule,
+            "the absolute form was not judged: the feedback's declared noise "
+            f"({session_.profile.feedback_noise:g}) keeps a line built on it from "
+            "being exact",
+        )
+        return
+    start, elbow, flag = current_pose(judge, rule, middle)
     via = start.copy()
     via[:, 3] = (start[:, 3] + target[:, 3]) / 2.0  # on the line start-target
-    before = joints_of(judge, rule, common)
-    reply = middle.call(
+    _refused_arc(
+        judge,
+        rule,
+        common,
+        middle,
+        arm,
+        session_,
         "moveCircularCartesianAbs",
         car_pos(jara, via, elbow, flag),
         car_pos(jara, target, t_elbow, t_flag),
     )
-    judge.expect_code(rule, reply, VALUE_ERR, "moveCircularCartesianAbs(collinear)")
+
+
+def _refused_arc(judge, rule, common, middle, arm, session_, op, via, target) -> None:
+    before = joints_of(judge, rule, common)
+    reply = middle.call(op, via, target)
+    judge.expect_code(rule, reply, VALUE_ERR, f"{op}(collinear)")
     time.sleep(arm.timing.state_lag_s)
     after = joints_of(judge, rule, common)
     judge.check(
         rule,
         max_abs_diff(before, after) <= tolerances(session_).reached_rad,
-        "getFeedbackPosJoint after the refused arc",
+        f"getFeedbackPosJoint after the refused {op}",
         "no motion",
         f"moved by {max_abs_diff(before, after):.3g}",
     )
