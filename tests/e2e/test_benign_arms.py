@@ -46,10 +46,9 @@ SUITE_SEED = 1
 # /tmp/benign_findings.md of the session that found them): rule -> finding.
 # Such an accusation is reported as a warning, not a failure; any other fails
 # the test. Remove an entry once the suite no longer makes it.
-KNOWN_ACCUSATIONS = {
-    "MID.FRAME.1": "F2: the suite judges the never-set base offset on an arm "
-    "whose offset a client set before the run",
-}
+# (Empty: F2, MID.FRAME.1 judging the never-set offset on an arm whose offset
+# was set before the run, was fixed in 404f444.)
+KNOWN_ACCUSATIONS: dict[str, str] = {}
 
 
 def _run(
