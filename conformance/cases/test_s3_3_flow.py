@@ -157,8 +157,14 @@ def _start_and_halt(
     return target, middle.call(op), queued
 
 
-def _rest(judge, rule: str, sampler: Sampler, arm, since: float) -> np.ndarray:
-    if not sampler.wait_rest(arm.timing.settle_s, since=since):
+def _rest(
+    judge, rule: str, sampler: Sampler, arm, since: float, paused: bool = False
+) -> np.ndarray:
+    """Where the arm came to rest after ``since``. A ``paused`` arm is known
+    at rest from its joints alone: its moving bit may read 1 while the halted
+    motion is pending (a Ruling's lenient alternative, STATE.MOVING's to
+    judge)."""
+    if not sampler.wait_rest(arm.timing.settle_s, since=since, bit=not paused):
         judge.fail(
             rule,
             "the arm after the command",
@@ -307,7 +313,7 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
     _check_halt_distance(judge, rule, sampler.trace, reply, cap, accel_s, tol, arm)
     _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
     _bits_after(
@@ -359,7 +365,7 @@ def test_motion_accepted_while_paused_waits_for_resume(
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
         what = "movePTPJointAbs while paused (accepted and queued)"
         queued = _queue(judge, rule, middle, start, what)
         _hold_still(judge, rule, common, arm, session_, "the paused arm after a move")
@@ -465,7 +471,7 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
         judge.expect_code(rule, middle.call("pause"), IGNORED, "pause when paused")
         _hold_still(judge, rule, common, arm, session_, "the arm paused twice")
         state = state_of(judge, rule, common)
@@ -558,7 +564,7 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
             judge, rule, sampler, middle, arm, session_, "pause"
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
-        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
         # "Short of the target" below needs a pause that reached the arm
         # before it arrived (a stalled host once sent it 0.009 rad short).
         _halted_in_time(judge, rule, sampler.trace, reply, target, tol, arm, cap)
@@ -713,7 +719,7 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
             judge, rule, sampler, middle, arm, session_, "pause", queue=[start]
         )
         judge.expect_code(rule, reply, OK, "pause while moving")
-        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
     judge.expect_code(rule, middle.call("stop"), OK, "stop while paused")
     _bits_after(
         judge,

@@ -229,29 +229,34 @@ class Sampler:
             return self.trace.states[-1] if self.trace.states else None
 
     def wait_rest(
-        self, timeout_s: float | None = None, since: float | None = None
+        self,
+        timeout_s: float | None = None,
+        since: float | None = None,
+        bit: bool = True,
     ) -> bool:
         """Block until the moving bit reads 0 in samples taken after ``since``
         (default: now) and the joints stay put; False on timeout.
 
         Does not rely on the bit alone: when the bit never showed motion, the
         joints must also have kept still for a few samples. Where getState
-        gives no sample at all (it raises, or answers NG), the joints alone
-        decide, still over ``Timing.still_window_s``.
+        gives no sample at all (it raises, or answers NG), or where the bit
+        is not the case's to rely on (``bit=False``: a paused arm, whose
+        moving bit a Ruling lets read 1 while the halted motion is pending),
+        the joints alone decide, still over ``Timing.still_window_s``.
         """
         since = time.monotonic() if since is None else since
         limit = time.monotonic() + (timeout_s or self.timing.settle_s)
         while time.monotonic() < limit and self.running:
-            if self._at_rest_since(since):
+            if self._at_rest_since(since, bit):
                 return True
             time.sleep(self.timing.poll_interval_s)
-        return self._at_rest_since(since)
+        return self._at_rest_since(since, bit)
 
-    def _at_rest_since(self, since: float) -> bool:
+    def _at_rest_since(self, since: float, bit: bool = True) -> bool:
         with self._lock:
             states = [s for s in self.trace.states if s.t >= since]
             joints = [s for s in self.trace.joints if s.t >= since]
-        bit_missing = "state" in self.kinds and self._state_unanswered()
+        bit_missing = "state" in self.kinds and (not bit or self._state_unanswered())
         if "state" in self.kinds and not bit_missing:
             if len(states) < REST_CONFIRM_SAMPLES:
                 return False
