@@ -31,6 +31,7 @@ from conformance.cases._helpers import (
     watch_state,
 )
 from conformance.spec import strategies as gen
+from conformance.spec.tolerances import unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
@@ -323,7 +324,7 @@ def test_motion_never_leaves_the_soft_limits(
         moved = joints_of(judge, rule, common)[: arm.axis_num]
         judge.check(
             rule,
-            max_abs_diff(moved, before) <= max(session_.profile.feedback_noise, 1e-6),
+            max_abs_diff(moved, before) <= unmoved_rad(session_.profile.feedback_noise),
             f"movePTPJointAbs({far}) refused with VALUE_ERR",
             "nothing moved",
             f"joints {moved}, before the command {before}",
@@ -577,7 +578,9 @@ def test_servo_off_stops_motion(arm, common, middle, judge, session_):
 
 @pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.SERVO.3")
-def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_info):
+def test_motions_refused_with_servo_off(
+    arm, common, middle, judge, jara, session_, manip_info
+):
     rule = "COMMON.SERVO.3"
     axis_num = manip_info["axisNum"]
     joints = joints_of(judge, rule, common)
@@ -609,7 +612,7 @@ def test_motions_refused_with_servo_off(arm, common, middle, judge, jara, manip_
     after = joints_of(judge, rule, common)
     judge.check(
         rule,
-        max_abs_diff(after, joints) <= 1e-6,
+        max_abs_diff(after, joints) <= unmoved_rad(session_.profile.feedback_noise),
         "getFeedbackPosJoint after the refused motions",
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",
@@ -807,7 +810,7 @@ def test_alarm_refuses_motion_and_servo_on(
     after = joints_of(judge, rule, common)
     judge.check(
         rule,
-        max_abs_diff(after, joints) <= 1e-6,
+        max_abs_diff(after, joints) <= unmoved_rad(session_.profile.feedback_noise),
         "getFeedbackPosJoint after the refused motion",
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",

@@ -46,7 +46,7 @@ from conformance.cases._helpers import (
 from conformance.cases._motion import start_joints, step, task_of, tolerances
 from conformance.link.urdf_model import UrdfError, UrdfModel
 from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
-from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
+from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE, unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     CIRCULAR_MOTION_OPERATIONS,
@@ -657,7 +657,7 @@ def test_every_motion_refused_with_servo_off(
     after = joints_of(judge, rule, common)
     judge.check(
         rule,
-        max_abs_diff(after, joints) <= 1e-6 + session_.profile.feedback_noise,
+        max_abs_diff(after, joints) <= unmoved_rad(session_.profile.feedback_noise),
         "getFeedbackPosJoint after the refused motions and servoON",
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",
@@ -686,7 +686,7 @@ def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
     after = joints_of(judge, rule, common)
     judge.check(
         rule,
-        max_abs_diff(after, before) <= 1e-6 + session_.profile.feedback_noise,
+        max_abs_diff(after, before) <= unmoved_rad(session_.profile.feedback_noise),
         "getFeedbackPosJoint after the refused motion",
         "nothing moved",
         f"moved by {max_abs_diff(after, before):.3g}",

@@ -27,6 +27,7 @@ import numpy as np
 import pytest
 
 from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
+from conformance.spec.tolerances import unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
@@ -542,7 +543,7 @@ def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_
     after = joints_of(judge, "MID.FLOW.3", common)
     judge.check(
         "MID.FLOW.3",
-        max_abs_diff(after, joints) <= max(session_.profile.feedback_noise, 1e-6),
+        max_abs_diff(after, joints) <= unmoved_rad(session_.profile.feedback_noise),
         "getFeedbackPosJoint after pause, resume and stop during the alarm",
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",

@@ -39,6 +39,7 @@ from conformance.spec.tolerances import (
     FRAME_TOLERANCE_M,
     ORTHONORMAL_TOLERANCE,
     READBACK_RELATIVE,
+    unmoved_rad,
 )
 from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
@@ -1121,7 +1122,7 @@ def test_cartesian_box_applies_to_joint_motions(
         moved = joints_of(judge, rule, common)[: arm.axis_num]
         judge.check(
             rule,
-            max_abs_diff(moved, start) <= max(noise, 1e-6),
+            max_abs_diff(moved, start) <= unmoved_rad(noise),
             "movePTPJointAbs refused with VALUE_ERR (its path leaves the box)",
             "nothing moved",
             f"joints {moved}, start {start}",

@@ -76,6 +76,16 @@ STILL_WINDOW_CYCLES = 10
 REST_NOISE_FACTOR = 4.0
 
 
+# Two joint readings around a refused command that differ by no more than
+# this (or the profile's feedback noise, peak to peak) show nothing moved.
+UNMOVED_RAD = 1e-6
+
+
+def unmoved_rad(feedback_noise: float) -> float:
+    """How far two readings may differ where nothing moved (rad or m)."""
+    return max(UNMOVED_RAD, feedback_noise)
+
+
 def still_rad(feedback_noise: float) -> float:
     """How far joint readings of an arm at rest may spread (rad or m)."""
     return max(DEPARTURE_THRESHOLD_RAD, REST_NOISE_FACTOR * feedback_noise)
