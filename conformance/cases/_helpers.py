@@ -90,6 +90,30 @@ def watch_state(
         time.sleep(poll_s)
 
 
+def bits_within_lag(
+    judge: Judge,
+    rule_id: str,
+    common: ArmClient,
+    arm: ArmState,
+    predicate,
+    what,
+    expected,
+) -> int:
+    """The first state that satisfies ``predicate`` within the state lag the
+    spec allows a bit to follow its event (getState polled); else the case
+    stops with a failure of ``rule_id`` (``what``, ``expected``)."""
+    seen: list[int] = []
+    limit = time.monotonic() + arm.timing.state_lag_s
+    while True:
+        state = state_of(judge, rule_id, common)
+        seen.append(state)
+        if predicate(state):
+            return state
+        if time.monotonic() > limit:
+            judge.fail(rule_id, what, expected, f"states {[hex(s) for s in seen[-3:]]}")
+        time.sleep(arm.timing.poll_interval_s)
+
+
 def wait_rest(common: ArmClient, rule_id: str, arm: ArmState) -> int | None:
     """The state once the arm is at rest after the motion the case just
     commanded (the moving bit clear and the joints still:

@@ -12,6 +12,7 @@ import time
 import pytest
 
 from conformance.cases._helpers import (
+    bits_within_lag,
     joints_of,
     max_abs_diff,
     state_of,
@@ -228,7 +229,6 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
     depth = session_.profile.queue_depth
     limit = depth + 1 if depth else QUEUE_PROBE_LIMIT
     refused = None
-    full_state = None
     state = state_of(judge, "STATE.BUFFER", common)
     judge.check(
         "STATE.BUFFER",
@@ -241,16 +241,6 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
         reply = middle.call("movePTPJointAbs", near if i % 2 == 0 else start)
         if reply.code == FULL_MOTION_QUEUE_ERR:
             refused = i
-            # The bit may follow the queue by the state lag the spec allows.
-            shown, seen = watch_state(
-                common,
-                "STATE.BUFFER",
-                lambda s: bool(s & STATE_BUFFER_FULL),
-                arm.timing.state_lag_s,
-                arm.timing.poll_interval_s,
-                judge=judge,
-            )
-            full_state = seen[-1] if shown is None else shown
             break
         judge.expect_code("MID.MOVE.3", reply, (OK,), f"motion {i + 1} into the queue")
     if refused is None:
@@ -259,13 +249,15 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
             "MID.MOVE.3",
             f"{limit} small queued motions never filled the queue",
         )
-    judge.check(
+    bits_within_lag(
+        judge,
         "STATE.BUFFER",
-        bool(full_state & STATE_BUFFER_FULL),
+        common,
+        arm,
+        lambda s: bool(s & STATE_BUFFER_FULL),
         f"getState within the state lag after motion {refused + 1} was refused "
         "for a full queue",
         "bit 0x08 = 1",
-        f"state 0x{full_state:08x}",
     )
     judge.passed("MID.MOVE.3", f"the queue took {refused} motions")
     judge.expect_code("STATE.BUFFER", middle.call("stop"), OK, "stop")

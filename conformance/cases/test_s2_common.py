@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from conformance.cases._alarm import need_alarm
 from conformance.cases._helpers import (
+    bits_within_lag,
     blocked_rest,
     joints_of,
     limit_seq,
@@ -415,21 +416,14 @@ def test_clear_alarms_clears(arm, common, judge, session_):
         "an empty list",
         f"{len(alarms)} alarms",
     )
-    # The bit may follow by the state lag the spec allows.
-    state, seen = watch_state(
+    bits_within_lag(
+        judge,
+        "STATE.ALARM",
         common,
-        "STATE.ALARM",
+        arm,
         lambda s: not s & STATE_ALARM,
-        arm.timing.state_lag_s,
-        arm.timing.poll_interval_s,
-        judge=judge,
-    )
-    judge.check(
-        "STATE.ALARM",
-        state is not None,
         "getState after clearAlarms, within the state lag",
         "bit 0x04 = 0",
-        f"states {[hex(s) for s in seen[-3:]]}",
     )
 
 
@@ -496,20 +490,14 @@ def test_servo_on_sets_bit_and_is_idempotent(arm, common, judge):
     judge.expect_code(
         "COMMON.SERVO.2", common.call("servoON"), OK, "servoON on a servo that is on"
     )
-    state, seen = watch_state(
+    bits_within_lag(
+        judge,
+        "STATE.SERVO",
         common,
-        "STATE.SERVO",
+        arm,
         lambda s: bool(s & STATE_SERVO),
-        arm.timing.state_lag_s,
-        arm.timing.poll_interval_s,
-        judge=judge,
-    )
-    judge.check(
-        "STATE.SERVO",
-        state is not None,
         "getState after a second servoON, within the state lag",
         "bit 0x01 = 1",
-        f"states {[hex(s) for s in seen[-3:]]}",
     )
 
 

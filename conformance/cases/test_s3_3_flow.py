@@ -26,7 +26,13 @@ import time
 import numpy as np
 import pytest
 
-from conformance.cases._helpers import joints_of, max_abs_diff, read, state_of
+from conformance.cases._helpers import (
+    bits_within_lag,
+    joints_of,
+    max_abs_diff,
+    read,
+    state_of,
+)
 from conformance.spec.tolerances import unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
@@ -264,20 +270,6 @@ def _hold_still(judge, rule: str, common, arm, session_, what: str) -> None:
         )
 
 
-def _bits_after(judge, rule: str, common, arm, predicate, what: str, expected: str):
-    """Poll getState up to the state lag for ``predicate``; fail otherwise."""
-    seen: list[int] = []
-    limit = time.monotonic() + arm.timing.state_lag_s
-    while True:
-        state = state_of(judge, rule, common)
-        seen.append(state)
-        if predicate(state):
-            return state
-        if time.monotonic() > limit:
-            judge.fail(rule, what, expected, f"states {[hex(s) for s in seen[-3:]]}")
-        time.sleep(arm.timing.poll_interval_s)
-
-
 def _pause_bit_unchanged(judge, rule: str, state: int, before: int, what: str):
     """An ignored pause: every bit as before; latching 0x10 passes leniently."""
     others = STATE_PAUSED
@@ -317,7 +309,7 @@ def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, sess
         _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
     _check_halt_distance(judge, rule, sampler.trace, reply, cap, accel_s, tol, arm)
     _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
-    _bits_after(
+    bits_within_lag(
         judge,
         rule,
         common,
@@ -399,7 +391,7 @@ def test_motion_accepted_while_paused_waits_for_resume(
             + (", then the queued one" if queued else ""),
         ),
     )
-    _bits_after(
+    bits_within_lag(
         judge,
         "MID.FLOW.2",
         common,
@@ -428,7 +420,7 @@ def test_pause_and_stop_with_servo_off_are_ignored(
     arm, common, middle, judge, session_
 ):
     judge.expect_code("MID.FLOW.1", common.call("servoOFF"), OK, "servoOFF")
-    _bits_after(
+    bits_within_lag(
         judge,
         "MID.FLOW.1",
         common,
@@ -571,7 +563,7 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
         _halted_in_time(judge, rule, sampler.trace, reply, target, tol, arm, cap)
         resumed = middle.call("resume")
         judge.expect_code(rule, resumed, OK, "resume")
-        _bits_after(
+        bits_within_lag(
             judge,
             rule,
             common,
@@ -675,7 +667,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
         "were discarded",
         f"at {stopped.tolist()}",
     )
-    _bits_after(
+    bits_within_lag(
         judge,
         rule,
         common,
@@ -722,7 +714,7 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
         judge.expect_code(rule, reply, OK, "pause while moving")
         halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
     judge.expect_code(rule, middle.call("stop"), OK, "stop while paused")
-    _bits_after(
+    bits_within_lag(
         judge,
         rule,
         common,
