@@ -38,7 +38,6 @@ from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
     OK,
-    STATE_ALARM,
     STATE_MOVING,
     STATE_PAUSED,
     STATE_SERVO,
@@ -524,13 +523,14 @@ def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_
                 f"unchanged: 0x{before:08x}",
                 f"0x{state:08x}",
             )
+        # The alarm still active, by its list (the bit is STATE.ALARM's).
+        alarms = read(judge, rule, common, "getActiveAlarm")
         judge.check(
             rule,
-            bool(state & STATE_ALARM)
-            and len(read(judge, rule, common, "getActiveAlarm")) >= 1,
-            f"the alarm after {op}",
-            "still active (the command was ignored)",
-            f"state 0x{state:08x}",
+            len(alarms) >= 1,
+            f"getActiveAlarm after {op}",
+            "the alarm still listed (the command was ignored)",
+            "an empty list",
         )
     after = joints_of(judge, "MID.FLOW.3", common)
     judge.check(
