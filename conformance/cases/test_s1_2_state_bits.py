@@ -68,6 +68,20 @@ def test_moving_bit_follows_the_motion(arm, common, middle, judge, session_):
         f"movePTPJointAbs({target})",
     )
     state = _see_moving(common, "STATE.MOVING", arm, judge)
+    if state is None:
+        here = joints_of(judge, "STATE.MOVING", common)[: arm.axis_num]
+        if (
+            max_abs_diff(here, target)
+            <= MotionTolerances.for_session(session_).reached_rad
+        ):
+            # Over within the state lag: no motion left to show in the bit
+            # (a motion that fast is its speed rules' to judge).
+            judge.blocked(
+                "STATE.MOVING",
+                "movePTPJointAbs",
+                "OK (0), and the arm was at its target before the state lag "
+                f"({arm.timing.state_lag_s:.3f} s) had passed",
+            )
     judge.check(
         "STATE.MOVING",
         state is not None,
@@ -141,6 +155,24 @@ def _pause_took_effect(judge, rule, common, arm, session_, target) -> None:
         )
 
 
+def _stop_kept_the_pause(judge, rule, common, middle, arm, session_) -> None:
+    """The bit still reads paused after stop: so may the arm, if the stop
+    kept the pause and its halted motion (MID.FLOW.3's to judge). A resume
+    tells: the arm moves on only if they remained; then the case is blocked
+    by stop, else the bit is wrong."""
+    before = joints_of(judge, rule, common)
+    middle.call("resume")
+    time.sleep(arm.timing.state_lag_s)
+    after = joints_of(judge, rule, common)
+    if max_abs_diff(after, before) > MotionTolerances.for_session(session_).departure:
+        judge.blocked(
+            rule,
+            "stop",
+            "OK (0), yet the pause and its halted motion remained (a resume "
+            "moved the arm on)",
+        )
+
+
 @pytest.mark.rules("STATE.PAUSE")
 def test_pause_bit(arm, common, middle, judge, session_):
     rule = "STATE.PAUSE"
@@ -203,6 +235,8 @@ def test_pause_bit(arm, common, middle, judge, session_):
             arm.timing.poll_interval_s,
             judge=judge,
         )
+        if state is None:
+            _stop_kept_the_pause(judge, rule, common, middle, arm, session_)
         judge.check(
             rule,
             state is not None,
@@ -269,6 +303,17 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
         arm.timing.poll_interval_s,
         judge=judge,
     )
+    if state is None:
+        # The bit says the queue is still full: so may the queue itself, if
+        # the stop kept it (MID.FLOW.3's to judge), and then the bit is true.
+        probe = middle.call("movePTPJointAbs", start)
+        if probe.code == FULL_MOTION_QUEUE_ERR:
+            judge.blocked(
+                "STATE.BUFFER",
+                "stop",
+                "OK (0), yet the queue stayed full (a further motion still "
+                "answered FULL_MOTION_QUEUE_ERR)",
+            )
     judge.check(
         "STATE.BUFFER",
         state is not None,
