@@ -1018,7 +1018,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "arc_misses_via",
-        ("MID.CIRC.1",),
+        # Every arc runs as a line: the relative one too (MID.CIRC.3), and a
+        # collinear one is run instead of refused (MID.CIRC.2).
+        ("MID.CIRC.1", "MID.CIRC.2", "MID.CIRC.3"),
         "moveCircularCartesianAbs/Rel go straight to the target, missing the via point",
         engine=_ArcMissesViaEngine,
     ),
