@@ -345,6 +345,20 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
             "MID.MOVE.7",
             "MID.SPEED.2",
             "MID.ACCEL.3",
+            # The suite provokes an alarm by a motion past a soft limit (or an
+            # emergency stop it cannot ask for): none can start here, so the
+            # alarm rules have nothing to observe. STATE.RESERVED watches the
+            # bits of a motion too.
+            "STATE.ALARM",
+            "STATE.RESERVED",
+            "COMMON.ALARM.1",
+            "COMMON.ALARM.2",
+            "COMMON.ALARM.3",
+            "MID.MOVE.2",
+            # what a refusal kept cannot be read back (RET.2); RET.3 probes
+            # the motions with the servo off and on, from the feedback pose.
+            "RET.2",
+            "RET.3",
         ),
         common=_answering(
             CommonServant,

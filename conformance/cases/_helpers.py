@@ -23,6 +23,11 @@ from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.checks import Blocked, CaseError, Judge, describe_reply
 from conformance.suite.preconditions import SPEED_CARTESIAN, Blocker
 
+# The range each axis's invalid values are drawn around when the arm's joint
+# soft limits cannot be read (rad): a refusal that needs only the axis count
+# (COMMON.LIMIT.3, MID.HOME.2) is still judged.
+STAND_IN_LIMIT_RAD = (-1.0, 1.0)
+
 
 def limits(limit_seq) -> list[tuple[float, float]]:
     return [(float(v.lower), float(v.upper)) for v in limit_seq]

@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 
 from conformance.cases._alarm import need_alarm
 from conformance.cases._helpers import (
+    STAND_IN_LIMIT_RAD,
     bits_within_lag,
     blocked_rest,
     joints_of,
@@ -64,9 +65,6 @@ from conformance.suite.preconditions import (
 from conformance.suite.results import OPERATOR, OptInMissing
 
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
-# The range each axis's invalid limits are drawn around when the arm's own
-# cannot be read (COMMON.LIMIT.3 needs only the axis count).
-STAND_IN_LIMIT_RAD = (-1.0, 1.0)
 
 
 # -- COMMON.INFO ---------------------------------------------------------------

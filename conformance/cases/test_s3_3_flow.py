@@ -594,9 +594,12 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
     )
 
 
-@pytest.mark.needs(*JOINT_MOTION)
+@pytest.mark.needs(AT_REST, NO_ALARM)
 @pytest.mark.rules("MID.FLOW.2")
 def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_):
+    """A resume at rest needs nothing but rest: it is judged first, on an arm
+    that cannot move too; the motion that the second resume meets needs the
+    joint motion's preconditions from there on."""
     _full_only(session_, "flow_commands_ignored_during_alarm")
     rule = "MID.FLOW.2"
     tol = _tol(session_)
@@ -612,6 +615,7 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
         f"0x{state:08x}",
     )
     _hold_still(judge, rule, common, arm, session_, "the arm after resume at rest")
+    arm.require(JOINT_MOTION)
     with Sampler.for_session(session_, cartesian=False) as sampler:
         target, reply, _ = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "resume"

@@ -25,6 +25,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 
 from conformance.cases._helpers import (
+    STAND_IN_LIMIT_RAD,
     joints_of,
     limit_seq,
     max_abs_diff,
@@ -66,6 +67,7 @@ from conformance.suite.motion_checks import (
     speed_within,
 )
 from conformance.suite.preconditions import (
+    AXES,
     JOINT_MOTION,
     SETTINGS_IN_LIMITS,
     SETTINGS_ONLY,
@@ -471,11 +473,15 @@ def test_min_accel_time_invalid_is_refused(arm, middle, judge, kind, data):
 @given(data=st.data())
 def test_accel_time_below_minimum_is_refused(arm, middle, judge, kind, data):
     arm.reset()
-    minimum = _min_accel(judge, "MID.ACCEL.2", middle, kind)
-    bad = data.draw(
-        st.one_of(gen.time_below_minimum_s(minimum), gen.invalid_time_s()),
-        label="time_s",
+    # The minimum is positive (MID.ACCEL.1): a time <= 0 or NaN is below it
+    # whatever it is, so the refusal is judged where the minimum is unreadable.
+    minimum_reply = middle.call(f"getMinAccelTime{kind}")
+    below = (
+        [gen.time_below_minimum_s(float(minimum_reply.value))]
+        if minimum_reply.code == OK
+        else []
     )
+    bad = data.draw(st.one_of(*below, gen.invalid_time_s()), label="time_s")
     judge.expect_code(
         "MID.ACCEL.2",
         middle.call(f"setAccelTime{kind}", bad.value),
@@ -1339,9 +1345,14 @@ def test_control_point_offset_changes_feedback(
     if first.code != OK:
         # Without the feedback the rule has no evidence and the offset found
         # could not be put back anyway; the setter's own reply is still the
-        # rule's (one that is no code at all fails it), then the feedback
-        # blocks it.
-        judge.usable(rule, middle.call("setControlPointOffset", IDENTITY_HG))
+        # rule's: the identity (the flange itself) is an offset every arm at
+        # rest takes. Then the feedback blocks the rule.
+        judge.expect_code(
+            rule,
+            middle.call("setControlPointOffset", IDENTITY_HG),
+            OK,
+            "setControlPointOffset(identity), Cartesian feedback unreadable",
+        )
     t0, _, _ = _pose(judge, rule, middle)
     judge.expect_code(
         rule,
@@ -1492,24 +1503,32 @@ def test_home_round_trip(arm, middle, judge, session_, data):
     )
 
 
-@pytest.mark.needs(*SETTINGS_ONLY)
+@pytest.mark.needs(*SETTINGS_ONLY, AXES)
 @pytest.mark.rules("MID.HOME.2")
 @given(data=st.data())
 def test_home_invalid_is_refused(arm, common, middle, judge, data):
+    """The refusal needs only the axis count: where the joint soft limits
+    cannot be read, only values invalid whatever they are (wrong length, NaN)
+    are drawn, around STAND_IN_LIMIT_RAD; that the old home stays is then
+    blocked by getHome if it cannot be read, after the refusal is judged."""
     arm.reset()
     rule = "MID.HOME.2"
-    before = _home(judge, rule, middle)
-    limits = [
-        (float(v.lower), float(v.upper))
-        for v in read(judge, rule, common, "getSoftLimitJoint")
-    ]
-    bad = data.draw(
-        st.one_of(gen.invalid_joint_pos(limits), gen.joint_pos_outside(limits)),
-        label="home",
-    )
+    before_reply = middle.call("getHome")
+    known = arm.baseline.soft_limit_joint
+    if known:
+        candidates = st.one_of(
+            gen.invalid_joint_pos(known), gen.joint_pos_outside(known)
+        )
+    else:
+        candidates = gen.invalid_joint_pos(
+            [STAND_IN_LIMIT_RAD] * arm.axis_num,
+            kinds=(gen.InvalidKind.WRONG_LENGTH, gen.InvalidKind.NAN),
+        )
+    bad = data.draw(candidates, label="home")
     judge.expect_code(
         rule, middle.call("setHome", bad.value), VALUE_ERR, f"setHome with {bad.reason}"
     )
+    before = [float(v) for v in judge.value(rule, before_reply, "getHome")]
     after = _home(judge, rule, middle)
     judge.check(
         rule,
