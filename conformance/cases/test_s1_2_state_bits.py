@@ -30,7 +30,7 @@ from conformance.spec.vocabulary import (
     STATE_PAUSED,
 )
 from conformance.suite.link_timing import MotionTolerances
-from conformance.suite.preconditions import JOINT_MOTION
+from conformance.suite.preconditions import JOINT_MOTION, MOTION_OVER_UNWATCHED
 
 # Every case here moves the arm in joint space only.
 pytestmark = pytest.mark.needs(*JOINT_MOTION)
@@ -79,7 +79,8 @@ def test_moving_bit_follows_the_motion(arm, common, middle, judge, session_):
             judge.blocked(
                 "STATE.MOVING",
                 "movePTPJointAbs",
-                "OK (0), and the arm was at its target before the state lag "
+                MOTION_OVER_UNWATCHED,
+                detail="the arm was at its target before the state lag "
                 f"({arm.timing.state_lag_s:.3f} s) had passed",
             )
     judge.check(

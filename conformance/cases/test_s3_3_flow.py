@@ -54,6 +54,7 @@ from conformance.suite.motion_checks import (
 from conformance.suite.preconditions import (
     AT_REST,
     JOINT_MOTION,
+    MOTION_OVER_UNWATCHED,
     NO_ALARM,
     SERVO_ON,
     Blocker,
@@ -156,8 +157,9 @@ def _start_and_halt(
             Blocker(
                 "",
                 "movePTPJointAbs",
-                f"OK (0), yet the arm was never seen {HALT_AT_FRACTION:.0%} of "
-                "its step along (a motion to halt part-way)",
+                MOTION_OVER_UNWATCHED,
+                f"never seen {HALT_AT_FRACTION:.0%} of its step along, for a "
+                f"{op} part-way",
             ),
         )
     return target, middle.call(op), queued

@@ -123,7 +123,7 @@ def _as_precondition(name: str, exc: ArmStateError) -> Blocker:
         return Blocker(name, "", str(exc))
     if exc.blocker.precondition:
         return exc.blocker  # already a precondition's (the start's readings)
-    return Blocker(name, exc.blocker.operation, exc.blocker.reply)
+    return Blocker(name, exc.blocker.operation, exc.blocker.reply, exc.blocker.detail)
 
 
 class ArmStateError(Exception):

@@ -190,12 +190,15 @@ class Judge:
         self._stopping()
         raise NotApplicable(rule_id, reason)
 
-    def blocked(self, rule_id: str, operation: str, reply: str) -> None:
-        """Stop the case: ``operation``'s reply (``reply``, as said) left the
-        rule without evidence, and that operation's own rule judges it."""
+    def blocked(
+        self, rule_id: str, operation: str, reply: str, detail: str = ""
+    ) -> None:
+        """Stop the case: ``operation``'s reply (``reply``, as said; what the
+        case saw of it in ``detail``) left the rule without evidence, and that
+        operation's own rule judges it."""
         self._own(rule_id)
         self._stopping()
-        raise Blocked(rule_id, Blocker("", operation, reply))
+        raise Blocked(rule_id, Blocker("", operation, reply, detail))
 
     def error(self, rule_id: str, message: str) -> None:
         self._own(rule_id)

@@ -76,6 +76,11 @@ SETTINGS_ONLY: frozenset[str] = frozenset({AT_REST, NO_ALARM, SETTINGS})
 SETTINGS_IN_LIMITS: frozenset[str] = SETTINGS_ONLY | {AXES, JOINT_LIMITS}
 
 
+# What a motion command's blocker says when the motion it started was over
+# before a case could watch it (an arm whose motions complete at once): one
+# cause, however each case noticed it (the blocker's detail says how).
+MOTION_OVER_UNWATCHED = "OK (0), and the motion was over before it could be watched"
+
 # The reply of a call that outlived its deadline (or was not made again after
 # one did): whatever the ORB said, the cause is the same.
 NEVER_ANSWERED = "never answered"
@@ -107,6 +112,9 @@ class Blocker:
     precondition: str  # a key of PRECONDITIONS, or "" (a case's own need)
     operation: str  # the IDL operation, or "" when no single call is to blame
     reply: str  # what it answered ("NG", "CORBA exception BAD_PARAM (...)")
+    # What this case saw of it, said after the cause but not part of it: two
+    # cases that met the same defect differently share one cause.
+    detail: str = ""
 
     @property
     def cause(self) -> str:
@@ -123,7 +131,8 @@ class Blocker:
     def message(self) -> str:
         """``blocked: the servo could not be switched on: servoON answered NG``."""
         unmet = PRECONDITIONS.get(self.precondition, self.precondition)
-        return f"blocked: {unmet}: {self.cause}" if unmet else f"blocked: {self.cause}"
+        said = f"blocked: {unmet}: {self.cause}" if unmet else f"blocked: {self.cause}"
+        return f"{said} ({self.detail})" if self.detail else said
 
     def to_json(self) -> dict[str, str]:
         return {
@@ -131,4 +140,5 @@ class Blocker:
             "operation": self.operation,
             "reply": self.reply,
             "cause": self.cause,
+            "detail": self.detail,
         }
