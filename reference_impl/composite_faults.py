@@ -225,9 +225,9 @@ _RUNNING_MOTION_RULES = (
     "MID.FLOW.3",
 )
 
-# The rules of the Cartesian motion commands' own rows (and section 3.2's
-# for a six-axis arm).
-_CARTESIAN_MOTION_RULES = (
+# The rules of the Cartesian motion commands' own rows, and section 3.2's
+# for a six-axis arm.
+_CARTESIAN_ROW_RULES = (
     "MID.PTP.C.1",
     "MID.PTP.C.2",
     "MID.LIN.1",
@@ -236,8 +236,8 @@ _CARTESIAN_MOTION_RULES = (
     "MID.CIRC.1",
     "MID.CIRC.2",
     "MID.CIRC.3",
-    "MID.AXES.6",
 )
+_CARTESIAN_MOTION_RULES = (*_CARTESIAN_ROW_RULES, "MID.AXES.6")
 
 COMPOSITE_FAULTS: tuple[Fault, ...] = (
     Fault(
@@ -259,6 +259,9 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
             "MID.SPEED.4",
             "MID.FLOW.1",
             "MID.FLOW.2",
+            # the Cartesian motions raise NO_IMPLEMENT: their rows (asked with
+            # the servo off, moving nothing: no speed ratio needed)
+            *_CARTESIAN_ROW_RULES,
             # setSpeedCartesian's reply cannot be marshalled
             "MID.SPEED.1",
             # instant motions: unbounded speed and acceleration, at any ratio
@@ -276,11 +279,12 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         "never seen set and the queue never fills)",
         composite=True,
         # No motion lasts long enough to be watched. No Cartesian motion may be
-        # commanded: a client must set the Cartesian speed ratio first (the
-        # initial one is 0 %, spec 3.4), and setSpeedCartesian never answers;
-        # so their NO_IMPLEMENT is RET.1's alone. MID.MOVE.6: neither can the
-        # box be read or set.
-        may_block=(*_RUNNING_MOTION_RULES, *_CARTESIAN_MOTION_RULES, "MID.MOVE.6"),
+        # commanded to move: a client must set the Cartesian speed ratio first
+        # (the initial one is 0 %, spec 3.4), and setSpeedCartesian never
+        # answers; so what the motions do (MID.AXES.6) is not judged, only that
+        # they are missing. MID.MOVE.6: neither can the box be read or set;
+        # RET.2: nor can what a refused setSoftLimitCartesian kept be read.
+        may_block=(*_RUNNING_MOTION_RULES, "MID.AXES.6", "MID.MOVE.6", "RET.2"),
         engine=_StubHeavyEngine,
         middle=_no_implement(
             _MalformedSpeedCartesianMiddle, STUB_NO_IMPLEMENT_OPERATIONS

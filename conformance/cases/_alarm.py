@@ -3,8 +3,9 @@ rules need one (COMMON.ALARM.*, MID.MOVE.2, ...).
 
 The alarm itself is provoked by ``conformance.suite.arm_state``; this decides
 whether the suite provokes it or the emergency stop is pressed, and stops the
-case as ``not_applicable`` when neither can, or as ``skipped`` ("needs
---operator") when the profile says a person must act and the run has none.
+case as ``skipped`` ("needs --operator") when the profile says a person must
+act, or the suite cannot bring an alarm about, and the run has no operator;
+with one, a stop that brings no alarm blocks the case (``error``).
 """
 
 from __future__ import annotations
@@ -34,8 +35,17 @@ def need_alarm(arm, judge, rule_id: str, session_) -> None:
         if attempt.outcome != "alarm" and operator:
             attempt = arm.press_emergency_stop()
     if attempt.outcome != "alarm":
-        judge.not_applicable(
-            rule_id,
-            f"no alarm could be brought about ({attempt.outcome}: {attempt.detail})"
-            + ("" if operator else "; with --operator a person may press an e-stop"),
+        no_alarm(judge, rule_id, attempt, operator)
+
+
+def no_alarm(judge, rule_id: str, attempt, operator: bool) -> None:
+    """Stop a case whose alarm could not be brought about. The rule applies
+    all the same: without an operator the case is left out for want of one
+    (``skipped``, ``needs --operator``: a person may press the emergency
+    stop); with one, it is blocked by what the attempt met."""
+    what = f"no alarm could be brought about ({attempt.outcome}: {attempt.detail})"
+    if not operator:
+        raise OptInMissing(
+            rule_id, OPERATOR, f"{what}; a person may press the emergency stop"
         )
+    judge.blocked(rule_id, "", what)

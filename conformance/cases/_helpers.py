@@ -11,6 +11,7 @@ import time
 from dataclasses import dataclass
 
 from conformance.link.client import ArmClient, Reply
+from conformance.spec.tolerances import unmoved_rad
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
     CARTESIAN_MOTION_OPERATIONS,
@@ -21,7 +22,12 @@ from conformance.spec.vocabulary import (
 )
 from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.checks import Blocked, CaseError, Judge, describe_reply
-from conformance.suite.preconditions import SPEED_CARTESIAN, Blocker
+from conformance.suite.link_timing import MotionTolerances
+from conformance.suite.preconditions import (
+    MOTION_OVER_UNWATCHED,
+    SPEED_CARTESIAN,
+    Blocker,
+)
 
 # The range each axis's invalid values are drawn around when the arm's joint
 # soft limits cannot be read (rad): a refusal that needs only the axis count
@@ -196,6 +202,34 @@ def motion_args(op: str, jara, joints: list[float], pose, axis_num: int):
     return ()
 
 
+def still_cartesian_args(arm: ArmState, middle, jara, op: str, session_):
+    """Arguments for the Cartesian motion ``op`` that move no arm, or the
+    blocker that leaves none: ``(args, None)`` or ``((), blocker)``.
+
+    Where the arm stands (a zero delta, or the pose read) once the Cartesian
+    speed ratio is set: the suite's guard sends no Cartesian motion before.
+    Else a NaN target, which every arm refuses, where invalid motions are
+    allowed (a case marked ``invalid_motion``, ``where_needed=True`` where it
+    must also run without them).
+    """
+    blocker = arm.establish(frozenset({SPEED_CARTESIAN})).get(SPEED_CARTESIAN)
+    if blocker is None:
+        if op.endswith("Rel"):
+            return motion_args(op, jara, [], None, arm.axis_num), None
+        reply = middle.call("getFeedbackPosCartesian")
+        if reply.reply_class in BROKEN_LINK:
+            raise ArmStateError(describe_reply(reply), link_broken=True)
+        if reply.code == OK and len(reply.outs) == 1:
+            return motion_args(op, jara, [], reply.outs[0], arm.axis_num), None
+        blocker = Blocker("", "getFeedbackPosCartesian", describe_reply(reply))
+    if session_.invalid_motions_allowed:
+        nan = jara.CarPosWithElbow(
+            carPos=[[math.nan] * 4 for _ in range(3)], elbow=0.0, structFlag=0
+        )
+        return (nan, nan) if op.startswith("moveCircular") else (nan,), None
+    return (), blocker
+
+
 def zero_delta(jara):
     identity = [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]
     return jara.CarPosWithElbow(carPos=identity, elbow=0.0, structFlag=0)
@@ -211,20 +245,86 @@ def send(client: ArmClient, op: str, *args) -> Reply:
 
 def start_motion(arm: ArmState, common, middle, judge: Judge, rule_id: str, session_):
     """Send a PTP joint step inside the envelope and wait until it is seen
-    moving; the case is not applicable when the motion ends unseen. Returns
-    the target."""
+    running (:func:`see_motion`; else :func:`motion_unseen` stops the case).
+    Returns the target."""
     envelope = session_.profile.envelope
     target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
+    start = joints_of(judge, rule_id, common)
     judge.expect_code(
         rule_id, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
     )
-    state, _ = watch_state(
-        common,
-        rule_id,
-        lambda s: bool(s & STATE_MOVING),
-        arm.timing.state_lag_s,
-        arm.timing.poll_interval_s,
-    )
-    if state is None:
-        judge.not_applicable(rule_id, "the motion ended before it could be seen moving")
+    if not see_motion(judge, rule_id, common, arm, start, target, session_):
+        motion_unseen(judge, rule_id, common, arm, target, session_)
     return target
+
+
+def see_motion(
+    judge: Judge, rule_id: str, common, arm: ArmState, start, target, session_
+) -> bool:
+    """Whether the motion just accepted from ``start`` to ``target`` is seen
+    running within the state lag, by either instrument: bit 0x02 set, or the
+    joints away from the start and short of the target (so a case that needs
+    a running motion does not rest on the bit alone; the bit's timing is
+    STATE.MOVING's). A getFeedbackPosJoint that does not answer OK stops the
+    case, judged for ``rule_id``; a getState that does not, does not."""
+    noise = session_.profile.feedback_noise
+    moved = unmoved_rad(noise)
+    reached = MotionTolerances.for_session(session_).reached_rad
+    axes = arm.axis_num
+    limit = time.monotonic() + arm.timing.state_lag_s
+    while True:
+        # A getState that does not answer leaves the joints to tell.
+        state = common.call("getState")
+        if state.reply_class in BROKEN_LINK:
+            raise CaseError(rule_id, f"getState: {describe_reply(state)}")
+        if state.code == OK and int(state.value) & STATE_MOVING:
+            return True
+        here = joints_of(judge, rule_id, common)[:axes]
+        if (
+            max_abs_diff(here, start[:axes]) > moved
+            and max_abs_diff(here, target) > reached
+        ):
+            return True
+        if time.monotonic() > limit:
+            return False
+        time.sleep(arm.timing.poll_interval_s)
+
+
+def still_running(
+    judge: Judge, rule_id: str, common, arm: ArmState, target, session_
+) -> bool:
+    """Whether the motion to ``target`` still runs: by bit 0x02 where getState
+    answers, else by the joints short of the target."""
+    state = common.call("getState")
+    if state.reply_class in BROKEN_LINK:
+        raise CaseError(rule_id, f"getState: {describe_reply(state)}")
+    if state.code == OK:
+        return bool(int(state.value) & STATE_MOVING)
+    here = joints_of(judge, rule_id, common)[: arm.axis_num]
+    return (
+        max_abs_diff(here, target) > MotionTolerances.for_session(session_).reached_rad
+    )
+
+
+def motion_unseen(
+    judge: Judge, rule_id: str, common, arm: ArmState, target, session_
+) -> None:
+    """Stop a case that needed the accepted motion to ``target`` seen running
+    (bit 0x02 within the state lag) and did not see it: blocked by the motion
+    where the arm was at its target already (over before it could be
+    watched), else by the bit (STATE.MOVING's rule judges it)."""
+    here = joints_of(judge, rule_id, common)[: arm.axis_num]
+    lag = f"the state lag ({arm.timing.state_lag_s:.3f} s)"
+    if max_abs_diff(here, target) <= MotionTolerances.for_session(session_).reached_rad:
+        judge.blocked(
+            rule_id,
+            "movePTPJointAbs",
+            MOTION_OVER_UNWATCHED,
+            detail=f"the arm was at its target before {lag} had passed",
+        )
+    judge.blocked(
+        rule_id,
+        "getState",
+        "bit 0x02 never set while an accepted motion ran",
+        detail=f"not within {lag}; the arm was short of its target",
+    )

@@ -6,21 +6,25 @@ cases make sure every operation is called at least once in a plain state.
 
 from __future__ import annotations
 
+import math
 import time
 
 import pytest
 
 from conformance.cases._helpers import (
+    STAND_IN_LIMIT_RAD,
     joints_of,
     limit_seq,
     limits,
     max_abs_diff,
     motion_args,
     read,
+    still_cartesian_args,
     watch_state,
 )
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
+    CARTESIAN_MOTION_OPERATIONS,
     COMMON_OPERATIONS,
     GETTERS,
     MIDDLE_OPERATIONS,
@@ -31,8 +35,8 @@ from conformance.spec.vocabulary import (
     STATE_SERVO,
     ReplyClass,
 )
-from conformance.suite.checks import CaseError, describe_reply
-from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY
+from conformance.suite.checks import Blocked, CaseError, describe_reply
+from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY, SPEED_CARTESIAN
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)
 # Every getter of each interface, in the IDL's order.
@@ -139,50 +143,112 @@ def test_refused_motion_moves_nothing(arm, common, middle, judge, session_):
 @pytest.mark.needs(*SETTINGS_ONLY)
 @pytest.mark.rules("RET.2")
 def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip_info):
+    """Three setters sent a value every arm refuses, each read back after.
+
+    The invalid values need nothing read (a NaN home, a box with lower >
+    upper, one joint range short), so each setter is asked even where its
+    getter does not answer. Only a refusal (a code, not OK) is RET.2's: then
+    the value read before must be read again, and where it could not be read
+    the rule is blocked by that getter, after the other setters are judged.
+    An exception is no refusal (RET.1 judges it), and an OK is the setter's
+    own rule's to fail."""
     n = manip_info["axisNum"]
-    home = read(judge, "RET.2", middle, "getHome")
-    reply = middle.call("setHome", [float("nan")] * n)
-    if reply.code != OK:
+    stand_in = [STAND_IN_LIMIT_RAD] * n
+    unread: list = []
+
+    def kept(client, getter, setter, bad_args, same, what: str) -> None:
+        before = client.call(getter)
+        reply = client.call(setter, *bad_args(before))
+        if reply.code is None or reply.code == OK:
+            return  # no refusal to judge here
+        if before.code != OK:
+            unread.append(before)
+            return
+        old = before.outs[0] if len(before.outs) == 1 else before.outs
+        now = read(judge, "RET.2", client, getter)
         judge.check(
             "RET.2",
-            list(read(judge, "RET.2", middle, "getHome")) == list(home),
-            "getHome after a refused setHome(NaN)",
-            f"the old home {list(home)}",
-            "a changed home",
+            same(now, old),
+            f"{getter} after a refused {setter} ({what})",
+            f"the old value {old}",
+            f"{now}",
         )
-    box = read(judge, "RET.2", middle, "getSoftLimitCartesian")
-    swapped = [jara.LimitValue(upper=v.lower - 1.0, lower=v.upper) for v in box]
-    reply = middle.call("setSoftLimitCartesian", *swapped)
-    if reply.code != OK:
-        now = read(judge, "RET.2", middle, "getSoftLimitCartesian")
-        judge.check(
-            "RET.2",
-            limits(now) == limits(box),
-            "getSoftLimitCartesian after a refused set (lower > upper)",
-            f"the old box {limits(box)}",
-            f"{limits(now)}",
-        )
-    joint = read(judge, "RET.2", common, "getSoftLimitJoint")
-    reply = common.call("setSoftLimitJoint", limit_seq(jara, limits(joint)[:-1]))
-    if reply.code != OK:
-        now = read(judge, "RET.2", common, "getSoftLimitJoint")
-        judge.check(
-            "RET.2",
-            limits(now) == limits(joint),
-            "getSoftLimitJoint after a refused set (one range short)",
-            f"the old limits {limits(joint)}",
-            f"{limits(now)}",
-        )
+
+    def box_of(before):
+        if before.code == OK:
+            return [
+                jara.LimitValue(upper=v.lower - 1.0, lower=v.upper) for v in before.outs
+            ]
+        return [jara.LimitValue(upper=lo, lower=hi) for lo, hi in stand_in[:3]]
+
+    def joint_short(before):
+        known = limits(before.outs[0]) if before.code == OK else stand_in
+        return (limit_seq(jara, known[:-1]),)
+
+    kept(
+        middle,
+        "getHome",
+        "setHome",
+        lambda _before: ([float("nan")] * n,),
+        lambda now, old: list(now) == list(old),
+        "NaN",
+    )
+    kept(
+        middle,
+        "getSoftLimitCartesian",
+        "setSoftLimitCartesian",
+        box_of,
+        lambda now, old: limits(now) == limits(old),
+        "lower > upper",
+    )
+    kept(
+        common,
+        "getSoftLimitJoint",
+        "setSoftLimitJoint",
+        joint_short,
+        lambda now, old: limits(now) == limits(old),
+        "one range short",
+    )
+    if unread:
+        judge.blocked("RET.2", unread[0].record.op, describe_reply(unread[0]))
     judge.passed("RET.2")
 
 
+@pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("RET.3")
 @pytest.mark.invalid_motion("a NaN joint target and a gripper ratio past 100 %")
-def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_info):
-    """Each operation answering NOT_IMPLEMENTED answers it in every state."""
+def test_not_implemented_is_consistent(
+    arm, common, middle, judge, jara, manip_info, session_
+):
+    """Each operation answering NOT_IMPLEMENTED answers it in every state.
+
+    Every motion is asked with the servo off, then what answered
+    NOT_IMPLEMENTED again with the servo on: first with arguments that keep
+    the arm where it is, then with invalid ones (a NaN joint target, a gripper
+    ratio past 100 %, and a NaN Cartesian target for a Cartesian motion whose
+    speed ratio or pose cannot be had, still_cartesian_args). The invalid
+    ones go last: the suite's guard holds every valid motion after an invalid
+    one the arm did not refuse."""
     n = manip_info["axisNum"]
     joints = joints_of(judge, "RET.3", common)
-    pose = read(judge, "RET.3", middle, "getFeedbackPosCartesian")
+    calls: list[tuple[str, tuple]] = []  # (op, args) that keep the arm still
+    invalid: list[tuple[str, tuple]] = [
+        ("movePTPJointAbs", ([float("nan")] * n,)),
+        ("moveGripper", (101,)),
+    ]
+    unsent: list = []
+    speed_known = not arm.establish(frozenset({SPEED_CARTESIAN}))
+    for op in MOTION_OPERATIONS:
+        if op not in CARTESIAN_MOTION_OPERATIONS:
+            calls.append((op, motion_args(op, jara, joints, None, n)))
+            continue
+        args, blocker = still_cartesian_args(arm, middle, jara, op, session_)
+        if blocker is not None:
+            unsent.append(blocker)
+        elif speed_known and not _has_nan(args):
+            calls.append((op, args))
+        else:
+            invalid.append((op, args))
     answers: dict[str, set[int]] = {}
 
     def probe(op: str, *args) -> None:
@@ -192,17 +258,20 @@ def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_i
         if reply.code is not None:
             answers.setdefault(op, set()).add(reply.code)
 
-    # Motions with the servo off cannot move: safe to send with any argument.
-    judge.expect_code("RET.3", common.call("servoOFF"), OK, "servoOFF")
-    for op in MOTION_OPERATIONS:
-        probe(op, *motion_args(op, jara, joints, pose, n))
-    probe("movePTPJointAbs", [float("nan")] * n)
-    probe("moveGripper", 101)
-    judge.expect_code("RET.3", common.call("servoON"), OK, "servoON")
-    # With the servo on, only what answered NOT_IMPLEMENTED before is sent
-    # again, with arguments that keep the arm where it is.
-    for op in [op for op, codes in answers.items() if NOT_IMPLEMENTED in codes]:
-        probe(op, *motion_args(op, jara, joints, pose, n))
+    def not_implemented(batch):
+        return [
+            (op, args) for op, args in batch if NOT_IMPLEMENTED in answers.get(op, ())
+        ]
+
+    for batch in (calls, invalid):
+        # Motions with the servo off cannot move: safe to send with any
+        # argument; with the servo on only what answered NOT_IMPLEMENTED.
+        judge.expect_code("RET.3", common.call("servoOFF"), OK, "servoOFF")
+        for op, args in batch:
+            probe(op, *args)
+        judge.expect_code("RET.3", common.call("servoON"), OK, "servoON")
+        for op, args in not_implemented(batch):
+            probe(op, *args)
     middle.call("stop")
     mixed = {
         op: sorted(codes)
@@ -215,4 +284,15 @@ def test_not_implemented_is_consistent(arm, common, middle, judge, jara, manip_i
         "motion operations probed with the servo off and on, valid and invalid",
         "NOT_IMPLEMENTED answered always or never by each operation",
         f"operations answering NOT_IMPLEMENTED only sometimes: {mixed}",
+    )
+    if unsent:  # what could not be asked is not judged
+        raise Blocked("RET.3", unsent[0])
+
+
+def _has_nan(args) -> bool:
+    return any(
+        math.isnan(x)
+        for value in args
+        for row in getattr(value, "carPos", ())
+        for x in row
     )

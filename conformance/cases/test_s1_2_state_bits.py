@@ -15,6 +15,8 @@ from conformance.cases._helpers import (
     bits_within_lag,
     joints_of,
     max_abs_diff,
+    motion_unseen,
+    see_motion,
     state_of,
     wait_rest,
     watch_state,
@@ -112,11 +114,12 @@ def test_moving_bit_follows_the_motion(arm, common, middle, judge, session_):
 @pytest.mark.rules("STATE.MOVING")
 def test_paused_at_rest_reads_not_moving(arm, common, middle, judge, session_):
     target = _target(arm, session_)
+    start = joints_of(judge, "STATE.MOVING", common)
     judge.expect_code(
         "STATE.MOVING", middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
     )
-    if _see_moving(common, "STATE.MOVING", arm, judge) is None:
-        judge.not_applicable("STATE.MOVING", "the motion ended before it was seen")
+    if not see_motion(judge, "STATE.MOVING", common, arm, start, target, session_):
+        motion_unseen(judge, "STATE.MOVING", common, arm, target, session_)
     judge.expect_code("STATE.MOVING", middle.call("pause"), OK, "pause while moving")
     # Wait until the arm has come to rest (the feedback stops changing).
     last = joints_of(judge, "STATE.MOVING", common)
@@ -178,11 +181,12 @@ def _stop_kept_the_pause(judge, rule, common, middle, arm, session_) -> None:
 def test_pause_bit(arm, common, middle, judge, session_):
     rule = "STATE.PAUSE"
     target = _target(arm, session_)
+    start = joints_of(judge, rule, common)
     judge.expect_code(
         rule, middle.call("movePTPJointAbs", target), OK, "movePTPJointAbs"
     )
-    if _see_moving(common, rule, arm, judge) is None:
-        judge.not_applicable(rule, "the motion ended before it was seen")
+    if not see_motion(judge, rule, common, arm, start, target, session_):
+        motion_unseen(judge, rule, common, arm, target, session_)
     judge.expect_code(rule, middle.call("pause"), OK, "pause while moving")
     state, seen = watch_state(
         common,

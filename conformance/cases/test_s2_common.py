@@ -29,6 +29,7 @@ from conformance.cases._helpers import (
     read,
     start_motion,
     state_of,
+    still_running,
     wait_rest,
     watch_state,
 )
@@ -63,6 +64,7 @@ from conformance.suite.preconditions import (
     SETTINGS_ONLY,
 )
 from conformance.suite.results import OPERATOR, OptInMissing
+from conformance.suite.sampling import require_trace, watch_motion
 
 LIMIT_ROUNDTRIP_TOLERANCE = 1e-9  # a LimitSeq read back is the one set
 
@@ -164,14 +166,18 @@ def test_feedback_has_one_finite_value_per_axis(arm, common, judge, manip_info):
 @pytest.mark.rules("COMMON.FB.2")
 def test_feedback_at_rest_is_steady(arm, common, judge, session_):
     noise = session_.profile.feedback_noise
-    state = state_of(judge, "COMMON.FB.2", common)
-    judge.check(
-        "COMMON.FB.2",
-        not state & STATE_MOVING,
-        "getState after the reset",
-        "the arm at rest (bit 0x02 = 0)",
-        f"state 0x{state:08x}",
-    )
+    # The reset found the arm at rest (by the joints where getState does not
+    # answer); the bit agrees where it can be read.
+    reply = common.call("getState")
+    if reply.code == OK:
+        state = int(reply.value)
+        judge.check(
+            "COMMON.FB.2",
+            not state & STATE_MOVING,
+            "getState after the reset",
+            "the arm at rest (bit 0x02 = 0)",
+            f"state 0x{state:08x}",
+        )
     reads = [joints_of(judge, "COMMON.FB.2", common) for _ in range(10)]
     spread = max(max_abs_diff(reads[0], r) for r in reads[1:])
     judge.check(
@@ -192,16 +198,13 @@ def test_feedback_stays_inside_soft_limits(arm, common, middle, judge, session_)
         session_.profile.envelope.max_step_rad,
         envelope_box=session_.profile.envelope.joint_box,
     )
-    reply = middle.call("movePTPJointAbs", target)
+    # Sampled until the arm rests, by the bit and the joints.
+    reply, trace = watch_motion(
+        session_, lambda: middle.call("movePTPJointAbs", target), cartesian=False
+    )
     judge.expect_code("COMMON.FB.3", reply, OK, "movePTPJointAbs inside the limits")
-    samples = []
-    limit = time.monotonic() + arm.timing.settle_s
-    while time.monotonic() < limit:
-        samples.append(joints_of(judge, "COMMON.FB.3", common))
-        if not state_of(judge, "COMMON.FB.3", common) & STATE_MOVING:
-            break
-        time.sleep(arm.timing.poll_interval_s)
-    samples.append(joints_of(judge, "COMMON.FB.3", common))
+    require_trace(judge, "COMMON.FB.3", trace)
+    samples = [list(s.q) for s in trace.joints]
     for sample in samples:
         outside = [
             (i + 1, v)
@@ -365,9 +368,9 @@ def test_motion_never_leaves_the_soft_limits(
 def test_soft_limits_refused_while_moving(arm, common, middle, judge, jara, session_):
     rule = "COMMON.LIMIT.5"
     before = limits(read(judge, rule, common, "getSoftLimitJoint"))
-    start_motion(arm, common, middle, judge, rule, session_)
+    target = start_motion(arm, common, middle, judge, rule, session_)
     reply = common.call("setSoftLimitJoint", limit_seq(jara, before))
-    still = state_of(judge, rule, common) & STATE_MOVING
+    still = still_running(judge, rule, common, arm, target, session_)
     if reply.code == OK and not still:
         judge.not_applicable(rule, "the motion ended while the call was made")
     judge.lenient(

@@ -19,7 +19,7 @@ import time
 import numpy as np
 import pytest
 
-from conformance.cases._alarm import need_alarm
+from conformance.cases._alarm import need_alarm, no_alarm
 from conformance.cases._cartesian import (
     axis_sets,
     car_pos,
@@ -39,7 +39,7 @@ from conformance.cases._helpers import (
     motion_args,
     motion_kit,
     read,
-    state_of,
+    still_cartesian_args,
     wait_rest,
     watch_state,
 )
@@ -57,11 +57,14 @@ from conformance.spec.vocabulary import (
     NOT_IMPLEMENTED,
     NOT_SV_ON_ERR,
     OK,
+    RETURN_CODES,
     STATE_SERVO,
     STATUS_ERR,
     VALUE_ERR,
+    VENDOR_CODE_MAX,
 )
-from conformance.suite.arm_state import ArmStateError
+from conformance.suite.arm_state import AlarmAttempt, ArmStateError
+from conformance.suite.checks import Blocked, describe_reply
 from conformance.suite.estimators import fastest_ptp_duration_s, motion_window
 from conformance.suite.geometry import rotation_angle
 from conformance.suite.motion_checks import (
@@ -262,6 +265,62 @@ def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
 
 
 # -- MID.PTP.C ------------------------------------------------------------------
+
+
+# Each Cartesian motion operation and the rules of its row (spec 3.1).
+_CARTESIAN_ROWS = (
+    ("movePTPCartesianAbs", "MID.PTP.C.1"),
+    ("movePTPCartesianRel", "MID.PTP.C.2"),
+    ("moveLinearCartesianAbs", "MID.LIN.1"),
+    ("moveLinearCartesianAbs", "MID.LIN.2"),
+    ("moveLinearCartesianRel", "MID.LIN.3"),
+    ("moveCircularCartesianAbs", "MID.CIRC.1"),
+    ("moveCircularCartesianAbs", "MID.CIRC.2"),
+    ("moveCircularCartesianRel", "MID.CIRC.2"),
+    ("moveCircularCartesianRel", "MID.CIRC.3"),
+)
+
+
+@pytest.mark.needs(AT_REST, AXES)
+@pytest.mark.invalid_motion(
+    "a NaN Cartesian target with the servo off, where it has no other",
+    where_needed=True,
+)
+@pytest.mark.parametrize(
+    ("op", "rule"),
+    [
+        pytest.param(op, rule, marks=pytest.mark.rules(rule), id=f"{rule}-{op}")
+        for op, rule in _CARTESIAN_ROWS
+    ],
+)
+def test_cartesian_motion_is_provided(
+    arm, common, middle, judge, jara, session_, op, rule
+):
+    """The operation is there at all: asked with the servo off, with
+    arguments that move no arm (still_cartesian_args). Where the motion
+    itself cannot be judged (no Cartesian speed ratio can be set, and spec
+    3.4 has a client set one before it moves), a required operation that is
+    not provided still fails its row."""
+    cartesian_or_na(judge, rule, arm.axis_num, ops=(op,))
+    args, blocker = still_cartesian_args(arm, middle, jara, op, session_)
+    if blocker is not None:
+        raise Blocked(rule, blocker)
+    off = common.call("servoOFF")
+    if off.code != OK:
+        judge.blocked(rule, "servoOFF", describe_reply(off))
+    reply = middle.call(op, *args)
+    # Any answer but NOT_IMPLEMENTED says it is provided; whether it was the
+    # right one (NOT_SV_ON_ERR, MID.MOVE.1; VALUE_ERR) is other rules'.
+    provided = set(RETURN_CODES.values()) - {NOT_IMPLEMENTED}
+    if reply.code is not None and reply.code <= VENDOR_CODE_MAX:
+        provided.add(reply.code)
+    judge.expect_code(
+        rule,
+        reply,
+        provided,
+        f"{op} with the servo off, moving nothing",
+        expected="any code but NOT_IMPLEMENTED (-6): the operation is provided",
+    )
 
 
 def _taught_target(arm, judge, rule, middle, session_, axes):
@@ -674,13 +733,20 @@ def test_motion_refused_during_alarm(arm, common, middle, judge, session_):
     except ArmStateError as exc:
         if exc.blocker is not None or exc.link_broken:
             raise  # blocked by what it named (or the target is gone)
-        judge.not_applicable(rule, f"no alarm could be brought about: {exc}")
+        no_alarm(
+            judge,
+            rule,
+            AlarmAttempt("impossible", str(exc)),
+            arm.emergency_stop is not None,
+        )
     before = joints_of(judge, rule, common)
-    state = state_of(judge, rule, common)
+    state = common.call("getState")
+    servo_on = state.code == OK and bool(int(state.value) & STATE_SERVO)
     target = step(arm, session_, start=before[: arm.axis_num])
     reply = middle.call("movePTPJointAbs", target)
-    # An alarm that also switched the servo off may answer for that instead.
-    allowed = (STATUS_ERR,) if state & STATE_SERVO else (STATUS_ERR, NOT_SV_ON_ERR)
+    # An alarm that also switched the servo off (or that getState cannot say
+    # did not) may answer for that instead.
+    allowed = (STATUS_ERR,) if servo_on else (STATUS_ERR, NOT_SV_ON_ERR)
     judge.expect_code(rule, reply, allowed, "movePTPJointAbs with an alarm active")
     time.sleep(arm.timing.state_lag_s)
     after = joints_of(judge, rule, common)

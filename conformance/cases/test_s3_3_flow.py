@@ -59,6 +59,7 @@ from conformance.suite.preconditions import (
     SERVO_ON,
     Blocker,
 )
+from conformance.suite.results import OPERATOR, needs_option
 from conformance.suite.sampling import Sampler, Trace, require_trace
 
 IGNORED = (OK, STATUS_ERR)
@@ -496,14 +497,25 @@ def test_flow_commands_ignored_during_alarm(arm, common, middle, judge, session_
         attempt = arm.provoke_alarm()
     except ArmStateError as exc:  # e.g. the arm refuses the suite's small box
         attempt = AlarmAttempt("impossible", str(exc))
+    operator = arm.emergency_stop is not None
+    if attempt.outcome != "alarm" and operator:
+        attempt = arm.press_emergency_stop()
     if attempt.outcome != "alarm":
+        # The flow rules' other cases judge the rest of them. This part is
+        # left out for want of an operator, or (with one) not judged: the
+        # policy of need_alarm, for three rules.
+        what = f"no alarm could be brought about ({attempt.outcome}: {attempt.detail})"
         for rule in ("MID.FLOW.1", "MID.FLOW.2", "MID.FLOW.3"):
-            judge.record(
-                rule,
-                Verdict.NOT_APPLICABLE,
-                f"{rule}: no alarm could be brought about ({attempt.outcome}: "
-                f"{attempt.detail})",
-            )
+            if operator:
+                judge.record(rule, Verdict.ERROR, f"{rule}: {what}")
+            else:
+                judge.record(
+                    rule,
+                    Verdict.SKIPPED,
+                    needs_option(
+                        OPERATOR, f"{what}; a person may press the emergency stop"
+                    ),
+                )
         return
     joints = joints_of(judge, "MID.FLOW.1", common)
     for rule, op in (

@@ -30,7 +30,6 @@ from conformance.cases._helpers import (
     limit_seq,
     max_abs_diff,
     read,
-    state_of,
     wait_rest,
 )
 from conformance.spec import strategies as gen
@@ -46,7 +45,6 @@ from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
     OK,
     SPEED_RATIO_SETTERS,
-    STATE_MOVING,
     VALUE_ERR,
     code_name,
 )
@@ -1122,7 +1120,11 @@ def test_cartesian_box_applies_to_joint_motions(
         OK,
         f"setSoftLimitCartesian narrowing {'xyz'[axis]} to {box[axis]}",
     )
-    move = middle.call("movePTPJointAbs", target)
+    # Sampled until the arm rests, by the bit and the joints (the bit alone
+    # would end the watch at once on an arm that never sets it).
+    move, trace = watch_motion(
+        session_, lambda: middle.call("movePTPJointAbs", target), state=True
+    )
     judge.expect_code(rule, move, (OK, VALUE_ERR), "movePTPJointAbs across the box")
     if move.code == VALUE_ERR:
         moved = joints_of(judge, rule, common)[: arm.axis_num]
@@ -1134,14 +1136,12 @@ def test_cartesian_box_applies_to_joint_motions(
             f"joints {moved}, start {start}",
         )
         return
-    worst = 0.0
-    limit = time.monotonic() + arm.timing.settle_s
-    while time.monotonic() < limit:
-        p = _tool_position(judge, rule, middle)
-        worst = max(worst, box[axis][0] - p[axis], p[axis] - box[axis][1])
-        if not state_of(judge, rule, common) & STATE_MOVING:
-            break
-        time.sleep(arm.timing.poll_interval_s)
+    require_trace(judge, rule, trace, "cartesian")
+    worst = max(
+        max(box[axis][0] - s.position[axis], s.position[axis] - box[axis][1])
+        for s in trace.poses
+    )
+    worst = max(worst, 0.0)
     tolerance = CARTESIAN_REACHED_M
     judge.check(
         rule,

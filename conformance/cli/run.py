@@ -477,6 +477,9 @@ class _Planned:
                     if mark
                     else None,
                     source=source,
+                    invalid_where_needed=bool(
+                        mark and mark.kwargs.get("where_needed", False)
+                    ),
                 )
             )
 

@@ -904,15 +904,16 @@ class ArmState:
         self._restore(m, "getBaseOffset", "setBaseOffset", offset, offset)
 
     def go_to(self, joints: list[float]) -> None:
-        """Move (PTP joint) to ``joints`` unless already there, and wait."""
+        """Move (PTP joint) to ``joints`` unless already there, and wait; the
+        arm axes only: a gripper value in ``joints`` (the start pose's) is
+        neither sent nor waited for."""
         assert self.middle is not None
+        axes = list(joints[: self.axis_num])
         now = self.joints()[: self.axis_num]
-        if all(
-            abs(a - b) <= POSE_REACHED_RAD for a, b in zip(now, joints, strict=False)
-        ):
+        if all(abs(a - b) <= POSE_REACHED_RAD for a, b in zip(now, axes, strict=False)):
             return
-        self._must(self.middle, "movePTPJointAbs", list(joints[: self.axis_num]))
-        self.wait_at_rest(target=joints, commanded=True)
+        self._must(self.middle, "movePTPJointAbs", axes)
+        self.wait_at_rest(target=axes, commanded=True)
 
     def finish(self) -> list[Blocker]:
         """At the end of a run: at rest, baseline settings back, at the start

@@ -297,8 +297,10 @@ class Judge:
         reply,
         allowed: int | Iterable[int],
         what: str | None = None,
+        expected: str | None = None,
     ) -> None:
-        """The reply's code is one of ``allowed`` (several reasons may apply)."""
+        """The reply's code is one of ``allowed`` (several reasons may apply;
+        ``expected`` says them in words where naming each would not)."""
         allowed_set = {allowed} if isinstance(allowed, int) else set(allowed)
         op = reply.record.op
         self.usable(rule_id, reply, op)
@@ -319,7 +321,9 @@ class Judge:
             # fails below, on that basis (the ladder reads it).
             self._stopping()
             raise Blocked(rule_id, Blocker("", op, describe_reply(reply)))
-        expected = " or ".join(code_name(c) for c in sorted(allowed_set, reverse=True))
+        expected = expected or " or ".join(
+            code_name(c) for c in sorted(allowed_set, reverse=True)
+        )
         actual = describe_reply(reply)
         basis = None
         if reply.code == NOT_IMPLEMENTED:

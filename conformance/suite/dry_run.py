@@ -30,6 +30,9 @@ class PlannedCase:
     generated: bool
     invalid_motion: str | None  # the marker's reason, None when unmarked
     source: str = ""  # the case function's source text
+    # The marker's where_needed: the case runs either way, and sends them
+    # only where they are allowed and it has no valid arguments.
+    invalid_where_needed: bool = False
 
 
 def motion_operations(source: str) -> list[str]:
@@ -116,7 +119,15 @@ def plan_lines(
         ops = motion_operations(case.source)
         kind = "generated" if case.generated else "fixed"
         what = ", ".join(ops) if ops else "no motion command"
-        if case.invalid_motion is not None and not (bundled_reference or allow_invalid):
+        if case.invalid_motion is not None and case.invalid_where_needed:
+            runs = f"  [sends {case.invalid_motion}" + (
+                " where it has no valid arguments]"
+                if bundled_reference or allow_invalid
+                else ": not here, without --allow-invalid-motions]"
+            )
+        elif case.invalid_motion is not None and not (
+            bundled_reference or allow_invalid
+        ):
             runs = (
                 f"  [not run: sends {case.invalid_motion}; needs "
                 "--allow-invalid-motions]"

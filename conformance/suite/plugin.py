@@ -188,9 +188,11 @@ def pytest_configure(config: pytest.Config) -> None:
     )
     config.addinivalue_line(
         "markers",
-        "invalid_motion(why): the case sends invalid motion arguments or "
-        "switches the servo off while moving (run only against the bundled "
-        "reference or with --allow-invalid-motions)",
+        "invalid_motion(why, where_needed=False): the case sends invalid "
+        "motion arguments or switches the servo off while moving (run only "
+        "against the bundled reference or with --allow-invalid-motions; with "
+        "where_needed=True it runs always and sends them only where allowed, "
+        "and only where it has no valid ones: Session.invalid_motions_allowed)",
     )
     if not (config.getoption("jara_common") or config.getoption("jara_list")):
         return
@@ -598,10 +600,6 @@ def _note_signal(signum, frame) -> None:
     """Nothing here: the wakeup fd wakes the watcher thread, which acts."""
 
 
-def invalid_motion_allowed(run: Session) -> bool:
-    return run.options.bundled_reference or run.options.allow_invalid_motions
-
-
 def _open_data_ports(run: Session) -> None:
     """Describe the data ports given (conformance/openrtm/data_ports.py); a target
     without them keeps the reason, which makes their rules not applicable."""
@@ -848,10 +846,14 @@ def pytest_runtest_setup(item: pytest.Item) -> None:
         total=len(items),
     )
     item.stash[START_KEY] = time.monotonic()
-    marked = item.get_closest_marker("invalid_motion") is not None
+    mark = item.get_closest_marker("invalid_motion")
+    marked = mark is not None
     if run.guard is not None:
-        run.guard.begin_case(case_id_of(item), marked and invalid_motion_allowed(run))
-    if marked and not invalid_motion_allowed(run):
+        run.guard.begin_case(case_id_of(item), marked and run.invalid_motions_allowed)
+    # A case marked where_needed runs either way, and sends its invalid
+    # arguments only where it has no valid ones and they are allowed.
+    where_needed = marked and mark.kwargs.get("where_needed", False)
+    if marked and not where_needed and not run.invalid_motions_allowed:
         if run.middle is None and "middle" in getattr(item, "fixturenames", ()):
             return  # the middle fixture makes it not applicable: nothing moves
         pytest.skip(invalid_motion_reason(item))

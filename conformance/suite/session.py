@@ -141,6 +141,12 @@ class Session:
     def elapsed_s(self) -> float:
         return time.monotonic() - self.t0
 
+    @property
+    def invalid_motions_allowed(self) -> bool:
+        """Whether cases marked ``invalid_motion`` may send what they are
+        marked for: to the bundled reference, or with --allow-invalid-motions."""
+        return self.options.bundled_reference or self.options.allow_invalid_motions
+
     def optional_operations(self) -> frozenset[str]:
         """Operations whose NOT_IMPLEMENTED makes their rules not applicable."""
         ops = set(self.profile.optional_operations)

@@ -64,24 +64,25 @@ def test_the_ladder_lifts_the_frame_failure_under_joint_only_only(joint_only_run
     assert any("basis: the fail rests on the NOT_IMPLEMENTED reply" in n for n in notes)
     ladder = report["ladder"]
     assert ladder["from"] == {"profile": "full", "level": "strict"}
+    # MID.PTP.C.1's motion case is blocked by setSpeedCartesian's
+    # NOT_IMPLEMENTED; its row fails on movePTPCartesianAbs's own, asked with
+    # the servo off (cartesian_motion_is_provided).
     assert _rung(report, "full")["lacks"] == [
-        {"what": "fail", "rules": ["MID.FRAME.1"]},
-        {"what": "error", "rules": ["MID.PTP.C.1"]},
+        {"what": "fail", "rules": ["MID.PTP.C.1", "MID.FRAME.1"]},
     ]
     assert _rung(report, "no-gripper")["lacks"] == _rung(report, "full")["lacks"]
     joint_only = _rung(report, "joint-only")
-    # Its case's known-state reset was blocked by setSpeedCartesian's
-    # NOT_IMPLEMENTED, which joint-only allows: not judged, not an error.
-    assert joint_only["lacks"] == [{"what": "blocked", "rules": ["MID.PTP.C.1"]}]
+    # Both rest on NOT_IMPLEMENTED replies alone, which joint-only allows.
+    assert joint_only["lacks"] == []
     assert joint_only["changed"] == {
         "MID.FRAME.1": "not_applicable",
-        "MID.PTP.C.1": "skipped",
+        "MID.PTP.C.1": "not_applicable",
     }
     # A quick run of three rules certifies nothing, and every rung says so.
     assert not any(r["holds"] for r in ladder["rungs"])
     assert any("--quick" in r for r in joint_only["not_certifiable_because"])
     assert ladder["nearest"] == {
-        "profile": "servo-level",  # no Middle: none of the three applies
+        "profile": "joint-only",  # it lacks nothing but a full run
         "level": "strict",
         "holds": False,
     }
@@ -91,9 +92,9 @@ def test_the_ladder_lifts_the_frame_failure_under_joint_only_only(joint_only_run
         "ladder: no built-in profile certifies this run; what each still lacks:"
     )
     assert lines[start - 1].startswith("  - ")  # the last "because" line
-    assert lines[start + 1].split()[:2] == ["servo-level", "strict"]
+    assert lines[start + 1].split()[:2] == ["joint-only", "strict"]
     shown = "\n".join(lines[start : start + 9])
-    assert "fail: MID.FRAME.1; error: MID.PTP.C.1" in shown
+    assert "fail: MID.PTP.C.1, MID.FRAME.1" in shown
     assert 'id="ladder-table"' in (folder / "report.html").read_text()
 
 

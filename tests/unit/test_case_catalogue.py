@@ -22,13 +22,19 @@ def case_rules() -> dict[str, tuple[str, ...]]:
         for name, value in vars(module).items():
             if not name.startswith("test_"):
                 continue
+            marks = list(getattr(value, "pytestmark", []))
+            # A parametrized case may name each parameter's rules on it.
+            for mark in list(marks):
+                if mark.name == "parametrize":
+                    for param in mark.args[1]:
+                        marks.extend(getattr(param, "marks", ()))
             ids = [
                 rule_id
-                for mark in getattr(value, "pytestmark", [])
+                for mark in marks
                 if mark.name == "rules"
                 for rule_id in mark.args
             ]
-            found[f"{info.name}::{name}"] = tuple(ids)
+            found[f"{info.name}::{name}"] = tuple(dict.fromkeys(ids))
     return found
 
 
