@@ -973,7 +973,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "box_not_enforced",
-        ("MID.MOVE.6",),
+        # MID.LIMIT.1: the box applies to joint motions too ("Cartesian and
+        # joint soft limits apply together").
+        ("MID.MOVE.6", "MID.LIMIT.1"),
         "the Cartesian soft-limit box reads back but is never enforced",
         engine=_BoxNotEnforcedEngine,
     ),
@@ -1012,7 +1014,10 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "linear_as_ptp",
-        ("MID.LIN.1", "MID.LIN.2", "MID.LIN.3"),
+        # Joint-interpolated at the joint speed: the tool's speed and
+        # acceleration are not held to the Cartesian ones (MID.SPEED.2,
+        # MID.ACCEL.3 for line motions, spec 3.4).
+        ("MID.LIN.1", "MID.LIN.2", "MID.LIN.3", "MID.SPEED.2", "MID.ACCEL.3"),
         "moveLinearCartesianAbs/Rel run joint-interpolated (PTP), not straight",
         engine=_LinearAsPtpEngine,
     ),
@@ -1033,7 +1038,8 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "rotation_composed_after",
-        ("MID.PTP.C.2",),
+        # Every relative Cartesian target: the lines' and arcs' too.
+        ("MID.PTP.C.2", "MID.LIN.3", "MID.CIRC.3"),
         "relative Cartesian targets compose R_current . R_delta: the lenient "
         "alternative of the Ruling",
         lenient_warning=True,

@@ -114,6 +114,42 @@ def relative_delta(start: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.hstack([r_delta, (target[:, 3] - start[:, 3]).reshape(3, 1)])
 
 
+def other_composition(start: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """Where the delta ``relative_delta(start, target)`` ends under the lenient
+    alternative of the Ruling: translation added, R_target = R_current · R_delta."""
+    delta = relative_delta(start, target)
+    return np.hstack([start[:, :3] @ delta[:, :3], target[:, 3].reshape(3, 1)])
+
+
+def judge_relative(judge, rule, start, target, findings) -> None:
+    """Judge a relative Cartesian motion by ``findings(target) -> [Finding]``:
+    at the Ruling's target, else (the lenient alternative: it passes only at
+    --level lenient) at the other composition's; the report names the
+    convention observed (MID.PTP.C.2, .LIN.3, .CIRC.3)."""
+    strict = findings(target)
+    for finding in strict:
+        if finding.unjudged:
+            judge.error(rule, f"{finding.what}: {finding.unjudged}")
+    failed = [f for f in strict if not f.ok]
+    if not failed:
+        for finding in strict:
+            judge_finding(judge, rule, finding)
+        judge.passed(rule, "convention observed: R_delta · R_current")
+        return
+    other = findings(other_composition(start, target))
+    first = failed[0]
+    judge.lenient(
+        rule,
+        False,
+        all(f.ok and not f.unjudged for f in other),
+        first.what,
+        first.expected + " (R_target = R_delta · R_current)",
+        first.actual,
+        "the arm composed R_current · R_delta",
+    )
+    judge.passed(rule, "convention observed: R_current · R_delta")
+
+
 # -- arcs -------------------------------------------------------------------------
 
 
@@ -157,20 +193,23 @@ def send_arc(arm, judge, jara, middle, session_, rule, op: str, shape=None):
 
 
 def judge_arc(judge, rule, arm, session_, start, via, target, reply, trace, plane):
-    tol = tolerances(session_)
     judge.expect_code(rule, reply, OK, reply.record.op)
     require_trace(judge, rule, trace, "cartesian")
-    judge_finding(
-        judge,
-        rule,
-        on_arc(trace, start, via, target, tol, "positions", plane_only=plane),
-    )
+    for finding in arc_findings(arm, session_, start, via, target, trace, plane):
+        judge_finding(judge, rule, finding)
+
+
+def arc_findings(arm, session_, start, via, target, trace, plane=None) -> list:
+    """The arc's path through start, via and target, and its final pose
+    (``plane``: judged in the robot's XY plane only; default, for a 2-axis
+    arm)."""
+    tol = tolerances(session_)
+    plane = arm.axis_num == 2 if plane is None else plane
     task = (
         "xy" if plane else ("position" if arm.axis_num <= 3 else task_of(arm.axis_num))
     )
-    judge_finding(
-        judge,
-        rule,
+    return [
+        on_arc(trace, start, via, target, tol, "positions", plane_only=plane),
         reached_pose(
             trace.poses[-1].pose,
             target,
@@ -179,4 +218,4 @@ def judge_arc(judge, rule, arm, session_, start, via, target, reply, trace, plan
             "final pose",
             task,
         ),
-    )
+    ]

@@ -21,11 +21,13 @@ import pytest
 
 from conformance.cases._alarm import need_alarm, no_alarm
 from conformance.cases._cartesian import (
+    arc_findings,
     axis_sets,
     car_pos,
     cartesian_or_na,
     current_pose,
     judge_arc,
+    judge_relative,
     refused_as_unreachable,
     relative_delta,
     send_arc,
@@ -216,6 +218,7 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
             "final joints after movePTPJointRel queued behind movePTPJointAbs "
             "(target = where the first ends + the argument)",
         ),
+        go_on=True,  # the same end judges MID.PTP.J.3
     )
     judge_finding(
         judge,
@@ -459,10 +462,13 @@ def test_linear_abs(arm, common, middle, judge, jara, session_):
     )
     judge.expect_code("MID.LIN.2", reply, OK, "moveLinearCartesianAbs")
     require_trace(judge, "MID.LIN.2", trace, "cartesian")
+    # A crooked path is LIN.2's; the orientation along it is still LIN.1's to
+    # judge, so the case goes on.
     judge_finding(
         judge,
         "MID.LIN.2",
         straight_line(trace, start, target, tol, "positions", orientation=False),
+        go_on=True,
     )
     # Orientation is judged where the arm controls all of it (6, 7 axes).
     judge_finding(
@@ -500,25 +506,23 @@ def test_linear_rel(arm, common, middle, judge, jara, session_):
     )
     judge.expect_code("MID.LIN.3", reply, OK, "moveLinearCartesianRel")
     require_trace(judge, "MID.LIN.3", trace, "cartesian")
-    judge_finding(
-        judge,
-        "MID.LIN.3",
-        straight_line(
-            trace, start, target, tol, "poses", orientation=task_of(n) == "full"
-        ),
-    )
-    judge_finding(
-        judge,
-        "MID.LIN.3",
-        reached_pose(
-            trace.poses[-1].pose,
-            target,
-            tol.reached_m,
-            tol.reached_rot_rad,
-            "final pose (the pose at the start + the argument)",
-            task_of(n),
-        ),
-    )
+
+    def findings(goal):
+        return [
+            straight_line(
+                trace, start, goal, tol, "poses", orientation=task_of(n) == "full"
+            ),
+            reached_pose(
+                trace.poses[-1].pose,
+                goal,
+                tol.reached_m,
+                tol.reached_rot_rad,
+                "final pose (the pose at the start + the argument)",
+                task_of(n),
+            ),
+        ]
+
+    judge_relative(judge, "MID.LIN.3", start, target, findings)
 
 
 # -- MID.CIRC ---------------------------------------------------------------------
@@ -534,10 +538,19 @@ def test_circular_abs(arm, common, middle, judge, jara, session_):
 
 @pytest.mark.rules("MID.CIRC.3")
 def test_circular_rel(arm, common, middle, judge, jara, session_):
-    got = send_arc(
-        arm, judge, jara, middle, session_, "MID.CIRC.3", "moveCircularCartesianRel"
+    rule = "MID.CIRC.3"
+    start, via, target, reply, trace = send_arc(
+        arm, judge, jara, middle, session_, rule, "moveCircularCartesianRel"
     )
-    judge_arc(judge, "MID.CIRC.3", arm, session_, *got, plane=arm.axis_num == 2)
+    judge.expect_code(rule, reply, OK, reply.record.op)
+    require_trace(judge, rule, trace, "cartesian")
+    judge_relative(
+        judge,
+        rule,
+        start,
+        target,
+        lambda goal: arc_findings(arm, session_, start, via, goal, trace),
+    )
 
 
 @pytest.mark.rules("MID.CIRC.2")

@@ -33,7 +33,7 @@ from conformance.cases._helpers import (
     read,
     state_of,
 )
-from conformance.spec.tolerances import unmoved_rad
+from conformance.spec.tolerances import still_rad, unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     FULL_MOTION_QUEUE_ERR,
@@ -252,6 +252,50 @@ def _never_reached(judge, rule: str, trace: Trace, reply, target, tol, arm, cap)
         "the joints after the motion was halted",
         f"never at the halted motion's target {target}",
         f"came within {min(gaps, default=0.0):.3g} of it",
+    )
+
+
+def _bits_after_stop(judge, rule: str, common, arm, session_, what: str) -> None:
+    """Bits 0x02 and 0x10 read 0 within the state lag after a stop (MID.FLOW.3).
+
+    Bit 0x02 still set while the joints rest is the bit's defect, not the
+    stop's (STATE.MOVING judges the bit): the rule is blocked by it. The stop
+    itself shows in the joints, which the cases judge."""
+    bits_within_lag(
+        judge,
+        rule,
+        common,
+        arm,
+        lambda s: not s & STATE_PAUSED,
+        what,
+        "bit 0x10 = 0",
+    )
+    limit = time.monotonic() + arm.timing.state_lag_s
+    while True:
+        state = state_of(judge, rule, common)
+        if not state & STATE_MOVING:
+            return
+        if time.monotonic() > limit:
+            break
+        time.sleep(arm.timing.poll_interval_s)
+    readings = [joints_of(judge, rule, common)]
+    until = time.monotonic() + arm.timing.state_lag_s
+    while time.monotonic() < until:
+        time.sleep(arm.timing.poll_interval_s)
+        readings.append(joints_of(judge, rule, common))
+    spread = max(max_abs_diff(readings[0], q) for q in readings)
+    if spread <= still_rad(session_.profile.feedback_noise):
+        judge.blocked(
+            rule,
+            "getState",
+            "bit 0x02 set while the joints rest",
+            detail=f"{what}, past the state lag: STATE.MOVING's to judge",
+        )
+    judge.fail(
+        rule,
+        what,
+        "bits 0x02 and 0x10 = 0",
+        f"0x{state:08x}, the joints still moving (by {spread:.3g})",
     )
 
 
@@ -685,15 +729,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
         "were discarded",
         f"at {stopped.tolist()}",
     )
-    bits_within_lag(
-        judge,
-        rule,
-        common,
-        arm,
-        lambda s: not s & (STATE_MOVING | STATE_PAUSED),
-        "getState after stop, at rest",
-        "bits 0x02 and 0x10 = 0",
-    )
+    _bits_after_stop(judge, rule, common, arm, session_, "getState after stop, at rest")
     _hold_still(judge, rule, common, arm, session_, "the arm after stop (queue gone)")
     delta = [
         (s - q) * RELATIVE_BACK_FRACTION
@@ -732,14 +768,8 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
         judge.expect_code(rule, reply, OK, "pause while moving")
         halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
     judge.expect_code(rule, middle.call("stop"), OK, "stop while paused")
-    bits_within_lag(
-        judge,
-        rule,
-        common,
-        arm,
-        lambda s: not s & (STATE_MOVING | STATE_PAUSED),
-        "getState after stop while paused",
-        "bits 0x02 and 0x10 = 0",
+    _bits_after_stop(
+        judge, rule, common, arm, session_, "getState after stop while paused"
     )
     judge.expect_code(rule, middle.call("resume"), IGNORED, "resume after stop")
     _hold_still(judge, rule, common, arm, session_, "the arm after stop and resume")

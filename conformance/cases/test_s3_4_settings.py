@@ -120,9 +120,22 @@ def _pose_gap(a: np.ndarray, b: np.ndarray) -> float:
 
 
 def _pose(judge, rule: str, middle):
-    """(4x4 control-point pose, elbow, structFlag) from getFeedbackPosCartesian."""
+    """(4x4 control-point pose, elbow, structFlag) from getFeedbackPosCartesian.
+
+    A rotation that is not orthonormal is MID.FB.1's to fail, and no evidence
+    for the rules that compare poses here: the case is blocked by it."""
     fb = read(judge, rule, middle, "getFeedbackPosCartesian")
-    return _hg4(fb.carPos), float(fb.elbow), int(fb.structFlag)
+    pose = _hg4(fb.carPos)
+    rot = pose[:3, :3]
+    off = float(np.max(np.abs(rot.T @ rot - np.eye(3))))
+    if off > ORTHONORMAL_TOLERANCE:
+        judge.blocked(
+            rule,
+            "getFeedbackPosCartesian",
+            "a rotation that is not orthonormal (MID.FB.1)",
+            detail=f"R^T R differs from the identity by {off:.3g}",
+        )
+    return pose, float(fb.elbow), int(fb.structFlag)
 
 
 def _car(jara, t: np.ndarray, elbow: float, flag: int):

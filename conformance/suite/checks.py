@@ -215,6 +215,19 @@ class Judge:
         else:
             self.fail(rule_id, what, expected, actual)
 
+    def check_on(
+        self, rule_id: str, condition: bool, what: str, expected: str, actual: str
+    ) -> bool:
+        """As :meth:`check`, but a failure does not stop the case: the same
+        evidence still judges the case's other rules. Returns ``condition``."""
+        if condition:
+            self._pass(self._own(rule_id))
+        else:
+            self.record(
+                rule_id, Verdict.FAIL, format_failure(rule_id, what, expected, actual)
+            )
+        return condition
+
     def lenient(
         self,
         rule_id: str,

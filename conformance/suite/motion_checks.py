@@ -52,10 +52,15 @@ class Finding:
     unjudged: str = ""
 
 
-def judge_finding(judge: Judge, rule_id: str, finding: Finding) -> None:
+def judge_finding(
+    judge: Judge, rule_id: str, finding: Finding, go_on: bool = False
+) -> None:
+    """Judge ``rule_id`` by ``finding``; with ``go_on`` a failure does not stop
+    the case (the same samples still judge its other rules)."""
     if finding.unjudged:
         judge.error(rule_id, f"{finding.what}: {finding.unjudged}")
-    judge.check(rule_id, finding.ok, finding.what, finding.expected, finding.actual)
+    check = judge.check_on if go_on else judge.check
+    check(rule_id, finding.ok, finding.what, finding.expected, finding.actual)
 
 
 def _fmt(values) -> str:
