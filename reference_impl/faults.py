@@ -1086,7 +1086,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     # -- settings
     Fault(
         "speed_ratio_ignored",
-        ("MID.SPEED.2",),
+        # MID.ACCEL.3 bounds acceleration by (maximum speed × ratio) / time:
+        # at 100 % it accelerates harder than the ratio set allows.
+        ("MID.SPEED.2", "MID.ACCEL.3"),
         "setSpeedJoint/Cartesian answer OK, but motions run at 100 %",
         engine=_SpeedRatioIgnoredEngine,
     ),

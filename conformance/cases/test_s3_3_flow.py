@@ -121,6 +121,14 @@ def _departed(trace: Trace, start, distance: float, axes: int) -> bool:
     return float(np.max(np.abs(q - np.asarray(start)))) >= distance
 
 
+def _at(trace: Trace, target, tolerance: float, axes: int) -> bool:
+    """Whether the last joint sample is at ``target``."""
+    if not trace.joints:
+        return False
+    q = np.asarray(trace.joints[-1].q[:axes])
+    return float(np.max(np.abs(q - np.asarray(target)))) <= tolerance
+
+
 def _start_and_halt(
     judge, rule: str, sampler: Sampler, middle, arm, session_, op: str, queue=()
 ):
@@ -137,9 +145,26 @@ def _start_and_halt(
     # the arm was then accused of reaching a target it was never stopped short
     # of (MID.FLOW.1/3 "came within 0 of it").
     target = _target(arm, session_, full_step=True)
-    judge.expect_code(
-        rule, middle.call("movePTPJointAbs", target), OK, f"movePTPJointAbs({target})"
-    )
+    move = middle.call("movePTPJointAbs", target)
+    judge.expect_code(rule, move, OK, f"movePTPJointAbs({target})")
+    slow = move.record.duration_s > arm.timing.state_lag_s
+    if slow:  # a sample taken after the command came back
+        sampler.wait_for(
+            lambda tr: bool(tr.joints) and tr.joints[-1].t > move.record.t_end,
+            arm.timing.state_lag_s,
+        )
+    if slow and _at(sampler.trace, target, _tol(session_).reached_rad, arm.axis_num):
+        # Nothing left to halt: the command came back once its motion was
+        # over (MID.MOVE.8's to judge).
+        raise Blocked(
+            rule,
+            Blocker(
+                "",
+                "movePTPJointAbs",
+                "OK (0), only once its motion had ended",
+                f"after {move.record.duration_s:.3f} s, for a {op} part-way",
+            ),
+        )
     queued = 0
     for extra in queue:
         if not _queue(judge, rule, middle, extra, "a queued movePTPJointAbs"):
@@ -740,16 +765,34 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
         moved = middle.call("movePTPJointRel", delta)
         judge.expect_code(rule, moved, OK, f"movePTPJointRel({delta}) after stop")
         _rest(judge, rule, sampler, arm, since=moved.record.t_end)
-    judge_finding(
-        judge,
-        rule,
+    finding = reached_joint(
+        sampler.trace,
+        expected,
+        tol.reached_rad,
+        "a relative motion after stop: from where the arm stopped",
+    )
+    # The stop's defect shows as a start from a discarded motion's end (the
+    # halted target, or the queued start); an end that is neither is the
+    # relative motion's own (MID.PTP.J.3's to judge), no evidence here.
+    discarded = [target, start]
+    from_discarded = [
         reached_joint(
             sampler.trace,
-            expected,
+            [r + d for r, d in zip(ref, delta, strict=True)],
             tol.reached_rad,
-            "a relative motion after stop: from where the arm stopped",
-        ),
-    )
+            "",
+        ).ok
+        for ref in discarded
+    ]
+    if not finding.ok and not finding.unjudged and not any(from_discarded):
+        judge.blocked(
+            rule,
+            "movePTPJointRel",
+            "OK (0), and it ended neither from where the arm stopped nor from "
+            "a discarded motion's end",
+            detail=finding.actual,
+        )
+    judge_finding(judge, rule, finding)
 
 
 @pytest.mark.needs(*JOINT_MOTION)

@@ -693,6 +693,16 @@ def _joint_speed_within(
     )
 
 
+def _speeds_within(trace: Trace, axes: int, tol, limit) -> bool:
+    """Whether the samples show the peak joint speeds within ``limit`` as
+    :func:`_joint_speed_within` judges them (nothing judged here)."""
+    findings = (
+        bound_within(speed_bound_joint(trace, axes, tol), limit, SPEED_MARGIN, "", ""),
+        speed_within(peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, "", ""),
+    )
+    return all(f.ok or f.unjudged for f in findings)
+
+
 def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
     return motion_window(trace, axes, tol.departure).duration_s
 
@@ -768,7 +778,8 @@ def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_)
     rule = "MID.SPEED.3"
     tol = MotionTolerances.for_session(session_)
     n = arm.axis_num
-    lowered = [v * LOWERED_MAX_FRACTION for v in _max_joint(judge, rule, middle)]
+    original = _max_joint(judge, rule, middle)
+    lowered = [v * LOWERED_MAX_FRACTION for v in original]
     judge.expect_code(
         rule,
         middle.call("setMaxSpeedJoint", lowered),
@@ -779,6 +790,28 @@ def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_)
     target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
     trace = _joint_move(judge, rule, session_, middle, target)
     limit = np.asarray(lowered) * _ratio_fraction(arm)
+    if not _speeds_within(trace, n, tol, limit):
+        # The lowered maximum shows only through the ratio's share of it (the
+        # speed cap keeps the ratio low): where the way back, under the
+        # maximum read at the start, also runs above the ratio's share, it is
+        # the ratio that is not kept (MID.SPEED.2's), and no evidence here.
+        judge.expect_code(
+            rule,
+            middle.call("setMaxSpeedJoint", original),
+            OK,
+            f"setMaxSpeedJoint({original}) (the maximum read at the start)",
+        )
+        back = _joint_move(judge, rule, session_, middle, arm.baseline.start_joint[:n])
+        if not _speeds_within(
+            back, n, tol, np.asarray(original) * _ratio_fraction(arm)
+        ):
+            judge.blocked(
+                rule,
+                "setSpeedJoint",
+                "OK (0), yet motions run faster than that share of the maximum",
+                detail=f"at {arm.speed_ratio_percent} % under the maximum read at "
+                "the start too: MID.SPEED.2's to judge",
+            )
     _joint_speed_within(
         judge,
         rule,
