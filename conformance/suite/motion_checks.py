@@ -401,7 +401,18 @@ def moving_bit_over_motion(
     lag = tol.state_lag_s
     t_end = window.arrived if window.arrived is not None else trace.t_end
     during = trace.states_between(window.departed + lag, t_end - tol.time_s)
-    clear = [s for s in during if not s.bits & STATE_MOVING]
+    # A clear reading counts only if it was taken before the motion ended
+    # whatever the two calls' own durations: the getState call's end before
+    # the earliest the joint reading that showed the arrival may have been.
+    end_half = max(
+        (j.half_s for j in trace.joints if abs(j.t - t_end) <= tol.time_s),
+        default=0.0,
+    )
+    clear = [
+        s
+        for s in during
+        if not s.bits & STATE_MOVING and s.t + s.half_s < t_end - tol.time_s - end_half
+    ]
     if clear:
         return Finding(
             False,

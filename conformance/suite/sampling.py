@@ -78,6 +78,7 @@ class PoseSample:
 class StateSample:
     t: float
     bits: int
+    half_s: float = 0.0  # half the call's duration: how far off t may be
 
 
 @dataclass
@@ -377,7 +378,7 @@ def _sample(kind: str, t: float, value, half_s: float = 0.0):
         sample = PoseSample(t, pose, float(value.elbow), int(value.structFlag), half_s)
         return sample, pose.tolist() + [[sample.elbow, sample.struct_flag]]
     bits = int(value)
-    return StateSample(t, bits), bits
+    return StateSample(t, bits, half_s), bits
 
 
 def watch_motion(
