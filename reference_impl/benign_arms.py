@@ -315,7 +315,8 @@ def _home_and_limits(
             share = draw(st.floats(*SOFT_ROOM_SHARE))
             rooms.append(min(room, max(min_room, share * room)))
         home.append(float(h))
-        limits.append((float(h - rooms[0]), float(h + rooms[1])))
+        # Clamped: h - (h - lo) may round to just past the hard limit.
+        limits.append((float(max(lo, h - rooms[0])), float(min(up, h + rooms[1]))))
     return tuple(home), tuple(limits)
 
 

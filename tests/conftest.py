@@ -24,6 +24,15 @@ from typing import Any
 
 import jara_idl
 import pytest
+from hypothesis import settings
+
+# The project's own property tests draw the same examples every run, so that
+# a submission's CI cannot fail by the luck of a draw (a generator bug found
+# so, a soft limit rounded past its hard one, is fixed in
+# reference_impl/benign_arms.py). JARA_TEST_RANDOM=1 draws afresh, to hunt.
+settings.register_profile("project", derandomize=True, print_blob=True)
+settings.register_profile("hunt", print_blob=True)
+settings.load_profile("hunt" if os.environ.get("JARA_TEST_RANDOM") else "project")
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 TIMEOUT_SCALE = float(os.environ.get("JARA_TEST_TIMEOUT_SCALE", "1"))

@@ -401,17 +401,16 @@ def moving_bit_over_motion(
     lag = tol.state_lag_s
     t_end = window.arrived if window.arrived is not None else trace.t_end
     during = trace.states_between(window.departed + lag, t_end - tol.time_s)
-    # A clear reading counts only if it was taken before the motion ended
-    # whatever the two calls' own durations: the getState call's end before
-    # the earliest the joint reading that showed the arrival may have been.
-    end_half = max(
-        (j.half_s for j in trace.joints if abs(j.t - t_end) <= tol.time_s),
-        default=0.0,
-    )
+    # A clear reading counts only if it was taken before the motion can have
+    # ended, whatever the calls' own durations: the getState call over before
+    # the joint reading ahead of the one that showed the arrival began (the
+    # arm arrived between the two).
+    ahead = [j for j in trace.joints if j.t < t_end]
+    earliest_end = ahead[-1].t - ahead[-1].half_s if ahead else t_end
     clear = [
         s
         for s in during
-        if not s.bits & STATE_MOVING and s.t + s.half_s < t_end - tol.time_s - end_half
+        if not s.bits & STATE_MOVING and s.t + s.half_s < earliest_end - tol.time_s
     ]
     if clear:
         return Finding(
