@@ -627,9 +627,12 @@ class ArmState:
             )
 
     def _note_setter(self, record) -> None:
-        """A subscriber of the recorder (on every call's path: one look-up)."""
+        """A subscriber of the recorder (on every call's path: one look-up).
+        A setter that refused with a code changed nothing (RET.2 judges
+        that), and putting its value back would be a set of its own: one
+        taken is OK, or no reply at all (it may have been done)."""
         op = getattr(record, "op", None)
-        if op in BASELINE_SETTERS:
+        if op in BASELINE_SETTERS and getattr(record, "code", None) in (OK, None):
             self._touched.add(op)
 
     def _restore(self, client: ArmClient, getter: str, setter: str, want, *args):
