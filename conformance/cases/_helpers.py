@@ -212,7 +212,14 @@ def still_cartesian_args(arm: ArmState, middle, jara, op: str, session_):
     allowed (a case marked ``invalid_motion``, ``where_needed=True`` where it
     must also run without them).
     """
-    blocker = arm.establish(frozenset({SPEED_CARTESIAN})).get(SPEED_CARTESIAN)
+    # Set here, not by the reset: only an OK lets the guard send a Cartesian
+    # motion (an optional setter's NOT_IMPLEMENTED satisfies the reset).
+    speed = middle.call("setSpeedCartesian", arm.speed_ratio_percent)
+    if speed.reply_class in BROKEN_LINK:
+        raise ArmStateError(describe_reply(speed), link_broken=True)
+    blocker = None
+    if speed.code != OK:
+        blocker = Blocker(SPEED_CARTESIAN, "setSpeedCartesian", describe_reply(speed))
     if blocker is None:
         if op.endswith("Rel"):
             return motion_args(op, jara, [], None, arm.axis_num), None

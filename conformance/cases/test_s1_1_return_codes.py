@@ -36,7 +36,7 @@ from conformance.spec.vocabulary import (
     ReplyClass,
 )
 from conformance.suite.checks import Blocked, CaseError, describe_reply
-from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY, SPEED_CARTESIAN
+from conformance.suite.preconditions import JOINT_MOTION, SETTINGS_ONLY
 
 CONFORMANT_CLASSES = (ReplyClass.OK, ReplyClass.DEFINED, ReplyClass.VENDOR)
 # Every getter of each interface, in the IDL's order.
@@ -162,6 +162,8 @@ def test_refused_settings_change_nothing(arm, common, middle, judge, jara, manip
         if reply.code is None or reply.code == OK:
             return  # no refusal to judge here
         if before.code != OK:
+            if before.code == NOT_IMPLEMENTED and getter in judge.optional_operations:
+                return  # a setting the profile lets the arm leave out
             unread.append(before)
             return
         old = before.outs[0] if len(before.outs) == 1 else before.outs
@@ -237,7 +239,6 @@ def test_not_implemented_is_consistent(
         ("moveGripper", (101,)),
     ]
     unsent: list = []
-    speed_known = not arm.establish(frozenset({SPEED_CARTESIAN}))
     for op in MOTION_OPERATIONS:
         if op not in CARTESIAN_MOTION_OPERATIONS:
             calls.append((op, motion_args(op, jara, joints, None, n)))
@@ -245,7 +246,7 @@ def test_not_implemented_is_consistent(
         args, blocker = still_cartesian_args(arm, middle, jara, op, session_)
         if blocker is not None:
             unsent.append(blocker)
-        elif speed_known and not _has_nan(args):
+        elif not _has_nan(args):
             calls.append((op, args))
         else:
             invalid.append((op, args))

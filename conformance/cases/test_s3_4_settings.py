@@ -790,9 +790,12 @@ def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_)
     target = arm.step_target(envelope.max_step_rad, envelope_box=envelope.joint_box)
     trace = _joint_move(judge, rule, session_, middle, target)
     limit = np.asarray(lowered) * _ratio_fraction(arm)
-    if not _speeds_within(trace, n, tol, limit):
-        # The lowered maximum shows only through the ratio's share of it (the
-        # speed cap keeps the ratio low): where the way back, under the
+    if not _speeds_within(trace, n, tol, limit) and _speeds_within(
+        trace, n, tol, np.asarray(lowered)
+    ):
+        # Above the ratio's share of the lowered maximum, not above the
+        # maximum itself: the lowered maximum shows only through the ratio
+        # (the speed cap keeps the ratio low). Where the way back, under the
         # maximum read at the start, also runs above the ratio's share, it is
         # the ratio that is not kept (MID.SPEED.2's), and no evidence here.
         judge.expect_code(
