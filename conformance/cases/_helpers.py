@@ -281,10 +281,7 @@ def see_motion(
     limit = time.monotonic() + arm.timing.state_lag_s
     while True:
         # A getState that does not answer leaves the joints to tell.
-        state = common.call("getState")
-        if state.reply_class in BROKEN_LINK:
-            raise CaseError(rule_id, f"getState: {describe_reply(state)}")
-        if state.code == OK and int(state.value) & STATE_MOVING:
+        if _moving_bit(rule_id, common):
             return True
         here = joints_of(judge, rule_id, common)[:axes]
         if (
@@ -297,16 +294,23 @@ def see_motion(
         time.sleep(arm.timing.poll_interval_s)
 
 
+def _moving_bit(rule_id: str, common) -> bool | None:
+    """Bit 0x02 as getState reads it, None where getState does not answer OK
+    (a broken link stops the case as an error)."""
+    state = common.call("getState")
+    if state.reply_class in BROKEN_LINK:
+        raise CaseError(rule_id, f"getState: {describe_reply(state)}")
+    return bool(int(state.value) & STATE_MOVING) if state.code == OK else None
+
+
 def still_running(
     judge: Judge, rule_id: str, common, arm: ArmState, target, session_
 ) -> bool:
     """Whether the motion to ``target`` still runs: by bit 0x02 where getState
     answers, else by the joints short of the target."""
-    state = common.call("getState")
-    if state.reply_class in BROKEN_LINK:
-        raise CaseError(rule_id, f"getState: {describe_reply(state)}")
-    if state.code == OK:
-        return bool(int(state.value) & STATE_MOVING)
+    bit = _moving_bit(rule_id, common)
+    if bit is not None:
+        return bit
     here = joints_of(judge, rule_id, common)[: arm.axis_num]
     return (
         max_abs_diff(here, target) > MotionTolerances.for_session(session_).reached_rad

@@ -121,14 +121,6 @@ def _departed(trace: Trace, start, distance: float, axes: int) -> bool:
     return float(np.max(np.abs(q - np.asarray(start)))) >= distance
 
 
-def _at(trace: Trace, target, tolerance: float, axes: int) -> bool:
-    """Whether the last joint sample is at ``target``."""
-    if not trace.joints:
-        return False
-    q = np.asarray(trace.joints[-1].q[:axes])
-    return float(np.max(np.abs(q - np.asarray(target)))) <= tolerance
-
-
 def _start_and_halt(
     judge, rule: str, sampler: Sampler, middle, arm, session_, op: str, queue=()
 ):
@@ -153,7 +145,7 @@ def _start_and_halt(
             lambda tr: bool(tr.joints) and tr.joints[-1].t > move.record.t_end,
             arm.timing.state_lag_s,
         )
-    if slow and _at(sampler.trace, target, _tol(session_).reached_rad, arm.axis_num):
+    if slow and reached_joint(sampler.trace, target, _tol(session_).reached_rad, "").ok:
         # Nothing left to halt: the command came back once its motion was
         # over (MID.MOVE.8's to judge).
         raise Blocked(

@@ -677,16 +677,16 @@ def _joint_speed_within(
     with its allowance, and the least the samples prove (speed_bounds: a
     motion that jumps between two samples leaves the fits nothing to show)."""
     # The proof first: a motion too short for the fits is still caught by it.
-    judge_finding(
-        judge,
-        rule,
+    for finding in _speed_findings(trace, axes, tol, limit, what):
+        judge_finding(judge, rule, finding)
+
+
+def _speed_findings(trace: Trace, axes: int, tol, limit, what: str = "") -> tuple:
+    """The bound the samples prove, then the fits' estimate, against ``limit``."""
+    return (
         bound_within(
             speed_bound_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
         ),
-    )
-    judge_finding(
-        judge,
-        rule,
         speed_within(
             peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, what, "rad/s"
         ),
@@ -696,11 +696,7 @@ def _joint_speed_within(
 def _speeds_within(trace: Trace, axes: int, tol, limit) -> bool:
     """Whether the samples show the peak joint speeds within ``limit`` as
     :func:`_joint_speed_within` judges them (nothing judged here)."""
-    findings = (
-        bound_within(speed_bound_joint(trace, axes, tol), limit, SPEED_MARGIN, "", ""),
-        speed_within(peak_speed_joint(trace, axes, tol), limit, SPEED_MARGIN, "", ""),
-    )
-    return all(f.ok or f.unjudged for f in findings)
+    return all(f.ok or f.unjudged for f in _speed_findings(trace, axes, tol, limit))
 
 
 def _duration(trace: Trace, axes: int | None, tol: MotionTolerances) -> float:
