@@ -413,6 +413,9 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
         "queue runs on, a pause stays (its bit truly reads 1: the arm is still "
         "paused)",
         composite=True,
+        # "Bit 0x10 = 1 until resume or stop": no stop takes effect, so the
+        # bit after one cannot be judged (its resume half is).
+        may_block=("STATE.PAUSE",),
         engine=_StopIgnoredEngine,
     ),
     Fault(

@@ -1008,8 +1008,10 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "ptp_misses_target",
-        ("MID.PTP.J.2",),
-        f"movePTPJointAbs stops {MISSED_TARGET_RAD:g} rad short of J1's target",
+        # goHome is the same absolute joint motion, to home (MID.HOME.3).
+        ("MID.PTP.J.2", "MID.HOME.3"),
+        f"movePTPJointAbs (and so goHome) stops {MISSED_TARGET_RAD:g} rad short "
+        "of J1's target",
         engine=_MissesTargetEngine,
     ),
     Fault(

@@ -9,6 +9,7 @@ spare each case the same few lines.
 from __future__ import annotations
 
 from conformance.suite.link_timing import MotionTolerances
+from conformance.suite.motion_checks import judge_finding
 
 # Joint step (rad or m) of a case's motion: small, so a motion takes tenths
 # of a second at the speed cap, and far above every tolerance.
@@ -36,4 +37,25 @@ def step(arm, session_, axes=None, factor: float = 1.0, start=None) -> list[floa
 
 
 def start_joints(arm) -> list[float]:
-    return list(arm.baseline.start_joint[: arm.axis_num])
+    """Where the case's motion starts: the start pose, as the arm reached it."""
+    return arm.start_here()
+
+
+def judge_arrival(judge, rule: str, arm, finding, go_on: bool = False) -> None:
+    """Judge ``rule`` by an arrival at movePTPJointAbs targets (``finding``).
+
+    Where the arm is not where the suite sent it, the rule's evidence may
+    rest on movePTPJointAbs itself stopping away from its targets, which
+    MID.PTP.J.2 judges: the arm is sent to its start pose to tell, and if it
+    misses that too the rule is blocked by it, not failed.
+    """
+    if not finding.ok and not finding.unjudged:
+        blocker = arm.joint_target_missed()
+        if blocker is not None:
+            judge.blocked(
+                rule,
+                blocker.operation,
+                blocker.reply,
+                detail=f"{blocker.detail}; here: {finding.actual}",
+            )
+    judge_finding(judge, rule, finding, go_on=go_on)

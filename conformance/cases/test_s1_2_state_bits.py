@@ -22,6 +22,7 @@ from conformance.cases._helpers import (
     watch_state,
 )
 from conformance.link.records import CallRecord
+from conformance.spec.tolerances import POSE_REACHED_RAD
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     DEFINED_STATE_BITS,
@@ -100,13 +101,17 @@ def test_moving_bit_follows_the_motion(arm, common, middle, judge, session_):
         "bit 0x02 = 0 once the arm is at rest",
         "still set",
     )
+    # Cleared once the arm is still: where it then rests, on its target or
+    # not (an arm that stops short fails MID.PTP.J.2, not this).
     here = joints_of(judge, "MID.MOVE.4", common)[: arm.axis_num]
+    arm.wait_at_rest()
+    final = joints_of(judge, "MID.MOVE.4", common)[: arm.axis_num]
     judge.check(
         "MID.MOVE.4",
-        max_abs_diff(here, target) <= 1e-3,
+        max_abs_diff(here, final) <= POSE_REACHED_RAD,
         "getFeedbackPosJoint when bit 0x02 cleared",
-        f"at the target {target}",
-        f"at {here}",
+        f"where the arm then rests, {final}, within {POSE_REACHED_RAD:g}",
+        f"at {here}: the arm moved on by {max_abs_diff(here, final):.3g}",
     )
     judge.passed("STATE.MOVING")
 
@@ -313,12 +318,18 @@ def test_buffer_full_bit(arm, common, middle, judge, session_):
         # the stop kept it (MID.FLOW.3's to judge), and then the bit is true.
         probe = middle.call("movePTPJointAbs", start)
         if probe.code == FULL_MOTION_QUEUE_ERR:
-            judge.blocked(
+            # It did: the bit is judged as the kept queue runs out instead
+            # (each a small motion), for at rest nothing is left in it.
+            arm.wait_at_rest(timeout_s=(refused + 1) * arm.timing.settle_s)
+            state = state_of(judge, "STATE.BUFFER", common)
+            judge.check(
                 "STATE.BUFFER",
-                "stop",
-                "OK (0), yet the queue stayed full (a further motion still "
-                "answered FULL_MOTION_QUEUE_ERR)",
+                not state & STATE_BUFFER_FULL,
+                "getState once the queue that stop kept has run out",
+                "bit 0x08 = 0",
+                f"state 0x{state:08x}",
             )
+            return
     judge.check(
         "STATE.BUFFER",
         state is not None,

@@ -45,7 +45,13 @@ from conformance.cases._helpers import (
     wait_rest,
     watch_state,
 )
-from conformance.cases._motion import start_joints, step, task_of, tolerances
+from conformance.cases._motion import (
+    judge_arrival,
+    start_joints,
+    step,
+    task_of,
+    tolerances,
+)
 from conformance.link.urdf_model import UrdfError, UrdfModel
 from conformance.spec.profile import DEFAULT_FEEDBACK_NOISE_RAD
 from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE, unmoved_rad
@@ -208,9 +214,19 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
     reply, trace = watch_motion(session_, send)
     judge.expect_code("MID.PTP.J.3", reply, OK, "movePTPJointAbs then movePTPJointRel")
     require_trace(judge, "MID.PTP.J.3", trace)
-    judge_finding(
+    # Where the Rel ends judges both: an arrival blocked for one (the Abs
+    # before it missed its target) leaves the other unjudged with it.
+    judge_arrival(
+        judge,
+        "MID.PTP.J.3",
+        arm,
+        reached_joint(trace, final, tol.reached_rad, "final joint feedback"),
+        go_on=True,  # the same end judges MID.MOVE.7
+    )
+    judge_arrival(
         judge,
         "MID.MOVE.7",
+        arm,
         reached_joint(
             trace,
             final,
@@ -218,18 +234,13 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
             "final joints after movePTPJointRel queued behind movePTPJointAbs "
             "(target = where the first ends + the argument)",
         ),
-        go_on=True,  # the same end judges MID.PTP.J.3
-    )
-    judge_finding(
-        judge,
-        "MID.PTP.J.3",
-        reached_joint(trace, final, tol.reached_rad, "final joint feedback"),
     )
     # Judged last: a Rel done wrong also breaks the order of visits, and the
     # rules about where it ends must be the ones that say so.
-    judge_finding(
+    judge_arrival(
         judge,
         "MID.MOVE.5",
+        arm,
         visits_in_order(trace, [first, final], tol.reached_rad, "joint samples"),
     )
 
@@ -260,9 +271,10 @@ def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
         )
     judge.expect_code("MID.MOVE.5", reply, OK, "queued movePTPJointAbs commands")
     require_trace(judge, "MID.MOVE.5", trace)
-    judge_finding(
+    judge_arrival(
         judge,
         "MID.MOVE.5",
+        arm,
         visits_in_order(trace, targets, tol.reached_rad, "joint samples"),
     )
 

@@ -33,6 +33,7 @@ from conformance.cases._helpers import (
     read,
     state_of,
 )
+from conformance.cases._motion import judge_arrival
 from conformance.spec.tolerances import still_rad, unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
@@ -443,9 +444,10 @@ def test_motion_accepted_while_paused_waits_for_resume(
     # the capped speed covers in one sampling period.
     period_s = max(arm.timing.poll_interval_s, tol.link.sample_period_s) + tol.time_s
     visit_tol = tol.reached_rad + float(np.max(cap)) * period_s
-    judge_finding(
+    judge_arrival(
         judge,
         "MID.FLOW.2",
+        arm,
         visits_in_order(
             after,
             [target, start] if queued else [target],
@@ -542,9 +544,10 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
         resumed = middle.call("resume")
         judge.expect_code("MID.FLOW.2", resumed, OK, "resume after two pauses")
         _rest(judge, "MID.FLOW.2", sampler, arm, since=resumed.record.t_end)
-    judge_finding(
+    judge_arrival(
         judge,
         "MID.FLOW.2",
+        arm,
         reached_joint(
             sampler.trace, target, tol.reached_rad, "joints after one resume"
         ),
@@ -657,9 +660,10 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
             "OK (0), yet the motion it should have halted ran on to its target "
             f"{halted.tolist()}",
         )
-    judge_finding(
+    judge_arrival(
         judge,
         rule,
+        arm,
         reached_joint(
             sampler.trace,
             target,
@@ -704,9 +708,10 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
         "bit 0x10 never set",
         "set",
     )
-    judge_finding(
+    judge_arrival(
         judge,
         rule,
+        arm,
         reached_joint(
             sampler.trace, target, tol.reached_rad, "joints after an ignored resume"
         ),
@@ -820,9 +825,10 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
         moved = middle.call("movePTPJointAbs", target)
         judge.expect_code(rule, moved, OK, "movePTPJointAbs after stop")
         _rest(judge, rule, sampler, arm, since=moved.record.t_end)
-    judge_finding(
+    judge_arrival(
         judge,
         rule,
+        arm,
         reached_joint(
             sampler.trace, target, tol.reached_rad, "a new motion after stop"
         ),

@@ -377,6 +377,11 @@ class ArmState:
         # _alarm_axis), or the attempt that showed that nothing does.
         self._alarm_way: str | AlarmAttempt | None = None
         self._alarm_axis: tuple | None = None
+        # The last go_to's target and where the arm came to rest for it: an
+        # arm that stops short of a joint target (MID.PTP.J.2 judges that)
+        # stays there when sent the same target again, and waiting for it to
+        # depart would cost the settle time at every reset.
+        self._went_to: tuple[list[float], list[float]] | None = None
 
     # -- reading ------------------------------------------------------------
     def _get(self, client: ArmClient, op: str, *args) -> Reply:
@@ -913,10 +918,50 @@ class ArmState:
         assert self.middle is not None
         axes = list(joints[: self.axis_num])
         now = self.joints()[: self.axis_num]
-        if all(abs(a - b) <= POSE_REACHED_RAD for a, b in zip(now, axes, strict=False)):
+        if _spread([now, axes]) <= POSE_REACHED_RAD:
             return
+        if self._went_to is not None and self._went_to[0] == axes:
+            if _spread([now, self._went_to[1]]) <= self.still_rad:
+                return  # where this target took the arm last time
+        self._went_to = None
         self._must(self.middle, "movePTPJointAbs", axes)
         self.wait_at_rest(target=axes, commanded=True)
+        self._went_to = (axes, self.joints()[: self.axis_num])
+
+    def start_here(self) -> list[float]:
+        """Where the arm stands at its start pose: the baseline's, or where
+        the arm came to rest when sent there (an arm that stops short of its
+        joint targets); the cases judge a motion from where it starts."""
+        assert self.baseline is not None
+        start = list(self.baseline.start_joint[: self.axis_num])
+        if self._went_to is not None and self._went_to[0] == start:
+            return list(self._went_to[1])
+        return start
+
+    def joint_target_missed(self) -> Blocker | None:
+        """Whether movePTPJointAbs stops away from its target on this arm
+        (MID.PTP.J.2 judges that): the blocker of every other rule whose
+        evidence is an arrival at such a target, or None. Found by sending
+        the arm to its start pose, unless the last such move already tells;
+        ArmStateError where the arm cannot be sent there."""
+        assert self.baseline is not None
+        went = self._went_to
+        if went is None or _spread([self.joints()[: self.axis_num], went[1]]) > (
+            self.still_rad
+        ):
+            self.go_to(self.baseline.start_joint)
+            went = self._went_to
+        if went is None:
+            return None  # already at the start pose: no move needed, none missed
+        off = _spread([went[0], went[1]])
+        if off <= POSE_REACHED_RAD:
+            return None
+        return Blocker(
+            "",
+            "movePTPJointAbs",
+            "OK (0), yet the arm came to rest away from its target",
+            detail=f"{off:.3g} rad off when sent to the start pose",
+        )
 
     def finish(self) -> list[Blocker]:
         """At the end of a run: at rest, baseline settings back, at the start

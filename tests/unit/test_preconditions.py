@@ -280,6 +280,44 @@ def test_rest_is_known_from_the_joints_when_the_moving_bit_never_shows() -> None
     assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
 
 
+# How far _ShortArm stops from its targets, on its first axis.
+SHORT_BY_RAD = 0.02
+
+
+class _ShortArm(_NoMovingBitArm):
+    """Stops SHORT_BY_RAD past every absolute joint target on axis 1 (as the
+    fault catalogue's ptp_misses_target): sent the same target again, it
+    stays where it is."""
+
+    def movePTPJointAbs(self, target):
+        return super().movePTPJointAbs([target[0] + SHORT_BY_RAD, *target[1:]])
+
+
+def test_an_arm_that_stops_short_is_sent_to_a_target_once_and_blocks_arrivals():
+    arm = _ShortArm(steps=2)
+    state = _state(arm)
+    assert state.joint_target_missed() is None  # at its start: nothing sent
+    state.go_to([0.1] * AXES)
+    sent = arm.calls.count("movePTPJointAbs")
+    state.go_to([0.1] * AXES)  # where this target took it: not sent again
+    assert arm.calls.count("movePTPJointAbs") == sent
+    blocker = state.joint_target_missed()  # the last move tells
+    assert blocker is not None and blocker.operation == "movePTPJointAbs"
+    assert "away from its target" in blocker.cause
+    state.go_to([0.0] * AXES)  # the start pose, as a reset sends it there
+    # The cases judge a motion from where the start pose took the arm.
+    assert state.start_here() == pytest.approx([SHORT_BY_RAD, 0.0, 0.0])
+    arm.q = [0.3] * AXES  # elsewhere: it is sent to its start pose to tell
+    sent = arm.calls.count("movePTPJointAbs")
+    assert state.joint_target_missed() is not None
+    assert arm.calls.count("movePTPJointAbs") == sent + 1
+    correct = _NoMovingBitArm(steps=2)
+    state = _state(correct)
+    state.go_to([0.1] * AXES)
+    assert state.joint_target_missed() is None
+    assert state.start_here() == pytest.approx([0.0] * AXES)
+
+
 class _SlowReadingArm(_NoMovingBitArm):
     """Each joint reading takes longer than the whole still window (a slow
     link in front of a 1 ms arm)."""
