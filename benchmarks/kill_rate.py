@@ -1,13 +1,17 @@
 """The suite against the whole catalogue of faulty and benign arms.
 
     python benchmarks/kill_rate.py [--concerned] [--quick] [--only NAME,...]
-                                   [--seed N] [--json] [--verify] [--keep DIR]
+                                   [--estop] [--seed N] [--json] [--verify]
+                                   [--keep DIR]
 
 For every variant of ``reference_impl/faults.py`` it starts ``jara-conform
 serve --fault NAME`` as a process of its own, runs ``jara-conform run``
 against it (by default every rule at full depth, strict; ``--concerned`` runs
 only the rules the variant concerns, as the quality tests do) and stops the
-serve process by its pid. A fault is *caught* when the run exits 1 and one of
+serve process by its pid (with ``--estop``, the run starts the variant
+itself as its bundled reference, ``run --reference-fault NAME``, and presses
+its simulated emergency stop: the cases that otherwise need ``--operator``
+run too). A fault is *caught* when the run exits 1 and one of
 the rules it breaks is ``fail`` (``error`` for a call that never answers); a
 benign variant is *accused* when any rule is ``fail`` or ``error``. A fault's
 *collateral* is the rules it does not declare that got ``fail``.
@@ -177,8 +181,11 @@ def _run(fault: Fault, folder: Path, args: argparse.Namespace) -> tuple[int, dic
         "-m",
         "conformance.cli",
         "run",
-        "--target-file",
-        str(folder / "refs"),
+        *(
+            ("--reference-fault", fault.name)
+            if args.estop
+            else ("--target-file", str(folder / "refs"))
+        ),
         "--seed",
         str(args.seed),
         "--yes",
@@ -274,7 +281,8 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
     kind = "benign" if fault.benign else "fault"
     expected = "pass" if fault.benign else ("error" if not fault.answers else "fail")
     try:
-        proc = _serve(fault, folder)
+        # --estop: the run starts the variant itself (its bundled reference).
+        proc = None if args.estop else _serve(fault, folder)
     except RuntimeError as exc:
         failed = Outcome(fault.name, kind, expected, None, [], False, 0.0, str(exc))
         failed.composite = fault.composite
@@ -285,7 +293,8 @@ def judge(fault: Fault, args: argparse.Namespace, root: Path) -> Outcome:
     try:
         status, report = _run(fault, folder, args)
     finally:
-        _stop(proc)
+        if proc is not None:
+            _stop(proc)
     seconds = time.monotonic() - t0
     found = {rule["id"]: rule["verdict"] for rule in report.get("rules", [])}
     if fault.benign:
@@ -428,6 +437,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--quick", action="store_true", help="jara-conform run --quick")
     parser.add_argument("--only", default="", help="comma-separated variant names")
+    parser.add_argument(
+        "--estop",
+        action="store_true",
+        help="let each run start its variant as the bundled reference "
+        "(run --reference-fault NAME), whose simulated emergency stop it "
+        "presses: the cases that need a person at the e-stop run too",
+    )
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--json", action="store_true", help="print JSON, not a table")
     parser.add_argument(

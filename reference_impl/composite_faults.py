@@ -384,8 +384,7 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
             "STATE.ALARM",
             "STATE.BUFFER",
             "STATE.PAUSE",
-            # a getter that does not answer OK during an alarm
-            "COMMON.ALARM.3",
+            # Not COMMON.ALARM.3: getState answers no better without an alarm.
         ),
         "getState lets a Python exception escape: the client gets "
         "CORBA.UNKNOWN; every other operation answers",
@@ -428,20 +427,80 @@ COMPOSITE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "soft_limits_never_answer",
-        # getSoftLimitJoint's own rules, and a getter silent during an alarm
-        ("COMMON.LIMIT.1", "COMMON.LIMIT.2", "COMMON.ALARM.3"),
+        # getSoftLimitJoint's own rules (not COMMON.ALARM.3: it is no more
+        # silent during an alarm than without one)
+        ("COMMON.LIMIT.1", "COMMON.LIMIT.2"),
         "getSoftLimitJoint never answers (it sleeps far past any deadline); "
         "setSoftLimitJoint and every other operation answer",
         composite=True,
         answers=False,
-        # "... and keeps the old limits": only a read-back shows what was kept.
-        may_block=("COMMON.LIMIT.3", "COMMON.LIMIT.5"),
+        may_block=(
+            # "... and keeps the old limits": only a read-back shows what was
+            # kept.
+            "COMMON.LIMIT.3",
+            "COMMON.LIMIT.5",
+            # With the joint soft limits unknown (and no joint_box in the
+            # profile) the suite moves nothing, for it stays inside the arm's
+            # own limits, and draws no value inside them (preconditions
+            # joint_limits, start_pose): every case that moves the arm or
+            # draws a joint value; RET.1 for the call that never answered.
+            "COMMON.ALARM.1",
+            "COMMON.ALARM.2",
+            "COMMON.ALARM.3",
+            "COMMON.FB.3",
+            "COMMON.LIMIT.4",
+            "COMMON.SERVO.1",
+            "COMMON.SERVO.3",
+            "MID.ACCEL.2",
+            "MID.ACCEL.3",
+            "MID.AXES.6",
+            "MID.CIRC.1",
+            "MID.CIRC.2",
+            "MID.CIRC.3",
+            "MID.FLOW.1",
+            "MID.FLOW.2",
+            "MID.FLOW.3",
+            "MID.FRAME.1",
+            "MID.FRAME.2",
+            "MID.GRIP.1",
+            "MID.HOME.1",
+            "MID.HOME.3",
+            "MID.LIMIT.1",
+            "MID.LIN.1",
+            "MID.LIN.2",
+            "MID.LIN.3",
+            "MID.MOVE.1",
+            "MID.MOVE.2",
+            "MID.MOVE.3",
+            "MID.MOVE.4",
+            "MID.MOVE.5",
+            "MID.MOVE.6",
+            "MID.MOVE.7",
+            "MID.MOVE.8",
+            "MID.PTP.C.1",
+            "MID.PTP.C.2",
+            "MID.PTP.J.1",
+            "MID.PTP.J.2",
+            "MID.PTP.J.3",
+            "MID.SPEED.2",
+            "MID.SPEED.3",
+            "MID.SPEED.4",
+            "RET.1",
+            "RET.2",
+            "RET.3",
+            "STATE.ALARM",
+            "STATE.BUFFER",
+            "STATE.MOVING",
+            "STATE.PAUSE",
+            "STATE.RESERVED",
+            "STATE.SERVO",
+        ),
         engine=_ReleasableEngine,
         common=_SoftLimitsNeverAnswerCommon,
     ),
     Fault(
         "manip_info_unmarshallable",
-        ("RET.1", "COMMON.INFO.1", "COMMON.ALARM.3"),
+        ("RET.1", "COMMON.INFO.1"),
         "the arm of malformed_manip_info judged as a whole: getManipInfo "
         "returns the RETURN_ID without its ManipInfo (BAD_PARAM), so axisNum "
         "and isGripper are never known",

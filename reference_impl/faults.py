@@ -768,7 +768,9 @@ SINGLE_FAULTS: tuple[Fault, ...] = (
     ),
     Fault(
         "malformed_manip_info",
-        ("RET.1", "COMMON.INFO.1", "COMMON.ALARM.3"),
+        # Not COMMON.ALARM.3: a getter that answers no better without an
+        # alarm is no evidence about alarms (its own rules name it).
+        ("RET.1", "COMMON.INFO.1"),
         "getManipInfo returns the RETURN_ID without its ManipInfo, so the ORB "
         "answers with a system exception (BAD_PARAM); the suite must take the "
         "axis count from elsewhere and go on",

@@ -38,6 +38,7 @@ from conformance.spec.tolerances import unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
     ALARM_CARTESIAN_SOFT_LIMIT,
+    ALARM_EMERGENCY_STOP,
     ALARM_JOINT_SOFT_LIMIT,
     CIRCULAR_MOTION_OPERATIONS,
     DEFINED_ALARM_CODES,
@@ -403,12 +404,15 @@ def test_clear_alarms_clears(arm, common, judge, session_):
         "COMMON.ALARM.1", common.call("clearAlarms"), OK, "clearAlarms with no alarm"
     )
     need_alarm(arm, judge, "COMMON.ALARM.1", session_)
-    judge.expect_code(
-        "COMMON.ALARM.1",
-        common.call("clearAlarms"),
-        OK,
-        "clearAlarms after a soft-limit alarm (its cause has passed)",
-    )
+    if arm.stop_pressed:
+        # The alarm is the emergency stop's: its cause passes on release.
+        arm.release_emergency_stop()
+        cleared = _clear_once_released(arm, common)
+        what = "clearAlarms once the emergency stop is released"
+    else:
+        cleared = common.call("clearAlarms")
+        what = "clearAlarms after a soft-limit alarm (its cause has passed)"
+    judge.expect_code("COMMON.ALARM.1", cleared, OK, what)
     alarms = read(judge, "COMMON.ALARM.1", common, "getActiveAlarm")
     judge.check(
         "COMMON.ALARM.1",
@@ -661,17 +665,24 @@ def test_alarm_listed_and_bit_set(arm, common, judge, jara, session_):
     judge.check(
         "COMMON.ALARM.2",
         len(alarms) >= 1,
-        "getActiveAlarm after the arm left its Cartesian box",
+        "getActiveAlarm with an alarm brought about",
         "at least one alarm",
         "an empty list",
     )
     _check_alarm_list(judge, "COMMON.ALARM.2", jara, alarms)
     codes = [int(a.code) for a in alarms]
+    # The alarm the suite brought about: the emergency stop's where it was
+    # pressed, else the Cartesian soft limit's.
+    code, how = (
+        (ALARM_EMERGENCY_STOP, "the emergency stop was pressed")
+        if arm.stop_pressed
+        else (ALARM_CARTESIAN_SOFT_LIMIT, "the arm stopped at its Cartesian soft limit")
+    )
     judge.check(
         "COMMON.ALARM.2",
-        ALARM_CARTESIAN_SOFT_LIMIT in codes,
-        "getActiveAlarm after the arm stopped at its Cartesian soft limit",
-        "alarm 0x00000005 listed",
+        code in codes,
+        f"getActiveAlarm after {how}",
+        f"alarm 0x{code:08x} listed",
         f"codes {[hex(c) for c in codes]}",
     )
     if not state & STATE_ALARM:
@@ -761,12 +772,32 @@ def test_persisting_alarm_stays_until_released(arm, common, judge, session_):
     )
 
 
+# The Common getters COMMON.ALARM.3 asks during an alarm.
+_GETTERS_DURING_ALARM = (
+    "getState",
+    "getActiveAlarm",
+    "getFeedbackPosJoint",
+    "getManipInfo",
+    "getSoftLimitJoint",
+)
+
+
 @pytest.mark.needs(*JOINT_MOTION)
 @pytest.mark.rules("COMMON.ALARM.3")
 def test_alarm_refuses_motion_and_servo_on(
     arm, common, middle, judge, jara, session_, manip_info
 ):
     rule = "COMMON.ALARM.3"
+    # The getters must go on answering during an alarm: those that answer OK
+    # without one (a getter that never does is its own rule's to judge).
+    getters = [
+        (client, op)
+        for client, op in (
+            *((common, op) for op in _GETTERS_DURING_ALARM),
+            (middle, "getFeedbackPosCartesian"),
+        )
+        if client.call(op).code == OK
+    ]
     need_alarm(arm, judge, rule, session_)
     axis_num = manip_info["axisNum"]
     joints = joints_of(judge, rule, common)
@@ -804,20 +835,8 @@ def test_alarm_refuses_motion_and_servo_on(
         "nothing moved",
         f"moved by {max_abs_diff(after, joints):.3g}",
     )
-    for op in (
-        "getState",
-        "getActiveAlarm",
-        "getFeedbackPosJoint",
-        "getManipInfo",
-        "getSoftLimitJoint",
-    ):
-        judge.expect_code(rule, common.call(op), OK, f"{op} during an alarm")
-    judge.expect_code(
-        rule,
-        middle.call("getFeedbackPosCartesian"),
-        OK,
-        "getFeedbackPosCartesian during an alarm",
-    )
+    for client, op in getters:
+        judge.expect_code(rule, client.call(op), OK, f"{op} during an alarm")
     judge.expect_code(
         rule,
         common.call("clearAlarms"),

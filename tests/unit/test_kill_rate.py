@@ -55,7 +55,9 @@ def _judge(
     monkeypatch.setattr(
         kill_rate, "_run", lambda fault, folder, args: (EXIT_NOT_CONFORMANT, report)
     )
-    args = argparse.Namespace(verify=False, concerned=False, quick=False, seed=1)
+    args = argparse.Namespace(
+        verify=False, concerned=False, quick=False, seed=1, estop=False
+    )
     return kill_rate.judge(fault, args, tmp_path)
 
 
@@ -135,3 +137,26 @@ def test_exit_status_needs_no_unjudged_rule(
     assert kill_rate.main(["--only", COMPOSITE.name]) == status
     out = capsys.readouterr().out
     assert f"unjudged: {1 if unjudged else 0} composites" in out
+
+
+def test_estop_lets_the_run_start_the_variant_itself(monkeypatch, tmp_path) -> None:
+    """With --estop nothing is served apart: the run starts the variant as its
+    bundled reference, whose simulated emergency stop it can press."""
+    commands: list[list[str]] = []
+
+    def served(fault, folder):
+        raise AssertionError("--estop serves nothing apart")
+
+    def ran(command, **kwargs):
+        commands.append(command)
+        return argparse.Namespace(returncode=EXIT_NOT_CONFORMANT)
+
+    monkeypatch.setattr(kill_rate, "_serve", served)
+    monkeypatch.setattr(kill_rate.subprocess, "run", ran)
+    args = argparse.Namespace(
+        verify=False, concerned=False, quick=False, seed=1, estop=True
+    )
+    kill_rate.judge(SINGLE, args, tmp_path)
+    (command,) = commands
+    at = command.index("--reference-fault")
+    assert command[at + 1] == SINGLE.name and "--target-file" not in command
