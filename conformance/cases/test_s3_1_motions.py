@@ -242,6 +242,7 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
         "MID.MOVE.5",
         arm,
         visits_in_order(trace, [first, final], tol.reached_rad, "joint samples"),
+        watched=(trace, [start, first, final], tol.reached_rad),
     )
 
 
@@ -276,6 +277,7 @@ def test_queued_motions_run_in_order(arm, common, middle, judge, session_):
         "MID.MOVE.5",
         arm,
         visits_in_order(trace, targets, tol.reached_rad, "joint samples"),
+        watched=(trace, [start, *targets], tol.reached_rad),
     )
 
 

@@ -178,6 +178,10 @@ class Sampler:
         self.trace = Trace()
         # Replies per kind that gave no sample (not OK, or malformed).
         self.unanswered: dict[str, int] = {}
+        # Whether a state sample has shown the moving bit set: until one has,
+        # the bit is not relied on for rest (two queued motions meet at zero
+        # speed, and a few fast readings there agree to within the noise).
+        self.moving_bit_seen = False
         self._thread: threading.Thread | None = None
         self._halt = threading.Event()
         self._lock = threading.Lock()
@@ -198,6 +202,7 @@ class Sampler:
         if self._thread is not None:
             raise RuntimeError("the sampler is already running")
         self.trace = Trace(t_start=time.monotonic())
+        self.moving_bit_seen = False
         self._halt.clear()
         case_id = self.recorder.case_id if self.recorder is not None else None
         self._thread = threading.Thread(
@@ -238,12 +243,13 @@ class Sampler:
         """Block until the moving bit reads 0 in samples taken after ``since``
         (default: now) and the joints stay put; False on timeout.
 
-        Does not rely on the bit alone: when the bit never showed motion, the
-        joints must also have kept still for a few samples. Where getState
-        gives no sample at all (it raises, or answers NG), or where the bit
-        is not the case's to rely on (``bit=False``: a paused arm, whose
-        moving bit a Ruling lets read 1 while the halted motion is pending),
-        the joints alone decide, still over ``Timing.still_window_s``.
+        Does not rely on the bit alone: the joints must also have kept still
+        for a few samples. Where the bit has not been seen set in this trace
+        (:attr:`moving_bit_seen`), where getState gives no sample at all (it
+        raises, or answers NG), or where the bit is not the case's to rely on
+        (``bit=False``: a paused arm, whose moving bit a Ruling lets read 1
+        while the halted motion is pending), the joints alone decide, still
+        over ``Timing.still_window_s``.
         """
         since = time.monotonic() if since is None else since
         limit = time.monotonic() + (timeout_s or self.timing.settle_s)
@@ -257,7 +263,9 @@ class Sampler:
         with self._lock:
             states = [s for s in self.trace.states if s.t >= since]
             joints = [s for s in self.trace.joints if s.t >= since]
-        bit_missing = "state" in self.kinds and (not bit or self._state_unanswered())
+        bit_missing = "state" in self.kinds and (
+            not bit or not self.moving_bit_seen or self._state_unanswered()
+        )
         if "state" in self.kinds and not bit_missing:
             if len(states) < REST_CONFIRM_SAMPLES:
                 return False
@@ -354,6 +362,9 @@ class Sampler:
                 self.trace.poses.append(sample)
             else:
                 self.trace.states.append(sample)
+                self.moving_bit_seen = self.moving_bit_seen or bool(
+                    sample.bits & STATE_MOVING
+                )
         if self.recorder is not None:
             self.recorder.emit(
                 SampleRecord(

@@ -516,3 +516,48 @@ def test_sampler_judges_rest_from_the_joints_when_get_state_gives_nothing():
     still = [s for s in trace.joints if s.q[0] >= 0.05 - 1e-9]
     assert still and still[-1].t - still[0].t >= TIMING.still_window_s * 0.9
     assert waited < 2.0
+
+
+class _NoMovingBitJunctionArm(FakeArm):
+    """getState answers OK but never sets the moving bit; the joints ramp to
+    JUNCTION_RAD, stand there for JUNCTION_S (two queued motions meeting at
+    zero speed, shorter than the still window), then ramp on to END_RAD."""
+
+    def call(self, op: str, *args):
+        if op != "getFeedbackPosJoint":
+            if op == "getState":
+                t0 = time.monotonic()
+                self.t0 = t0 if self.t0 is None else self.t0
+                rec = _Record(op, t0, t0, time.time())
+                return _Reply(0, (0x01,), ReplyClass.OK, rec)
+            return super().call(op, *args)
+        t0 = time.monotonic()
+        self.t0 = t0 if self.t0 is None else self.t0
+        t = t0 - self.t0
+        ramp_s = 0.02
+        if t < ramp_s:
+            q = JUNCTION_RAD * t / ramp_s
+        elif t < ramp_s + JUNCTION_S:
+            q = JUNCTION_RAD
+        else:
+            q = min(END_RAD, JUNCTION_RAD + (t - ramp_s - JUNCTION_S) / ramp_s * 0.03)
+        rec = _Record(op, t0, time.monotonic(), time.time())
+        return _Reply(0, ([q, 0.0],), ReplyClass.OK, rec)
+
+
+JUNCTION_RAD = 0.02
+END_RAD = 0.05
+JUNCTION_S = 0.4 * TIMING.still_window_s
+
+
+def test_sampler_does_not_rely_on_a_moving_bit_never_seen_set():
+    """A junction of queued motions is not rest: three fast readings there
+    agree, but the joints did not keep still over the window (a suite that
+    took the bit's 0 for rest stopped there, and judged the queued motion
+    never run)."""
+    recorder = Recorder()
+    sampler = Sampler(_NoMovingBitJunctionArm(recorder), None, recorder, TIMING)
+    with sampler:
+        assert sampler.wait_rest(timeout_s=2.0)
+    assert not sampler.moving_bit_seen
+    assert sampler.trace.joints[-1].q[0] == pytest.approx(END_RAD)
