@@ -53,12 +53,14 @@ def judge_arrival(
     rest on movePTPJointAbs itself stopping away from its targets, which
     MID.PTP.J.2 judges: the arm is sent to its start pose to tell, and if it
     misses that too the rule is blocked by it, not failed. With ``watched``
-    (the trace, the start and the targets of queued motions), a target
-    missed where no joint sample lay between them is blocked too: the
-    motions were over before they could be watched (their speed rules judge
-    an arm that fast).
+    (the trace, the start and the targets of queued motions, and how near a
+    sample must be to count as at one of them), a target missed where no
+    joint sample lay between them is blocked too: the motions were over
+    before they could be watched (their speed rules judge an arm that fast).
     """
-    if not finding.ok and not finding.unjudged and watched is not None:
+    if not finding.ok and watched is not None:
+        # Before a gap in the sampling is blamed: a motion never seen on its
+        # way is over too fast for any sampling.
         trace, points, near_rad = watched
         if not _seen_between(trace, points, near_rad):
             judge.blocked(
