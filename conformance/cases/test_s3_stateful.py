@@ -103,6 +103,13 @@ class Possible:
         return self.stored > 0 and not self.paused and self.servo and not self.alarm
 
     @property
+    def occupied(self) -> int:
+        """Queue slots in use: the stored motions, or the deceleration of a
+        stop, which a queue of depth 1 may hold until the arm is still (bit
+        0x08 = 1 then, and a move refused with FULL_MOTION_QUEUE_ERR)."""
+        return self.stored if self.stored else int(self.coasting)
+
+    @property
     def busy(self) -> bool:
         """Something is stored or moving (a setter may be refused for it)."""
         return self.stored > 0 or self.coasting or self.paused or self.alarm
@@ -174,7 +181,7 @@ def outcomes(p: Possible, cmd: Command, queue_depth: int | None) -> list[Outcome
         if NG in cmd.cannot:
             return out  # spec 3.2: this arm cannot do that kind of motion
         out.append(Outcome(OK, replace(p, stored=p.stored + 1)))
-        if p.stored >= 1 and (queue_depth is None or p.stored >= queue_depth):
+        if p.occupied >= 1 and (queue_depth is None or p.occupied >= queue_depth):
             out.append(Outcome(FULL_MOTION_QUEUE_ERR, p))
         return out
     if cmd.kind == "pause":
@@ -249,7 +256,7 @@ def explains(p: Possible, bits: int) -> Possible | None:
         return None
     if bool(bits & STATE_PAUSED) != p.paused:
         return None
-    if p.stored == 0 and bits & STATE_BUFFER_FULL:
+    if p.occupied == 0 and bits & STATE_BUFFER_FULL:
         return None
     moving = bool(bits & STATE_MOVING)
     if p.running:

@@ -182,6 +182,20 @@ def test_buffer_bit_never_with_an_empty_queue():
     assert not Model().observe(ON | STATE_BUFFER_FULL)
 
 
+def test_a_one_deep_queue_may_stay_full_while_a_stop_decelerates():
+    """A drawn arm (queue depth 1, acceleration time 1.4 s) read 0x0b after
+    stop: its deceleration held the queue's one slot. Once still, nothing
+    is stored and the bit must be 0."""
+    model = Model(queue_depth=1)
+    assert model.reply(MOVE, OK)[0]
+    assert model.observe(ON | STATE_MOVING | STATE_BUFFER_FULL)
+    assert model.reply(Command("stop"), OK)[0]
+    assert model.observe(ON | STATE_MOVING | STATE_BUFFER_FULL)
+    assert model.reply(MOVE, FULL_MOTION_QUEUE_ERR)[0]
+    assert model.still()
+    assert not model.observe(ON | STATE_BUFFER_FULL)
+
+
 def test_a_kind_the_arm_cannot_do_answers_ng_only():
     cannot = Command("move", cannot=frozenset({NG}))
     model = Model()
