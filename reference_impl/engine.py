@@ -659,6 +659,24 @@ class Engine:
                 return f"J{i + 1} above its soft limit {up}"
         return None
 
+    def _joints_inside(self, qs: np.ndarray, snap: _Snapshot) -> np.ndarray:
+        """Per row of arm joints: inside the joint soft limits, no slack (the
+        answer of ``_joint_violation(q, snap, 0.0) is None``)."""
+        lo, up = np.asarray(snap.soft_joint, dtype=float).T
+        return ~np.any((qs < lo) | (qs > up), axis=1)
+
+    def _box_inside(self, qs: np.ndarray, snap: _Snapshot) -> np.ndarray:
+        """Per row of arm joints: the control point inside the Cartesian soft
+        limits, no slack (the answer of ``_box_violation`` of its position)."""
+        if not len(qs):
+            return np.zeros(0, dtype=bool)
+        base_inv, cp = snap.base_inv, snap.cp
+        positions = np.array(
+            [(base_inv @ pose @ cp)[:3, 3] for pose in self.kin.fk_many(qs)]
+        )
+        lo, up = np.asarray(snap.soft_cartesian, dtype=float).T
+        return ~np.any((positions < lo) | (positions > up), axis=1)
+
     def _box_violation(
         self, position: np.ndarray, snap: _Snapshot, slack: float = LIMIT_SLACK
     ) -> str | None:
@@ -683,12 +701,20 @@ class Engine:
             position = self._cp_pose(q[:n], snap)[:3, 3]
             return self._box_violation(position, snap, 0.0) is None
 
+        # The scan judges the whole grid at once (a command's reply waits for
+        # it), with the same answers as joint_ok and box_ok point by point.
+        grid = tj.scan_grid(path)
+        qs = path.q_many(grid)[:, :n]
         exits = []
-        s_joint = tj.first_exit(path, joint_ok)
+        s_joint = tj.first_exit(
+            path, joint_ok, grid=grid, inside_grid=self._joints_inside(qs, snap)
+        )
         if s_joint is not None:
             exits.append((s_joint, ALARM_JOINT_SOFT_LIMIT, "joint"))
         if kind != "gripper":
-            s_box = tj.first_exit(path, box_ok)
+            s_box = tj.first_exit(
+                path, box_ok, grid=grid, inside_grid=self._box_inside(qs, snap)
+            )
             if s_box is not None:
                 exits.append((s_box, ALARM_CARTESIAN_SOFT_LIMIT, "box"))
         motion = tj.Motion(path, sdot, sddot, kind)

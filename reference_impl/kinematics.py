@@ -149,6 +149,17 @@ class Kinematics:
         pin.framesForwardKinematics(self._pm, data, self._q(q))
         return data.oMf[self._fid].homogeneous.copy()
 
+    def fk_many(self, qs: np.ndarray) -> list[np.ndarray]:
+        """:meth:`fk` of each row of ``qs`` (finite joint values, checked by
+        the caller): the same poses, without a check per pose."""
+        data = self._data()
+        pm, fid, oMf = self._pm, self._fid, data.oMf
+        poses = []
+        for q in np.ascontiguousarray(qs, dtype=float):
+            pin.framesForwardKinematics(pm, data, q)
+            poses.append(oMf[fid].homogeneous.copy())
+        return poses
+
     def jacobian(self, q: Sequence[float] | np.ndarray) -> np.ndarray:
         """6 x n Jacobian (linear; angular) at the flange, LOCAL_WORLD_ALIGNED."""
         data = self._data()

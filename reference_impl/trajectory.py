@@ -227,6 +227,10 @@ class Path:
     def dq_ds(self, s: float) -> np.ndarray:
         raise NotImplementedError
 
+    def q_many(self, s: np.ndarray) -> np.ndarray:
+        """q(s) of each s (len(s) x axes): the same values as :meth:`q`."""
+        return np.array([self.q(float(v)) for v in s])
+
     def breakpoints(self) -> np.ndarray:
         """Values of s where the path's slope may change (0 and 1 included)."""
         return np.array([0.0, 1.0])
@@ -249,6 +253,14 @@ class JointPath(Path):
         if s <= 0.0:
             return self.q0.copy()
         return self.q0 + s * (self.q1 - self.q0)
+
+    def q_many(self, s: np.ndarray) -> np.ndarray:
+        # The same operations as q(), element by element: the same values.
+        s = np.asarray(s, dtype=float)
+        out = self.q0 + s[:, None] * (self.q1 - self.q0)
+        out[s >= 1.0] = self.q1
+        out[s <= 0.0] = self.q0
+        return out
 
     def dq_ds(self, s: float) -> np.ndarray:
         return self.q1 - self.q0
@@ -273,6 +285,17 @@ class SampledPath(Path):
         k = min(max(k, 0), len(self.s_grid) - 2)
         frac = (s - self.s_grid[k]) / (self.s_grid[k + 1] - self.s_grid[k])
         return self.q_grid[k] + frac * (self.q_grid[k + 1] - self.q_grid[k])
+
+    def q_many(self, s: np.ndarray) -> np.ndarray:
+        # The same operations as q(), element by element: the same values.
+        s = np.asarray(s, dtype=float)
+        grid, q = self.s_grid, self.q_grid
+        k = np.clip(np.searchsorted(grid, s, side="right") - 1, 0, len(grid) - 2)
+        frac = (s - grid[k]) / (grid[k + 1] - grid[k])
+        out = q[k] + frac[:, None] * (q[k + 1] - q[k])
+        out[s >= 1.0] = q[-1]
+        out[s <= 0.0] = q[0]
+        return out
 
     def dq_ds(self, s: float) -> np.ndarray:
         k = int(np.searchsorted(self.s_grid, s, side="right")) - 1
@@ -496,34 +519,46 @@ def path_speed_limit(
     return limit
 
 
+def scan_grid(path: Path, n_scan: int = LIMIT_SCAN_SAMPLES) -> np.ndarray:
+    """The s at which :func:`first_exit` looks: the path's breakpoints plus
+    n_scan uniform points."""
+    return np.union1d(path.breakpoints(), np.linspace(0.0, 1.0, n_scan + 1))
+
+
 def first_exit(
-    path: Path, inside: Callable[[np.ndarray], bool], n_scan: int = LIMIT_SCAN_SAMPLES
+    path: Path,
+    inside: Callable[[np.ndarray], bool],
+    n_scan: int = LIMIT_SCAN_SAMPLES,
+    *,
+    grid: np.ndarray | None = None,
+    inside_grid: np.ndarray | None = None,
 ) -> float | None:
     """The last s inside before the path first leaves the set `inside`.
 
     None when it never leaves. Only a transition from inside to outside counts
     (a path that starts outside is not stopped for being there). The scan grid
-    is the path's breakpoints plus n_scan uniform points; the crossing is then
-    bisected, so the returned s is inside and within rounding of the boundary.
+    is :func:`scan_grid`'s; the crossing is then bisected, so the returned s
+    is inside and within rounding of the boundary. A caller that can judge
+    the whole grid at once passes ``grid`` and ``inside_grid`` (``inside`` of
+    each grid point, the same answers): a motion command's planning is then
+    one batch, not hundreds of calls.
     """
-    grid = np.union1d(path.breakpoints(), np.linspace(0.0, 1.0, n_scan + 1))
-    was_inside = inside(path.q(float(grid[0])))
-    s_in = float(grid[0])
-    for s in grid[1:]:
-        now_inside = inside(path.q(float(s)))
-        if was_inside and not now_inside:
-            lo, hi = s_in, float(s)
-            for _ in range(LIMIT_BISECT_STEPS):
-                mid = 0.5 * (lo + hi)
-                if inside(path.q(mid)):
-                    lo = mid
-                else:
-                    hi = mid
-            return lo
-        was_inside = now_inside
-        if now_inside:
-            s_in = float(s)
-    return None
+    if grid is None:
+        grid = scan_grid(path, n_scan)
+    if inside_grid is None:
+        inside_grid = np.array([bool(inside(path.q(float(s)))) for s in grid])
+    leaves = np.flatnonzero(inside_grid[:-1] & ~inside_grid[1:])
+    if not leaves.size:
+        return None
+    k = int(leaves[0]) + 1
+    lo, hi = float(grid[k - 1]), float(grid[k])
+    for _ in range(LIMIT_BISECT_STEPS):
+        mid = 0.5 * (lo + hi)
+        if inside(path.q(mid)):
+            lo = mid
+        else:
+            hi = mid
+    return lo
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ the command cycle and JARA_TEST_TIMEOUT_SCALE, never with bare sleeps.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import time
@@ -559,3 +560,24 @@ def test_seven_axis_elbow_selects_the_swivel(make_engine):
     reached, new_elbow, _ = e.feedback_cartesian()
     assert new_elbow == pytest.approx(elbow + 0.3, abs=1e-6)
     np.testing.assert_allclose(reached, pose, atol=1e-9)
+
+
+def test_the_batch_limit_checks_answer_as_the_checks_of_one_pose(make_engine):
+    """_joints_inside and _box_inside (a motion's planning, in one batch) say
+    of each pose what _joint_violation and _box_violation say of it."""
+    e = make_engine()
+    snap = e._snapshot()
+    rng = np.random.default_rng(7)
+    lo, up = np.array(snap.soft_joint).T
+    qs = lo + (up - lo) * rng.uniform(-0.2, 1.2, (300, len(lo)))
+    # A box that holds about half the control points reached.
+    reached = np.array([e._cp_pose(q, snap)[:3, 3] for q in qs])
+    low, high = np.percentile(reached, [10, 90], axis=0)
+    snap = dataclasses.replace(snap, soft_cartesian=tuple(zip(low, high, strict=True)))
+    joints = e._joints_inside(qs, snap)
+    box = e._box_inside(qs, snap)
+    for q, j, b in zip(qs, joints, box, strict=True):
+        assert j == (e._joint_violation(q, snap, 0.0) is None)
+        position = e._cp_pose(q, snap)[:3, 3]
+        assert b == (e._box_violation(position, snap, 0.0) is None)
+    assert 0 < joints.sum() < len(qs) and 0 < box.sum() < len(qs)

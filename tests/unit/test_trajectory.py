@@ -311,3 +311,54 @@ def test_so3_log_and_exp_are_inverse_up_to_pi():
     for vec in ([0.0, 0.0, 0.0], [0.3, -0.2, 0.1], [0.0, math.pi - 1e-9, 0.0]):
         v = np.array(vec)
         np.testing.assert_allclose(tj.so3_log(tj.so3_exp(v)), v, atol=1e-6)
+
+
+def _first_exit_point_by_point(path: tj.Path, inside) -> float | None:
+    """first_exit as it was before the batch scan: one call per grid point."""
+    grid = tj.scan_grid(path)
+    was_inside = inside(path.q(float(grid[0])))
+    s_in = float(grid[0])
+    for s in grid[1:]:
+        now_inside = inside(path.q(float(s)))
+        if was_inside and not now_inside:
+            lo, hi = s_in, float(s)
+            for _ in range(tj.LIMIT_BISECT_STEPS):
+                mid = 0.5 * (lo + hi)
+                if inside(path.q(mid)):
+                    lo = mid
+                else:
+                    hi = mid
+            return lo
+        was_inside = now_inside
+        if now_inside:
+            s_in = float(s)
+    return None
+
+
+joint_vectors = st.lists(st.floats(-3.0, 3.0), min_size=3, max_size=3)
+
+
+@FAST
+@given(
+    q0=joint_vectors, q1=joint_vectors, limit=st.floats(-1.0, 1.0), k=st.integers(3, 40)
+)
+def test_the_batch_scan_answers_as_the_point_by_point_scan(q0, q1, limit, k):
+    """q_many gives q's values, bit for bit, and first_exit with the grid
+    judged at once stops where the scan one point at a time stops."""
+    line = tj.JointPath(np.array(q0), np.array(q1))
+    s_grid = np.union1d([0.0, 1.0], np.sort(np.random.default_rng(k).random(k)))
+    q_grid = np.cumsum(np.random.default_rng(k + 1).normal(0, 0.3, (len(s_grid), 3)), 0)
+    sampled = tj.SampledPath(s_grid, q_grid + np.array(q0))
+
+    def inside(q: np.ndarray) -> bool:
+        return bool(q[1] <= limit and q[2] >= -limit - 1.0)
+
+    for path in (line, sampled):
+        grid = tj.scan_grid(path)
+        many = path.q_many(grid)
+        assert np.array_equal(many, np.array([path.q(float(s)) for s in grid]))
+        flags = (many[:, 1] <= limit) & (many[:, 2] >= -limit - 1.0)
+        assert tj.first_exit(
+            path, inside, grid=grid, inside_grid=flags
+        ) == _first_exit_point_by_point(path, inside)
+        assert tj.first_exit(path, inside) == _first_exit_point_by_point(path, inside)
