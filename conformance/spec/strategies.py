@@ -81,11 +81,12 @@ identity rotations, the simplest numbers the bounds allow.
 
 from __future__ import annotations
 
+import functools
 import math
-from collections.abc import Collection, Mapping, Sequence
+from collections.abc import Callable, Collection, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from enum import Enum
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 from hypothesis import strategies as st
 from hypothesis.strategies import SearchStrategy
@@ -195,6 +196,45 @@ POSITIVE_INVALID_KINDS = (InvalidKind.NOT_POSITIVE, InvalidKind.NAN)
 
 
 # -- argument checks ----------------------------------------------------------
+
+
+# How many strategies of one constructor are kept for reuse (a run asks for
+# a few per arm: its limits, its speeds).
+MEMOIZED_STRATEGIES_MAX = 256
+
+
+def _frozen(value: Any) -> Hashable:
+    """A key equal only for arguments equal in value and type (1, 1.0 and
+    True apart; lists and tuples alike)."""
+    if isinstance(value, (list, tuple)):
+        return ("seq", tuple(_frozen(v) for v in value))
+    if isinstance(value, (set, frozenset)):
+        return ("set", frozenset(_frozen(v) for v in value))
+    hash(value)  # TypeError for what cannot be a key
+    return (type(value), value)
+
+
+def _memoized(build: Callable[..., SearchStrategy]) -> Callable[..., SearchStrategy]:
+    """``build``'s strategy, built once for equal arguments. A case draws from
+    a strategy built for its arm's values, once per Hypothesis example;
+    building one costs milliseconds, drawing from a built one far less, and
+    Hypothesis draws the same values from both (issue 18)."""
+    cache: dict[Hashable, SearchStrategy] = {}
+
+    @functools.wraps(build)
+    def cached(*args: Any, **kwargs: Any) -> SearchStrategy:
+        try:
+            key = _frozen((args, sorted(kwargs.items())))
+        except TypeError:
+            return build(*args, **kwargs)
+        strategy = cache.get(key)
+        if strategy is None:
+            if len(cache) >= MEMOIZED_STRATEGIES_MAX:
+                cache.clear()
+            strategy = cache[key] = build(*args, **kwargs)
+        return strategy
+
+    return cached
 
 
 def _check_range(rng: Range, what: str) -> tuple[float, float]:
@@ -353,11 +393,13 @@ def _joint_axes(box: Box, margin: float = 0.0) -> list[SearchStrategy[float]]:
     return axes
 
 
+@_memoized
 def valid_joint_pos(box: Box, margin: float = 0.0) -> SearchStrategy[list[float]]:
     """One value per axis inside ``box``, at least ``margin`` from its edges."""
     return st.tuples(*_joint_axes(box, margin)).map(list)
 
 
+@_memoized
 def invalid_joint_pos(
     box: Box, kinds: Collection[InvalidKind] | None = None
 ) -> SearchStrategy[Invalid[list[float]]]:
@@ -374,6 +416,7 @@ def invalid_joint_pos(
     return _pick(table, kinds, "JointPos")
 
 
+@_memoized
 def joint_pos_outside(
     box: Box, min_gap: float = CLEAR_GAP_RAD_OR_M
 ) -> SearchStrategy[Invalid[list[float]]]:
@@ -437,6 +480,7 @@ def _check_min_width(min_width: float) -> float:
     return _check_positive(min_width, "min_width")
 
 
+@_memoized
 def valid_limit_value(
     bound: Range,
     min_width: float = LIMIT_MIN_WIDTH_RAD_OR_M,
@@ -446,6 +490,7 @@ def valid_limit_value(
     return _range_within(bound, _check_min_width(min_width), containing, "bound")
 
 
+@_memoized
 def valid_limit_seq(
     bounds: Box,
     min_width: float = LIMIT_MIN_WIDTH_RAD_OR_M,
@@ -498,6 +543,7 @@ def _nan_range(r: tuple[float, float], place: str) -> tuple[float, float]:
     return (lower, upper)
 
 
+@_memoized
 def invalid_limit_value(
     bound: Range,
     kinds: Collection[InvalidKind] | None = None,
@@ -518,6 +564,7 @@ def invalid_limit_value(
     return _pick(table, kinds, "LimitValue")
 
 
+@_memoized
 def invalid_limit_seq(
     bounds: Box,
     kinds: Collection[InvalidKind] | None = None,
@@ -569,6 +616,7 @@ def _quaternion_matrix(w: float, x: float, y: float, z: float) -> Matrix:
     ]
 
 
+@_memoized
 def valid_rotation(max_angle_rad: float = math.pi) -> SearchStrategy[Matrix]:
     """A 3x3 rotation of angle at most ``max_angle_rad``.
 
@@ -613,6 +661,7 @@ def _check_position_box(position_box: PositionBox) -> list[tuple[float, float]]:
     return ranges
 
 
+@_memoized
 def valid_hg_matrix(
     position_box: PositionBox, max_angle_rad: float = math.pi
 ) -> SearchStrategy[Matrix]:
@@ -635,6 +684,7 @@ _SCALE_SPAN = 2.0  # scaled columns stay within [1/2, 2] times unit length
 _SHEAR_MAX = 1.0
 
 
+@_memoized
 def invalid_rotation(
     kinds: Collection[InvalidKind] | None = None,
 ) -> SearchStrategy[Invalid[Matrix]]:
@@ -727,6 +777,7 @@ def invalid_rotation(
     return _pick(table, kinds, "rotation")
 
 
+@_memoized
 def invalid_hg_matrix(
     position_box: PositionBox, kinds: Collection[InvalidKind] | None = None
 ) -> SearchStrategy[Invalid[Matrix]]:
@@ -760,6 +811,7 @@ def _positive_axes(
     return [_finite(u * min_fraction, u) for u in values]
 
 
+@_memoized
 def valid_positive_seq(
     upper: Sequence[float], min_fraction: float = MIN_SPEED_FRACTION
 ) -> SearchStrategy[list[float]]:
@@ -767,6 +819,7 @@ def valid_positive_seq(
     return st.tuples(*_positive_axes(upper, min_fraction, "upper axis")).map(list)
 
 
+@_memoized
 def invalid_positive_seq(
     upper: Sequence[float],
     kinds: Collection[InvalidKind] | None = None,
@@ -787,6 +840,7 @@ def invalid_positive_seq(
     return _pick(table, kinds, "DoubleSeq of speeds")
 
 
+@_memoized
 def valid_cartesian_speed(
     upper: tuple[float, float], min_fraction: float = MIN_SPEED_FRACTION
 ) -> SearchStrategy[tuple[float, float]]:
@@ -797,6 +851,7 @@ def valid_cartesian_speed(
     return st.tuples(trans, rot)
 
 
+@_memoized
 def invalid_cartesian_speed(
     upper: tuple[float, float], kinds: Collection[InvalidKind] | None = None
 ) -> SearchStrategy[Invalid[tuple[float, float]]]:
@@ -823,6 +878,7 @@ def invalid_cartesian_speed(
     return _pick(table, kinds, "CartesianSpeed")
 
 
+@_memoized
 def valid_time_s(lower: float, upper: float) -> SearchStrategy[float]:
     """A time in [lower, upper] s, 0 < lower <= upper (accel times)."""
     lower = _check_positive(lower, "lower")
@@ -832,6 +888,7 @@ def valid_time_s(lower: float, upper: float) -> SearchStrategy[float]:
     return _finite(lower, upper)
 
 
+@_memoized
 def invalid_time_s(
     kinds: Collection[InvalidKind] | None = None,
 ) -> SearchStrategy[Invalid[float]]:
@@ -845,6 +902,7 @@ def invalid_time_s(
     return _pick(table, kinds, "time")
 
 
+@_memoized
 def time_below_minimum_s(minimum_s: float) -> SearchStrategy[Invalid[float]]:
     """A positive time below ``minimum_s`` by a clear margin (MID.ACCEL.2).
 
@@ -864,22 +922,26 @@ def time_below_minimum_s(minimum_s: float) -> SearchStrategy[Invalid[float]]:
 # -- ratios (ULONG percent) -----------------------------------------------------
 
 
+@_memoized
 def valid_speed_ratio() -> SearchStrategy[int]:
     """1..100 percent (setSpeedJoint, setSpeedCartesian); 0 is apart, see
     ``zero_speed_ratio``."""
     return st.integers(1, MAX_RATIO_PERCENT)
 
 
+@_memoized
 def zero_speed_ratio() -> SearchStrategy[int]:
     """0 percent: accepted by the Ruling, VALUE_ERR passes leniently (MID.SPEED.1)."""
     return st.just(0)
 
 
+@_memoized
 def valid_gripper_ratio() -> SearchStrategy[int]:
     """0..100 percent (moveGripper: 0 fully closed, 100 fully open)."""
     return st.integers(0, MAX_RATIO_PERCENT)
 
 
+@_memoized
 def invalid_ratio() -> SearchStrategy[Invalid[int]]:
     """101 .. 2**32-1: above 100 yet a valid ULONG, so the arm, not the ORB,
     must refuse it (MID.SPEED.1, MID.GRIP.1)."""

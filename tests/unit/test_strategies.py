@@ -466,3 +466,38 @@ def test_kinds_accept_their_string_names():
     inv = find(S.invalid_limit_seq(BOUNDS, kinds=["nan"]), lambda inv: True)
     assert inv.kind is InvalidKind.NAN
     assert isinstance(inv, Invalid)
+
+
+def test_a_memoized_strategy_draws_what_a_fresh_one_draws():
+    """The constructors keep the strategy built for equal arguments (a case
+    asks for one per example); Hypothesis draws the same values from it as
+    from one built afresh, and arguments equal in value but not in type
+    (1 and 1.0) are not taken for each other."""
+    box = [(-3.0, 3.0)] * 4
+    assert S.invalid_limit_seq(box) is S.invalid_limit_seq(list(box))
+    assert S._frozen([1, True]) != S._frozen([1.0, 1])
+    builds = (
+        (S.invalid_limit_seq, (box,)),
+        (S.valid_hg_matrix, (((-1.0, 1.0),) * 3,)),
+        (S.invalid_ratio, ()),
+    )
+
+    def drawn(fresh: bool) -> list[str]:
+        values: list[str] = []
+
+        @settings(
+            max_examples=40,
+            database=None,
+            derandomize=True,
+            suppress_health_check=list(HealthCheck),
+        )
+        @given(data=st.data())
+        def draw(data):
+            for build, args in builds:
+                strategy = build.__wrapped__(*args) if fresh else build(*args)
+                values.append(repr(data.draw(strategy)))
+
+        draw()
+        return values
+
+    assert drawn(fresh=False) == drawn(fresh=True)
