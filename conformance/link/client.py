@@ -192,15 +192,8 @@ _Outcome = tuple[int | None, str | None, tuple, ReplyClass, str | None]
 
 
 _monotonic = time.monotonic
+_OK = ReplyClass.OK
 _wall_clock = time.time
-
-
-def _json_outs(outs: tuple) -> list:
-    """The out-parameters as JSON values; a single integer (getState, the
-    commonest call) without a walk."""
-    if len(outs) == 1 and type(outs[0]) is int:
-        return [outs[0]]
-    return to_jsonable(outs)
 
 
 def _read(n_outs: int, result: Any) -> _Outcome:
@@ -288,8 +281,10 @@ class ArmClient:
         Only what a call needs is on its path: the arguments checked, the
         envelope, the deadline, the reply classified and a record of plain
         values; whatever a subscriber makes of the record (JSON text, the
-        trace) is made off it, by the subscriber's own thread. The path is
-        written for the common call (a getter, once seen) to run few steps.
+        trace) is made off it, by the subscriber's own thread. The path of
+        the commonest call (a getter once seen, answered with OK) touches as
+        little as it can: on a core shared with the arm, every line it runs
+        runs with caches the arm's process has just emptied (issue 18).
         """
         guard = self.guard
         if guard is not None and guard.interrupting:
@@ -301,16 +296,14 @@ class ArmClient:
             args = self._prepare(op, args)
             method, n_outs = self._method(op)
         else:
-            args = []
             method, n_outs = known
-        not_sent = self._hung.get(op)
-        if not_sent is not None:
-            return self._not_called(op, args, not_sent)
+        if self._hung and op in self._hung:
+            return self._not_called(op, args, self._hung[op])
         # The envelope: raises EnvelopeRefusal (nothing sent) for a command
         # that would leave it.
         ticket = guard.before(op, args) if guard is not None else None
         recorder = self.recorder
-        seq = recorder.next_seq()
+        seq = next(recorder.seq)
         wall_start = _wall_clock()
         t_start = _monotonic()
         try:
@@ -324,7 +317,18 @@ class ArmClient:
                 self._past_deadline(op, t_end - t_start)
         else:
             t_end = _monotonic()
-            code, comment, outs, reply_class, exception = _read(n_outs, result)
+            # The commonest reply, read in line: (RETURN_ID OK, outs...).
+            if n_outs and type(result) is tuple and len(result) == n_outs + 1:
+                ret = result[0]
+                outs = result[1:]
+            else:
+                ret = None
+            code = getattr(ret, "id", None)
+            comment = getattr(ret, "comment", None)
+            if code == 0 and type(code) is int and type(comment) is str:
+                reply_class, exception = _OK, None
+            else:
+                code, comment, outs, reply_class, exception = _read(n_outs, result)
         record = CallRecord(
             seq,
             self.interface,
@@ -332,7 +336,7 @@ class ArmClient:
             to_jsonable(args) if args else [],
             code,
             comment if comment is None or comment.isascii() else safe_text(comment),
-            _json_outs(outs),
+            [outs[0]] if len(outs) == 1 and type(outs[0]) is int else to_jsonable(outs),
             reply_class,
             exception,
             t_start,

@@ -108,10 +108,15 @@ class Recorder:
 
     def __init__(self) -> None:
         self._lock = threading.RLock()
-        self._seq = itertools.count(1)
+        # The sequence numbers of the calls (``next(recorder.seq)``: one
+        # atomic step under the interpreter lock).
+        self.seq = itertools.count(1)
         self._subscribers: tuple[Callable[[Record], None], ...] = ()
         self.records: list[Record] = []
         self._of_case: dict[str, list[Record]] = {}
+        # The case of the last record kept by case, and its list.
+        self._last_case: str | None = None
+        self._last_list: list[Record] = []
         self.case_id: str | None = None
 
     def subscribe(self, fn: Callable[[Record], None]) -> None:
@@ -119,28 +124,34 @@ class Recorder:
             self._subscribers = (*self._subscribers, fn)
 
     def next_seq(self) -> int:
-        # A count's next() is one atomic step under the interpreter lock.
-        return next(self._seq)
+        return next(self.seq)
 
     def emit(self, record: Record) -> None:
         # One lock around keep-and-deliver, so every subscriber sees the same
         # order as ``records``; re-entrant, so a subscriber may emit. This is
         # on the path of every call: a subscriber only queues (see
-        # conformance.report.mcap_trace), and the subscribers are a tuple,
-        # replaced when they change.
+        # conformance.report.mcap_trace), the subscribers are a tuple,
+        # replaced when they change, and the current case's list is at hand.
         with self._lock:
             self.records.append(record)
             case_id = record.case_id
             if case_id is not None:
-                of_case = self._of_case.get(case_id)
-                if of_case is None:
-                    of_case = self._of_case[case_id] = []
-                of_case.append(record)
+                if case_id == self._last_case:
+                    self._last_list.append(record)
+                else:
+                    self._keep_by_case(case_id, record)
             for fn in self._subscribers:
                 try:
                     fn(record)
                 except Exception as exc:  # noqa: BLE001 - any writer bug
                     self._drop(fn, exc)
+
+    def _keep_by_case(self, case_id: str, record: Record) -> None:
+        of_case = self._of_case.get(case_id)
+        if of_case is None:
+            of_case = self._of_case[case_id] = []
+        of_case.append(record)
+        self._last_case, self._last_list = case_id, of_case
 
     def _drop(self, fn: Callable[[Record], None], exc: Exception) -> None:
         self._subscribers = tuple(f for f in self._subscribers if f is not fn)
