@@ -215,6 +215,14 @@ def sample_message(sample: dict) -> dict:
     return message
 
 
+@dataclass(frozen=True)
+class _CaseEnd:
+    """A case's result, queued among the records (TraceWriter.add_case)."""
+
+    case: dict[str, Any]
+    wall: float
+
+
 def _ns(seconds: float) -> int:
     return max(0, int(seconds * NS_PER_S))
 
@@ -256,6 +264,8 @@ class TraceWriter:
         self._pending: deque[Record] = deque()
         self.add_metadata("jara.run", run_metadata)
         self._stop = threading.Event()
+        # Set by add_case (and close): the flusher writes and flushes now.
+        self._wake = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_regularly, name="trace-flush", daemon=True
         )
@@ -267,13 +277,15 @@ class TraceWriter:
         self._pending.append(record)
 
     def _drain(self, most: int | None = None) -> None:
-        """Encode and write the queued records (at most ``most``), in order.
-        Under ``_lock``."""
+        """Encode and write the queued records and case ends (at most
+        ``most``), in order. Under ``_lock``."""
         pending = self._pending
         count = len(pending) if most is None else min(most, len(pending))
         for _ in range(count):
             record = pending.popleft()
-            if isinstance(record, CallRecord):
+            if isinstance(record, _CaseEnd):
+                self._message(CASE_TOPIC, record.case, record.wall, 0)
+            elif isinstance(record, CallRecord):
                 data = record.to_json()
                 data.pop("type", None)
                 self._message(CALL_TOPIC, data, record.wall_start, record.seq)
@@ -282,14 +294,15 @@ class TraceWriter:
                 self._message(SAMPLE_TOPICS[record.kind], data, record.wall, 0)
 
     def add_case(self, case: dict[str, Any], wall: float) -> None:
-        """A case's result (``outcomes`` rule -> verdict and message), after
-        the records queued before it; the file is flushed with it."""
-        with self._lock:
-            if self._closed:
-                return
-            self._drain()
-            self._message(CASE_TOPIC, case, wall, 0)
-            self._flush_locked()
+        """A case's result (``outcomes`` rule -> verdict and message), queued
+        after the records queued before it. The flusher thread writes it and
+        flushes the file at once, off the run's thread (issue 18: encoding
+        and compressing a case's records took the run's time between cases):
+        a run killed a moment later still leaves it readable."""
+        if self._closed:
+            return
+        self._pending.append(_CaseEnd(case, wall))
+        self._wake.set()
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """Metadata values are text: anything else is written as JSON."""
@@ -330,7 +343,11 @@ class TraceWriter:
             self._dirty = False
 
     def _flush_regularly(self) -> None:
-        while not self._stop.wait(FLUSH_INTERVAL_S):
+        while True:
+            self._wake.wait(FLUSH_INTERVAL_S)
+            self._wake.clear()
+            if self._stop.is_set():
+                return  # close() writes what is left
             # In batches, giving up the interpreter lock between them: the
             # run's calls and its sampler never wait long behind the encoding.
             while len(self._pending) > DRAIN_BATCH_RECORDS:
@@ -344,6 +361,7 @@ class TraceWriter:
     def close(self, report: dict[str, Any] | None = None) -> None:
         """Write the summary and the footer; attach ``report`` as report.json."""
         self._stop.set()
+        self._wake.set()
         if report is not None:
             summary = dict(report.get("summary", {}))
             if "expectations" in report:

@@ -355,6 +355,12 @@ class ArmState:
         # their getter reads, which may be the very thing that is broken
         # (a stale read-back, COMMON.LIMIT.2).
         self._touched: set[str] = set()
+        # How many baseline setters were called in the run (any reply), and
+        # that count when the settings last all read back as at the start
+        # with nothing set (then, until another setter is called, there is
+        # nothing to read back: issue 18, a reset per Hypothesis example).
+        self._setter_calls = 0
+        self._settings_clean_at = -1
         common.recorder.subscribe(self._note_setter)
         # Where getManipInfo could not be read: the axes taken from elsewhere
         # (then axis_num is theirs), or why the cases that need them are blocked.
@@ -637,8 +643,10 @@ class ArmState:
         that), and putting its value back would be a set of its own: one
         taken is OK, or no reply at all (it may have been done)."""
         op = getattr(record, "op", None)
-        if op in BASELINE_SETTERS and getattr(record, "code", None) in (OK, None):
-            self._touched.add(op)
+        if op in BASELINE_SETTERS:
+            self._setter_calls += 1
+            if getattr(record, "code", None) in (OK, None):
+                self._touched.add(op)
 
     def _restore(self, client: ArmClient, getter: str, setter: str, want, *args):
         """Set a baseline value back if the arm now reports another one, or
@@ -812,9 +820,15 @@ class ArmState:
         """Put back every baseline setting that differs; moves nothing (also
         the way out of an interrupted run, which must not move the arm). Every
         setting is tried; ArmStateError for the first that could not be put
-        back (the others still were)."""
+        back (the others still were). Where no setter was called since every
+        setting last read back as at the start, none is read again: a
+        setting changes by its setter (any setter's call, refused or not,
+        has them all read again)."""
         base = self.baseline
         assert base is not None, "read_baseline() first"
+        calls_before = self._setter_calls
+        if self._settings_clean_at == calls_before:
+            return
         failed: list[ArmStateError] = []
         for restore in self._restorers(base):
             try:
@@ -825,6 +839,8 @@ class ArmState:
                 failed.append(exc)
         if failed:
             raise failed[0]
+        if self._setter_calls == calls_before:
+            self._settings_clean_at = calls_before
 
     def _restorers(self, base: Baseline) -> list[Callable[[], None]]:
         """One call per baseline setting that puts it back if it differs."""

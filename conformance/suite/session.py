@@ -158,9 +158,7 @@ class Session:
 
     def link_broken(self, case_id: str) -> bool:
         """Whether the case's calls show the target gone (not just slow)."""
-        for record in reversed(self.recorder.records):
-            if getattr(record, "case_id", None) != case_id:
-                continue
-            if getattr(record, "reply_class", None) in BROKEN_LINK:
-                return True
-        return False
+        return any(
+            getattr(record, "reply_class", None) in BROKEN_LINK
+            for record in self.recorder.of_case(case_id)
+        )

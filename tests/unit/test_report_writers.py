@@ -19,7 +19,7 @@ from conformance.link.records import CallRecord, SampleRecord
 from conformance.report.compare import compare
 from conformance.report.html import parse_message, render_html
 from conformance.report.junit import write_junit
-from conformance.report.mcap_trace import TraceWriter, read_trace
+from conformance.report.mcap_trace import FLUSH_INTERVAL_S, TraceWriter, read_trace
 from conformance.report.package import (
     MANIFEST,
     ROOT,
@@ -254,7 +254,13 @@ def test_the_trace_queues_records_and_writes_them_before_the_case_they_belong_to
         writer(_call(i, "case0"))
     writer(SampleRecord(time.monotonic(), time.time(), "state", 3, "case0"))
     writer.add_case({"case_id": "case0", "outcomes": {}}, time.time())
-    live = read_trace(path)  # the case's end made everything durable
+    # The flusher thread writes the case's end at once, with everything
+    # queued before it, without a flush or close from the run's thread.
+    deadline = time.monotonic() + 10 * FLUSH_INTERVAL_S
+    live = read_trace(path)
+    while not live.cases and time.monotonic() < deadline:
+        time.sleep(FLUSH_INTERVAL_S / 20)
+        live = read_trace(path)
     assert len(live.calls) == 100 and len(live.samples) == 1
     assert [c["case_id"] for c in live.cases] == ["case0"]
     writer.close()
