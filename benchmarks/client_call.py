@@ -97,7 +97,7 @@ def instrumented_client(target, folder: Path) -> tuple[ArmClient, TraceWriter]:
     """An ArmClient as a run has it: recorder, trace writer, envelope guard."""
     recorder = Recorder()
     writer = TraceWriter(folder / "trace.mcap", {"benchmark": "client_call"})
-    recorder.subscribe(writer)
+    recorder.subscribe(writer.queue)
     client = ArmClient(target.common, "common", recorder, CALL_DEADLINE_S)
     limits = client.call("getSoftLimitJoint").outs[0]
     box = tuple((float(v.lower), float(v.upper)) for v in limits)

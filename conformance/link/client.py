@@ -287,7 +287,7 @@ class ArmClient:
         runs with caches the arm's process has just emptied (issue 18).
         """
         guard = self.guard
-        if guard is not None and guard.interrupting:
+        if guard is not None and guard.halted is not None and guard.interrupting:
             # Ctrl-C or SIGTERM: the case ends here, at a call, never inside
             # one (an ORB up-call would swallow the interruption).
             raise KeyboardInterrupt(guard.interrupting)

@@ -339,7 +339,9 @@ class EnvelopeGuard:
         # How far (m) relative Cartesian motions may have taken the tool from
         # where the joints were last known inside the box; None: unknown.
         self._drift_m: float | None = 0.0
-        self._halted: str | None = None
+        # Why the run was halted (no motion is sent from then on), or None:
+        # read on every call's path, before :attr:`interrupting`.
+        self.halted: str | None = None
         self._cleaning_up = False
         self._halting_thread: int | None = None
         self.refusals: list[EnvelopeRefusal] = []
@@ -355,7 +357,7 @@ class EnvelopeGuard:
         """From now on no motion is sent, and until :meth:`clean_up` every
         call raises KeyboardInterrupt in the caller (the run is over)."""
         with self._lock:
-            self._halted = reason
+            self.halted = reason
             self._halting_thread = threading.get_ident()
 
     def clean_up(self) -> None:
@@ -366,11 +368,11 @@ class EnvelopeGuard:
     @property
     def interrupting(self) -> str | None:
         """Why calls are refused now (the run was interrupted), or None."""
-        if self._halted is None:
+        if self.halted is None:
             return None
         if self._cleaning_up or threading.get_ident() == self._halting_thread:
             return None  # the run's way out, or the thread sending the stop
-        return self._halted
+        return self.halted
 
     def resync(self, joints: Sequence[float]) -> None:
         """The arm stands still at ``joints`` with nothing queued."""
@@ -402,8 +404,8 @@ class EnvelopeGuard:
         raise refusal
 
     def _decide(self, op: str, args: list) -> _Ticket | None:
-        if self._halted is not None and op in MOTION_OPERATIONS + ("resume",):
-            self._refuse(op, self._halted)
+        if self.halted is not None and op in MOTION_OPERATIONS + ("resume",):
+            self._refuse(op, self.halted)
         if op in JOINT_MOTION_OPERATIONS:
             return self._joint_motion(op, args[0])
         if op in CARTESIAN_MOTION_OPERATIONS:

@@ -102,21 +102,30 @@ class Recorder:
     """The one stream of records of a run; safe to use from several threads.
 
     Records are kept in ``records`` in the order they were emitted and handed
-    to every subscriber in that order. A subscriber that raises is reported
-    once on stderr and dropped: a broken writer never breaks a call.
+    to every subscriber as they are. Each thread's records keep its order
+    everywhere; two records emitted by two threads at the same moment (a
+    case's call and its sampler's) may reach a subscriber in the other order
+    than ``records`` holds them (each carries its times). A subscriber that
+    raises is reported once on stderr and dropped: a broken writer never
+    breaks a call.
+
+    ``emit`` is on the path of every call and takes no lock (issue 18: on a
+    core shared with the arm, taking one cost more than the rest of the
+    record): each step it takes is one atomic step of the interpreter (a
+    list's append, a dict's setdefault, reading or replacing one attribute).
     """
 
     def __init__(self) -> None:
-        self._lock = threading.RLock()
+        self._lock = threading.Lock()  # for subscribe only
         # The sequence numbers of the calls (``next(recorder.seq)``: one
         # atomic step under the interpreter lock).
         self.seq = itertools.count(1)
         self._subscribers: tuple[Callable[[Record], None], ...] = ()
         self.records: list[Record] = []
         self._of_case: dict[str, list[Record]] = {}
-        # The case of the last record kept by case, and its list.
-        self._last_case: str | None = None
-        self._last_list: list[Record] = []
+        # The case of the last record kept by case and its list, as one value
+        # (read and replaced whole, never half).
+        self._last: tuple[str | None, list[Record]] = (None, [])
         self.case_id: str | None = None
 
     def subscribe(self, fn: Callable[[Record], None]) -> None:
@@ -127,31 +136,24 @@ class Recorder:
         return next(self.seq)
 
     def emit(self, record: Record) -> None:
-        # One lock around keep-and-deliver, so every subscriber sees the same
-        # order as ``records``; re-entrant, so a subscriber may emit. This is
-        # on the path of every call: a subscriber only queues (see
-        # conformance.report.mcap_trace), the subscribers are a tuple,
-        # replaced when they change, and the current case's list is at hand.
-        with self._lock:
-            self.records.append(record)
-            case_id = record.case_id
-            if case_id is not None:
-                if case_id == self._last_case:
-                    self._last_list.append(record)
-                else:
-                    self._keep_by_case(case_id, record)
-            for fn in self._subscribers:
-                try:
-                    fn(record)
-                except Exception as exc:  # noqa: BLE001 - any writer bug
-                    self._drop(fn, exc)
-
-    def _keep_by_case(self, case_id: str, record: Record) -> None:
-        of_case = self._of_case.get(case_id)
-        if of_case is None:
-            of_case = self._of_case[case_id] = []
-        of_case.append(record)
-        self._last_case, self._last_list = case_id, of_case
+        # A subscriber only queues (see conformance.report.mcap_trace), the
+        # subscribers are a tuple, replaced when they change, and the current
+        # case's list is at hand.
+        self.records.append(record)
+        case_id = record.case_id
+        if case_id is not None:
+            last = self._last
+            if last[0] == case_id:
+                last[1].append(record)
+            else:
+                of_case = self._of_case.setdefault(case_id, [])
+                of_case.append(record)
+                self._last = (case_id, of_case)
+        for fn in self._subscribers:
+            try:
+                fn(record)
+            except Exception as exc:  # noqa: BLE001 - any writer bug
+                self._drop(fn, exc)
 
     def _drop(self, fn: Callable[[Record], None], exc: Exception) -> None:
         self._subscribers = tuple(f for f in self._subscribers if f is not fn)
@@ -164,16 +166,12 @@ class Recorder:
 
     def of_case(self, case_id: str) -> list[Record]:
         """The records of one case, in order (kept by case: no scan of the run)."""
-        with self._lock:
-            return list(self._of_case.get(case_id, ()))
+        return list(self._of_case.get(case_id, ()))
 
     def calls(self, case_id: str | None = None) -> list[CallRecord]:
         """The call records, all or those of one case."""
-        with self._lock:
-            records = (
-                self.records if case_id is None else self._of_case.get(case_id, [])
-            )
-            return [r for r in records if isinstance(r, CallRecord)]
+        records = self.records if case_id is None else self._of_case.get(case_id, [])
+        return [r for r in list(records) if isinstance(r, CallRecord)]
 
 
 def safe_text(value: str | bytes) -> str:

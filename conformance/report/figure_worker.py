@@ -40,10 +40,12 @@ STOP_WAIT_S = 2.0
 
 @dataclass(frozen=True)
 class FigureJob:
-    """What one case's figure is drawn from (the ``to_json`` forms)."""
+    """What one case's figure is drawn from."""
 
     case_id: str
-    records: list[dict]  # the case's own records
+    # The case's own records: Record objects (converted to their to_json
+    # forms in the worker, off the run's thread) or those forms.
+    records: list
     context: list[dict]  # the settings calls before it (speed limits in force)
     manip_info: dict | None
     unpassed: tuple[str, ...]  # the rules the case did not pass
@@ -63,7 +65,8 @@ def draw(job: FigureJob) -> Any:
     # lazy: matplotlib (a second to import) only in the process that draws
     from conformance.report.plots import case_figure, series_of
 
-    series = series_of(job.records, job.context, job.manip_info)
+    records = [r if isinstance(r, dict) else r.to_json() for r in job.records]
+    series = series_of(records, job.context, job.manip_info)
     return case_figure(job.case_id, series, list(job.unpassed))
 
 

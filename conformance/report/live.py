@@ -102,7 +102,7 @@ def pytest_jara_run_started(config: pytest.Config, run: Session) -> None:
         )
         return
     live.trace = writer
-    run.recorder.subscribe(writer)
+    run.recorder.subscribe(writer.queue)
     live.figures = FigureWorker()
 
 
@@ -170,7 +170,7 @@ def _draw_while_running(live: LiveReports, run: Session, result: CaseResult) -> 
     verdict = worst(v for v, _msg in result.outcomes.values()).value
     if not live.budget.wants(verdict, result.operations, live.figures.empty):
         return
-    own = [record.to_json() for record in run.recorder.of_case(result.case_id)]
+    own = run.recorder.of_case(result.case_id)
     if not own:
         return
     unpassed = tuple(

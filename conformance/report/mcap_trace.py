@@ -30,7 +30,7 @@ import struct
 import threading
 import time
 from collections import deque
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -231,7 +231,7 @@ class TraceWriter:
     """Writes the records of one run into an MCAP file as they are emitted.
 
     Use: ``writer = TraceWriter(path, run_metadata)``, then
-    ``recorder.subscribe(writer)``; ``add_metadata(name, data)`` at any time,
+    ``recorder.subscribe(writer.queue)``; ``add_metadata(name, data)`` at any time,
     ``add_case(case_json)`` when a case ends, ``close(report=None)`` at the end.
     Thread-safe. After ``close`` further records are ignored.
     """
@@ -262,6 +262,10 @@ class TraceWriter:
         # Records not yet written: appended by the calls' threads (a deque's
         # append and popleft are atomic), drained under _lock.
         self._pending: deque[Record] = deque()
+        # What a recorder subscribes (``recorder.subscribe(writer.queue)``):
+        # the deque's own append, so that a call's path runs no Python code
+        # of the writer's at all.
+        self.queue: Callable[[Record], None] = self._pending.append
         self.add_metadata("jara.run", run_metadata)
         self._stop = threading.Event()
         # Set by add_case (and close): the flusher writes and flushes now.
