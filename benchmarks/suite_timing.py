@@ -2,6 +2,7 @@
 
     python benchmarks/suite_timing.py [--model six_axis] [--only full|quick]
                                       [--seed N] [--json] [--keep DIR]
+                                      [--rounds N] [--against CHECKOUT]
 
 Runs ``jara-conform run`` (the full strict suite, then ``--quick``) against
 the bundled reference, reads its output line by line as it comes (each line
@@ -18,6 +19,14 @@ stamped), then its report.json and trace.mcap, and prints for each run:
   the final reset), and report writing (the last case's line to the exit);
 - the longest stretch without a line of output, and where it was.
 
+With ``--rounds N`` every run is made N times and the medians are shown.
+With ``--against CHECKOUT`` (another checkout of this repository, say a git
+worktree of the commit to compare with) each round runs that checkout's suite
+too, alternately with this one, so that both see the same machine; the
+medians of both are shown, with this checkout's share of the other's, and
+whether the verdict of every rule and case was the same in every run (issue
+18: the verdicts do not change under a fixed seed).
+
 Judges nothing; exit status 0 unless a run could not be measured.
 """
 
@@ -25,8 +34,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import re
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -50,8 +61,11 @@ CASE_LINE = re.compile(r"^\S+\s+\d+/\d+\s+\S+::")
 PHASES = ("setup", "call", "teardown")
 
 
-def run(model: str, quick: bool, seed: int, folder: Path) -> tuple[float, list]:
-    """Wall time, and the output lines as (seconds since the start, text)."""
+def run(
+    model: str, quick: bool, seed: int, folder: Path, root: Path = REPO_ROOT
+) -> tuple[float, list]:
+    """Wall time, and the output lines as (seconds since the start, text), of
+    the suite of the checkout ``root``."""
     args = [sys.executable, "-m", "conformance.cli", "run", "--seed", str(seed)]
     args += ["--reference-model", model, "--report-dir", str(folder)]
     if quick:
@@ -60,7 +74,8 @@ def run(model: str, quick: bool, seed: int, folder: Path) -> tuple[float, list]:
     t0 = time.monotonic()
     process = subprocess.Popen(
         args,
-        cwd=REPO_ROOT,
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         text=True,
@@ -150,10 +165,22 @@ def silence(lines: list[tuple[float, str]], wall: float) -> tuple[float, str]:
     return gap, after
 
 
-def measure(model: str, quick: bool, seed: int, keep: Path | None) -> dict:
+def verdicts_of(report: dict) -> dict[str, str]:
+    """The verdict of every rule and of every case of each rule."""
+    out = {}
+    for rule in report["rules"]:
+        out[rule["id"]] = rule["verdict"]
+        for case in rule["cases"]:
+            out[f"{rule['id']} {case['id']}"] = case["verdict"]
+    return out
+
+
+def measure(
+    model: str, quick: bool, seed: int, keep: Path | None, root: Path = REPO_ROOT
+) -> dict:
     folder = Path(tempfile.mkdtemp(prefix="jara-timing-"))
     try:
-        wall, lines = run(model, quick, seed, folder)
+        wall, lines = run(model, quick, seed, folder, root)
         report = json.loads((folder / "report.json").read_text())
         spans = moving_spans(folder / "trace.mcap")
         ends = case_ends(folder / "trace.mcap")
@@ -184,6 +211,7 @@ def measure(model: str, quick: bool, seed: int, keep: Path | None) -> dict:
         "longest_silence_s": round(gap, 2),
         "longest_silence_after": after[:120],
         "counts": report["summary"]["counts"],
+        "verdicts": verdicts_of(report),
     }
 
 
@@ -215,6 +243,81 @@ def show(r: dict) -> None:
     )
 
 
+# What --rounds summarises, by its median.
+SUMMED = (
+    "wall_s",
+    "moving_s",
+    "wall_per_moving",
+    "startup_s",
+    "between_cases_s",
+    "report_writing_s",
+    "longest_silence_s",
+)
+
+
+def medians(runs: list[dict]) -> dict:
+    """The median of each SUMMED figure over runs of one kind."""
+    out = {k: round(statistics.median(r[k] for r in runs), 2) for k in SUMMED}
+    for name in PHASES:
+        out[f"{name}_s"] = round(
+            statistics.median(r["phases_s"].get(name, [0.0, 0.0])[0] for r in runs), 2
+        )
+    return out
+
+
+def show_medians(kind: str, label: str, m: dict, n: int) -> None:
+    print(
+        f"{kind} ({label}, median of {n}): wall {m['wall_s']:.1f} s, moving "
+        f"{m['moving_s']:.1f} s, wall/moving {m['wall_per_moving']}, start-up "
+        f"{m['startup_s']:.2f} s, setup {m['setup_s']:.2f} s, call "
+        f"{m['call_s']:.2f} s, teardown {m['teardown_s']:.2f} s, between "
+        f"{m['between_cases_s']:.2f} s, report {m['report_writing_s']:.2f} s, "
+        f"longest silence {m['longest_silence_s']:.2f} s"
+    )
+
+
+def compare_rounds(args, kinds: list[str]) -> int:
+    """--rounds and --against: alternate the checkouts, then the medians."""
+    roots = {"this checkout": REPO_ROOT}
+    if args.against is not None:
+        roots = {"against": args.against.resolve(), **roots}
+    runs: dict[tuple[str, str], list[dict]] = defaultdict(list)
+    for i in range(args.rounds):
+        for kind in kinds:
+            for label, root in roots.items():
+                try:
+                    r = measure(args.model, kind == "quick", args.seed, None, root)
+                except (OSError, ValueError, KeyError) as exc:
+                    print(f"suite_timing: a {kind} run of {root} failed: {exc}")
+                    return 1
+                runs[(kind, label)].append(r)
+                print(
+                    f"round {i + 1} {kind} {label}: wall {r['wall_s']:.1f} s, "
+                    f"moving {r['moving_s']:.1f} s, wall/moving "
+                    f"{r['wall_per_moving']}",
+                    flush=True,
+                )
+    summary = {}
+    for kind in kinds:
+        for label in roots:
+            m = summary[f"{kind} {label}"] = medians(runs[(kind, label)])
+            show_medians(kind, label, m, args.rounds)
+        every = [r["verdicts"] for label in roots for r in runs[(kind, label)]]
+        same = all(v == every[0] for v in every)
+        summary[f"{kind} verdicts identical"] = same
+        if args.against is not None:
+            new, old = summary[f"{kind} this checkout"], summary[f"{kind} against"]
+            print(
+                f"{kind}: wall {new['wall_s'] / old['wall_s']:.2f} x the other's, "
+                f"wall/moving {old['wall_per_moving']} -> {new['wall_per_moving']}; "
+                f"every rule's and case's verdict the same in all "
+                f"{len(every)} runs: {'yes' if same else 'NO'}"
+            )
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--model", default="six_axis")
@@ -222,8 +325,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--only", choices=("full", "quick"))
     parser.add_argument("--seed", type=int, default=DEFAULT_SEED)
     parser.add_argument("--keep", type=Path, help="keep each run's folder here")
+    parser.add_argument("--rounds", type=int, default=0, help="runs of each kind")
+    parser.add_argument(
+        "--against", type=Path, help="another checkout, run alternately with this"
+    )
     args = parser.parse_args(argv)
     kinds = [k for k in ("full", "quick") if args.only in (None, k)]
+    if args.against is not None and not (args.against / "conformance").is_dir():
+        parser.error(f"--against {args.against}: not a checkout of this repository")
+    if args.rounds < 0:
+        parser.error("--rounds must be at least 1")
+    if args.rounds or args.against is not None:
+        args.rounds = args.rounds or 1
+        return compare_rounds(args, kinds)
     results = []
     for kind in kinds:
         try:
@@ -232,7 +346,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"suite_timing: the {kind} run could not be measured: {exc}")
             return 1
     if args.json:
-        print(json.dumps(results, indent=2))
+        print(json.dumps([{**r, "verdicts": None} for r in results], indent=2))
         return 0
     for r in results:
         show(r)
