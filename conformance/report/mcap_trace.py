@@ -268,7 +268,7 @@ class TraceWriter:
         self.queue: Callable[[Record], None] = self._pending.append
         self.add_metadata("jara.run", run_metadata)
         self._stop = threading.Event()
-        # Set by add_case (and close): the flusher writes and flushes now.
+        # Set by close: the flusher stops waiting.
         self._wake = threading.Event()
         self._flusher = threading.Thread(
             target=self._flush_regularly, name="trace-flush", daemon=True
@@ -299,14 +299,14 @@ class TraceWriter:
 
     def add_case(self, case: dict[str, Any], wall: float) -> None:
         """A case's result (``outcomes`` rule -> verdict and message), queued
-        after the records queued before it. The flusher thread writes it and
-        flushes the file at once, off the run's thread (issue 18: encoding
-        and compressing a case's records took the run's time between cases):
-        a run killed a moment later still leaves it readable."""
+        after the records queued before it. The flusher thread writes it with
+        them within FLUSH_INTERVAL_S, as it writes every record: off the run's
+        thread, mostly while the run waits on the arm (issue 18: encoding and
+        compressing a case's records at its end took the run's time between
+        cases)."""
         if self._closed:
             return
         self._pending.append(_CaseEnd(case, wall))
-        self._wake.set()
 
     def add_metadata(self, name: str, data: dict[str, Any]) -> None:
         """Metadata values are text: anything else is written as JSON."""

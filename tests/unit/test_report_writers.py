@@ -254,8 +254,8 @@ def test_the_trace_queues_records_and_writes_them_before_the_case_they_belong_to
         writer(_call(i, "case0"))
     writer(SampleRecord(time.monotonic(), time.time(), "state", 3, "case0"))
     writer.add_case({"case_id": "case0", "outcomes": {}}, time.time())
-    # The flusher thread writes the case's end at once, with everything
-    # queued before it, without a flush or close from the run's thread.
+    # The flusher thread writes the case's end with everything queued before
+    # it, without a flush or close from the run's thread.
     deadline = time.monotonic() + 10 * FLUSH_INTERVAL_S
     live = read_trace(path)
     while not live.cases and time.monotonic() < deadline:
