@@ -374,6 +374,12 @@ class ArmState:
         # the last reset could not establish.
         self.needs: frozenset[str] = ALL
         self.unmet: dict[str, Blocker] = {}
+        # What the last reset established, and how many records the run held
+        # just after it: while no call was made since (a case's teardown
+        # reset, then the next case's; a case's setup, then its first
+        # Hypothesis example's), those preconditions still hold.
+        self._established: frozenset[str] = frozenset()
+        self._established_at: int | None = None
         # Who can press the emergency stop in this run (None: nobody, so the
         # cases that need it are left out for want of --operator).
         self.emergency_stop: EmergencyStop | None = None
@@ -685,11 +691,19 @@ class ArmState:
         :attr:`unmet` either way."""
         assert self.baseline is not None, "read_baseline() first"
         wanted = self.needs if needs is None else needs
+        records = self.common.recorder.records
+        if self._established_at == len(records) and wanted <= self._established:
+            # Nothing was sent to the arm (nor read) since it was established.
+            self.unmet = {}
+            return
+        self._established_at = None
         self.unmet = self.establish(wanted)
         for name in PRECONDITIONS:
             if name in wanted and name in self.unmet:
                 blocker = self.unmet[name]
                 raise ArmStateError(blocker.message, blocker)
+        self._established = frozenset(wanted)
+        self._established_at = len(records)
 
     def require(self, needs: frozenset[str]) -> None:
         """From here on the case needs ``needs`` as well: established now
@@ -998,6 +1012,7 @@ class ArmState:
             return AlarmAttempt(
                 "impossible", "nobody can press the emergency stop (--operator)"
             )
+        self._established_at = None  # the stop changes the arm, without a call
         if not stop.press():
             return AlarmAttempt("impossible", f"{stop.who} could not press the stop")
         self.stop_pressed = True
@@ -1018,6 +1033,7 @@ class ArmState:
         """
         if not self.stop_pressed or self.emergency_stop is None:
             return
+        self._established_at = None
         self.emergency_stop.release()
         self.stop_pressed = False
         if not settle:

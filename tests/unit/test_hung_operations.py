@@ -193,8 +193,27 @@ def test_the_reset_does_without_a_hanging_alarm_getter() -> None:
     state.read_baseline()
     for _ in range(4):
         state.reset()  # the state bits show no alarm: the reset goes on
+        state.state()  # a case's call: the next reset has work to do
     assert common.calls["getActiveAlarm"] == CALLS_PAST_DEADLINE
     assert common.calls["servoON"] == 4
+
+
+def test_a_reset_with_no_call_since_the_last_one_sends_nothing() -> None:
+    """A teardown's reset and the next case's setup, with nothing between:
+    the second finds the preconditions the first established; one call
+    since, or a precondition the first did not establish, and it resets."""
+    common = _HangingCommon()
+    state = _arm_state(common)
+    state.read_baseline()
+    state.reset()
+    sent = sum(common.calls.values())
+    state.reset()
+    assert sum(common.calls.values()) == sent
+    state.state()
+    state.reset()
+    assert common.calls["servoON"] == 2
+    state.reset(frozenset({PRE_AXES}))  # a subset: still established
+    assert common.calls["servoON"] == 2
 
 
 def test_a_malformed_manip_info_is_not_used() -> None:
