@@ -318,11 +318,12 @@ class ArmClient:
         else:
             t_end = _monotonic()
             # The commonest reply, read in line: (RETURN_ID OK, outs...).
-            if n_outs and type(result) is tuple and len(result) == n_outs + 1:
-                ret = result[0]
-                outs = result[1:]
+            if not n_outs:
+                ret, outs = result, ()
+            elif type(result) is tuple and len(result) == n_outs + 1:
+                ret, outs = result[0], result[1:]
             else:
-                ret = None
+                ret = None  # malformed: _read says how
             code = getattr(ret, "id", None)
             comment = getattr(ret, "comment", None)
             if code == 0 and type(code) is int and type(comment) is str:
