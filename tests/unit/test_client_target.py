@@ -17,6 +17,7 @@ import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -383,6 +384,47 @@ def test_a_failing_subscriber_is_reported_once_and_dropped(capsys) -> None:
     assert len(seen) == 2 and len(recorder.records) == 2
     err = capsys.readouterr().err
     assert err.count("disk full") == 1 and "dropped" in err
+
+
+def test_two_threads_emitting_at_once_lose_no_record() -> None:
+    """Recorder.emit takes no lock: a case's thread and its sampler's, each
+    switching cases, every record kept once in the run's list, once in its
+    case's, and each thread's records in its own order everywhere."""
+    recorder = Recorder()
+    delivered: list = []
+    recorder.subscribe(delivered.append)
+    per_thread = 20000
+    cases = ("a", "b", "c")
+
+    def emit(thread: int) -> None:
+        for i in range(per_thread):
+            case = cases[(i + thread) % len(cases)] if i % 11 else None
+            recorder.emit(
+                SampleRecord(float(i), float(thread), "state", i, case_id=case)
+            )
+
+    threads = [threading.Thread(target=emit, args=(t,)) for t in (0, 1)]
+    old = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # switch threads as often as it can
+    try:
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+    finally:
+        sys.setswitchinterval(old)
+    assert len(recorder.records) == len(delivered) == 2 * per_thread
+    by_case = [r for case in cases for r in recorder.of_case(case)]
+    assert len(by_case) == len({id(r) for r in by_case})
+    assert sorted(id(r) for r in by_case) == sorted(
+        id(r) for r in recorder.records if r.case_id is not None
+    )
+    for case in cases:
+        assert all(r.case_id == case for r in recorder.of_case(case))
+    for seen in (recorder.records, delivered, *map(recorder.of_case, cases)):
+        for thread in (0, 1):
+            order = [r.t for r in seen if r.wall == thread]
+            assert order == sorted(order)
 
 
 def test_deadline_scales_with_a_floor() -> None:
