@@ -691,8 +691,7 @@ class ArmState:
         :attr:`unmet` either way."""
         assert self.baseline is not None, "read_baseline() first"
         wanted = self.needs if needs is None else needs
-        records = self.common.recorder.records
-        if self._established_at == len(records) and wanted <= self._established:
+        if self._established_at == self._records_seen() and wanted <= self._established:
             # Nothing was sent to the arm (nor read) since it was established.
             self.unmet = {}
             return
@@ -703,7 +702,14 @@ class ArmState:
                 blocker = self.unmet[name]
                 raise ArmStateError(blocker.message, blocker)
         self._established = frozenset(wanted)
-        self._established_at = len(records)
+        self._established_at = self._records_seen()
+
+    def _records_seen(self) -> int:
+        """How many calls and samples the arm's clients have recorded."""
+        seen = len(self.common.recorder.records)
+        if self.middle is not None and self.middle.recorder is not self.common.recorder:
+            seen += len(self.middle.recorder.records)
+        return seen
 
     def require(self, needs: frozenset[str]) -> None:
         """From here on the case needs ``needs`` as well: established now
