@@ -346,7 +346,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"suite_timing: the {kind} run could not be measured: {exc}")
             return 1
     if args.json:
-        print(json.dumps([{**r, "verdicts": None} for r in results], indent=2))
+        # The verdicts are for --against's comparison, not the figures.
+        shown = [{k: v for k, v in r.items() if k != "verdicts"} for r in results]
+        print(json.dumps(shown, indent=2))
         return 0
     for r in results:
         show(r)
