@@ -53,6 +53,26 @@ def read(judge: Judge, rule_id: str, client: ArmClient, op: str, *args):
     return reply.outs[0] if len(reply.outs) == 1 else reply.outs
 
 
+def known_accel_time(judge: Judge, rule_id: str, middle: ArmClient, kind: str) -> float:
+    """Set the acceleration time of ``kind`` ("Joint" or "Cartesian") motions
+    to the arm's minimum, and return it (s). setAccelTime* has no getter: a
+    case that bounds a motion by its acceleration sets the time it bounds it
+    by. A refusal leaves the case without that time: the rule is blocked by
+    the setter, whose own rule (MID.ACCEL.2) judges it."""
+    minimum = float(read(judge, rule_id, middle, f"getMinAccelTime{kind}"))
+    op = f"setAccelTime{kind}"
+    reply = middle.call(op, minimum)
+    judge.usable(rule_id, reply, op)
+    if reply.code != OK:
+        judge.blocked(
+            rule_id,
+            op,
+            describe_reply(reply),
+            detail=f"{op}({minimum}), the minimum, for a known acceleration time",
+        )
+    return minimum
+
+
 def state_of(judge: Judge, rule_id: str, common: ArmClient) -> int:
     return int(read(judge, rule_id, common, "getState"))
 

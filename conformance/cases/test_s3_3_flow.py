@@ -22,6 +22,7 @@ the same before and after, and nothing moves.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 import pytest
@@ -29,11 +30,13 @@ import pytest
 from conformance.cases._helpers import (
     bits_within_lag,
     joints_of,
+    known_accel_time,
     max_abs_diff,
     read,
     state_of,
 )
 from conformance.cases._motion import judge_arrival
+from conformance.link.client import Reply
 from conformance.spec.tolerances import still_rad, unmoved_rad
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import (
@@ -97,18 +100,6 @@ def _target(arm, session_, start=None, full_step: bool = False) -> list[float]:
     return arm.step_target(step, envelope_box=envelope.joint_box, start=start)
 
 
-def _known_accel_time(judge, rule: str, middle) -> float:
-    """Set the joint acceleration time to the minimum, and return it."""
-    minimum = float(read(judge, rule, middle, "getMinAccelTimeJoint"))
-    judge.expect_code(
-        rule,
-        middle.call("setAccelTimeJoint", minimum),
-        OK,
-        f"setAccelTimeJoint({minimum}) (the minimum, so the case knows it)",
-    )
-    return minimum
-
-
 def _cap_speeds(judge, rule: str, middle, arm) -> np.ndarray:
     """Each axis's speed at the ratio the reset set (rad/s or m/s)."""
     vmax = [float(v) for v in read(judge, rule, middle, "getMaxSpeedJoint")]
@@ -122,15 +113,27 @@ def _departed(trace: Trace, start, distance: float, axes: int) -> bool:
     return float(np.max(np.abs(q - np.asarray(start)))) >= distance
 
 
+class Halt(NamedTuple):
+    """A motion halted part-way (:func:`_start_and_halt`)."""
+
+    target: list[float]  # the halted motion's
+    reply: Reply  # of the halting command
+    queued: int  # motions queued behind it
+    accel_s: float  # the joint acceleration time set (s)
+
+
 def _start_and_halt(
     judge, rule: str, sampler: Sampler, middle, arm, session_, op: str, queue=()
 ):
-    """Move to a far target (and queue ``queue``), then ``op`` part-way.
+    """Move to a far target (and queue ``queue``), then ``op`` part-way, with
+    the joint acceleration time set to the minimum (the deceleration the case
+    then bounds: :func:`_react_s`, :func:`_rest`).
 
-    Returns (target, the halting reply, how many of ``queue`` were queued:
-    they stop at the first the arm's full queue refuses, see
-    :func:`_queue`). The sampler runs throughout.
+    Returns a :class:`Halt`; of ``queue``, the motions queued stop at the
+    first the arm's full queue refuses (:func:`_queue`). The sampler runs
+    throughout.
     """
+    accel_s = known_accel_time(judge, rule, middle, "Joint")
     start = arm.baseline.start_joint[: arm.axis_num]
     # The whole step even under --quick: the halt must reach the arm well short
     # of its target. Half a step left 0.12-0.16 rad at the halt, which a
@@ -181,17 +184,47 @@ def _start_and_halt(
                 f"{op} part-way",
             ),
         )
-    return target, middle.call(op), queued
+    return Halt(target, middle.call(op), queued, accel_s)
+
+
+def _react_s(reply, tol) -> float:
+    """How long after ``reply``'s command was sent the arm may keep going
+    before it decelerates: the call, the state lag and the time tolerance."""
+    return reply.record.duration_s + tol.state_lag_s + tol.time_s
+
+
+def _paused_rest_by(halt: Halt, session_) -> float:
+    """When a paused arm has come to rest by, whatever its moving bit says:
+    the pause's reaction and STOP_ACCEL_FACTOR decelerations at the
+    acceleration time set (the bound :func:`_check_halt_distance` judges the
+    distance by). Its joints alone are never judged at rest sooner: a paused
+    arm at 1 s of deceleration crept 1 mrad after its joints had kept still
+    over the short window (conformance.suite.rest)."""
+    reply = halt.reply
+    return (
+        reply.record.t_start
+        + _react_s(reply, _tol(session_))
+        + STOP_ACCEL_FACTOR * halt.accel_s
+    )
+
+
+def _paused_rest(judge, rule: str, sampler: Sampler, arm, halt: Halt, session_):
+    """Where the arm paused by ``halt`` came to rest (:func:`_paused_rest_by`)."""
+    since = halt.reply.record.t_end
+    still_by = _paused_rest_by(halt, session_)
+    return _rest(judge, rule, sampler, arm, since=since, still_by=still_by)
 
 
 def _rest(
-    judge, rule: str, sampler: Sampler, arm, since: float, paused: bool = False
+    judge, rule: str, sampler: Sampler, arm, since: float, still_by: float | None = None
 ) -> np.ndarray:
-    """Where the arm came to rest after ``since``. A ``paused`` arm is known
-    at rest from its joints alone: its moving bit may read 1 while the halted
-    motion is pending (a Ruling's lenient alternative, STATE.MOVING's to
-    judge)."""
-    if not sampler.wait_rest(arm.timing.settle_s, since=since, bit=not paused):
+    """Where the arm came to rest after ``since``.
+
+    ``still_by``: for a paused arm (:func:`_paused_rest_by`), whose moving
+    bit may read 1 while the halted motion is pending (a Ruling's lenient
+    alternative, STATE.MOVING's to judge): where it does, the joints alone
+    decide, in readings from ``still_by`` on (:meth:`Sampler.wait_rest`)."""
+    if not sampler.wait_rest(arm.timing.settle_s, since=since, still_by=still_by):
         judge.fail(
             rule,
             "the arm after the command",
@@ -215,7 +248,7 @@ def _check_halt_distance(
     q0 = np.asarray(before[-1].q[: arm.axis_num])
     after = np.asarray([s.q[: arm.axis_num] for s in trace.joints if s.t >= sent])
     rest = np.asarray(trace.joints[-1].q[: arm.axis_num])
-    react_s = reply.record.duration_s + tol.state_lag_s + tol.time_s
+    react_s = _react_s(reply, tol)
     bound = cap * (react_s + STOP_ACCEL_FACTOR * accel_s) + tol.reached_rad
     travel = np.max(np.abs(after - q0), axis=0) if len(after) else np.abs(rest - q0)
     over = travel - bound
@@ -363,15 +396,13 @@ def _pause_bit_unchanged(judge, rule: str, state: int, before: int, what: str):
 def test_pause_decelerates_to_rest_and_sets_bit(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
     tol = _tol(session_)
-    accel_s = _known_accel_time(judge, rule, middle)
     cap = _cap_speeds(judge, rule, middle, arm)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
-            judge, rule, sampler, middle, arm, session_, "pause"
-        )
+        halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "pause")
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
-    _check_halt_distance(judge, rule, sampler.trace, reply, cap, accel_s, tol, arm)
+        _paused_rest(judge, rule, sampler, arm, halt, session_)
+    _check_halt_distance(judge, rule, sampler.trace, reply, cap, halt.accel_s, tol, arm)
     _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
     bits_within_lag(
         judge,
@@ -418,11 +449,10 @@ def test_motion_accepted_while_paused_waits_for_resume(
     cap = _cap_speeds(judge, rule, middle, arm)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
-            judge, rule, sampler, middle, arm, session_, "pause"
-        )
+        halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "pause")
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
+        _paused_rest(judge, rule, sampler, arm, halt, session_)
         what = "movePTPJointAbs while paused (accepted and queued)"
         queued = _queue(judge, rule, middle, start, what)
         _hold_still(judge, rule, common, arm, session_, "the paused arm after a move")
@@ -525,11 +555,10 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
     rule = "MID.FLOW.1"
     tol = _tol(session_)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
-            judge, rule, sampler, middle, arm, session_, "pause"
-        )
+        halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "pause")
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, OK, "pause while moving")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
+        _paused_rest(judge, rule, sampler, arm, halt, session_)
         judge.expect_code(rule, middle.call("pause"), IGNORED, "pause when paused")
         _hold_still(judge, rule, common, arm, session_, "the arm paused twice")
         state = state_of(judge, rule, common)
@@ -631,11 +660,10 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
     tol = _tol(session_)
     cap = _cap_speeds(judge, rule, middle, arm)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
-            judge, rule, sampler, middle, arm, session_, "pause"
-        )
+        halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "pause")
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, OK, "pause while moving")
-        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
+        halted = _paused_rest(judge, rule, sampler, arm, halt, session_)
         # "Short of the target" below needs a pause that reached the arm
         # before it arrived (a stalled host once sent it 0.009 rad short).
         _halted_in_time(judge, rule, sampler.trace, reply, target, tol, arm, cap)
@@ -696,9 +724,8 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
     _hold_still(judge, rule, common, arm, session_, "the arm after resume at rest")
     arm.require(JOINT_MOTION)
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
-            judge, rule, sampler, middle, arm, session_, "resume"
-        )
+        halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "resume")
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, IGNORED, "resume while moving, not paused")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
     judge.check(
@@ -728,17 +755,17 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
 ):
     rule = "MID.FLOW.3"
     tol = _tol(session_)
-    accel_s = _known_accel_time(judge, rule, middle)
     cap = _cap_speeds(judge, rule, middle, arm)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, queued = _start_and_halt(
+        halt = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "stop", queue=[start, start]
         )
+        target, reply, queued = halt.target, halt.reply, halt.queued
         judge.expect_code(rule, reply, OK, f"stop while moving, {queued} queued")
         _rest(judge, rule, sampler, arm, since=reply.record.t_end)
     stopped = _check_halt_distance(
-        judge, rule, sampler.trace, reply, cap, accel_s, tol, arm
+        judge, rule, sampler.trace, reply, cap, halt.accel_s, tol, arm
     )
     _never_reached(judge, rule, sampler.trace, reply, target, tol, arm, cap)
     # The two queued motions lead back to the start: an arm that ran them
@@ -802,11 +829,12 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
     tol = _tol(session_)
     start = arm.baseline.start_joint[: arm.axis_num]
     with Sampler.for_session(session_, cartesian=False) as sampler:
-        target, reply, _ = _start_and_halt(
+        halt = _start_and_halt(
             judge, rule, sampler, middle, arm, session_, "pause", queue=[start]
         )
+        target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, OK, "pause while moving")
-        halted = _rest(judge, rule, sampler, arm, since=reply.record.t_end, paused=True)
+        halted = _paused_rest(judge, rule, sampler, arm, halt, session_)
     judge.expect_code(rule, middle.call("stop"), OK, "stop while paused")
     _bits_after_stop(
         judge, rule, common, arm, session_, "getState after stop while paused"

@@ -27,6 +27,7 @@ from hypothesis import strategies as st
 from conformance.cases._helpers import (
     STAND_IN_LIMIT_RAD,
     joints_of,
+    known_accel_time,
     limit_seq,
     max_abs_diff,
     read,
@@ -734,7 +735,7 @@ def test_joint_speed_follows_the_ratio(arm, middle, judge, session_):
     tol = MotionTolerances.for_session(session_)
     n = arm.axis_num
     vmax = np.asarray(_max_joint(judge, rule, middle))
-    accel_s = _known_accel_time_joint(judge, rule, middle)
+    accel_s = known_accel_time(judge, rule, middle, "Joint")
     envelope = session_.profile.envelope
     start = arm.baseline.start_joint[:n]
     target = arm.step_target(_step_rad(session_), envelope_box=envelope.joint_box)
@@ -821,17 +822,6 @@ def test_joint_speed_never_exceeds_the_maximum_set(arm, middle, judge, session_)
         f"peak joint speeds with the maximum lowered to {lowered} at "
         f"{arm.speed_ratio_percent} %",
     )
-
-
-def _known_accel_time_joint(judge, rule, middle) -> float:
-    minimum = _min_accel(judge, rule, middle, "Joint")
-    judge.expect_code(
-        rule,
-        middle.call("setAccelTimeJoint", minimum),
-        OK,
-        f"setAccelTimeJoint({minimum}) (the minimum, so the case knows it)",
-    )
-    return minimum
 
 
 def _linear_target(judge, rule, middle, session_):

@@ -79,6 +79,8 @@ from conformance.suite.preconditions import (
     START_POSE,
     Blocker,
 )
+from conformance.suite.rest import kept_still
+from conformance.suite.rest import spread as _spread
 
 
 def _held(state: int) -> str:
@@ -110,11 +112,6 @@ def _joint_values(reply: Reply) -> list[float] | None:
     except (TypeError, ValueError):
         return None
     return values if values and all(math.isfinite(x) for x in values) else None
-
-
-def _spread(readings: list[list[float]]) -> float:
-    """The largest difference of any axis between any two readings."""
-    return max(max(column) - min(column) for column in zip(*readings, strict=False))
 
 
 def _as_precondition(name: str, exc: ArmStateError) -> Blocker:
@@ -609,18 +606,15 @@ class ArmState:
             return (
                 len(last) == REST_SAMPLES_WITH_BIT and _spread(last) <= self.still_rad
             )
-        # Still over the window, and over REST_CONFIRM_SAMPLES readings at
-        # least: where one reading takes longer than the window (a slow link,
-        # a 1 ms cycle), the readings span more than the window.
+        # Still over the window (conformance.suite.rest); readings older than
+        # the one it starts at are dropped.
         window_s = self.timing.still_window_s
         newest = readings[-1][0]
         while (
             len(readings) > REST_CONFIRM_SAMPLES and readings[1][0] <= newest - window_s
         ):
             readings.popleft()
-        if newest - readings[0][0] < window_s or len(readings) < REST_CONFIRM_SAMPLES:
-            return False
-        return _spread([q for _t, q in readings]) <= self.still_rad
+        return kept_still(readings, window_s, self.still_rad)
 
     def wait_for(self, predicate, timeout_s: float) -> int | None:
         """Poll getState until ``predicate(state)``; None if it never held."""

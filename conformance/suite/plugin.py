@@ -19,6 +19,7 @@ import gc
 import random
 import shlex
 import time
+import traceback
 from dataclasses import replace
 from pathlib import Path
 
@@ -1046,6 +1047,21 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
     if run.common is None:
         _finish(session.config, run)  # the target could not be opened
         return
+    try:
+        _put_back(session, run, exitstatus)
+    except Exception:  # noqa: BLE001 - a fault of the suite's must not lose the report
+        console.line(
+            "jara-conform: internal error while putting the arm back (the "
+            "report is still written; please report this):\n"
+            + traceback.format_exc().rstrip(),
+            err=True,
+        )
+    _finish(session.config, run)
+
+
+def _put_back(session: pytest.Session, run: Session, exitstatus: int) -> None:
+    """Stop the arm and put it back as it was at the start (its settings only,
+    never moving it, where the run was interrupted)."""
     _StopOnSignal.uninstall()
     interrupted = exitstatus == pytest.ExitCode.INTERRUPTED or run.interrupted
     if session.shouldfail or interrupted:
@@ -1093,7 +1109,6 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
         reference = getattr(run.arm, "emergency_stop", None)
         if isinstance(reference, SignalledStop):
             reference.let_go()
-    _finish(session.config, run)
 
 
 def _finish(config: pytest.Config, run: Session) -> None:

@@ -46,6 +46,7 @@ from conformance.spec.tolerances import (
 )
 from conformance.spec.vocabulary import BROKEN_LINK, OK, STATE_MOVING
 from conformance.suite.checks import Judge, describe_reply
+from conformance.suite.rest import kept_still, spread
 
 # -- samples ------------------------------------------------------------------
 
@@ -238,57 +239,72 @@ class Sampler:
         self,
         timeout_s: float | None = None,
         since: float | None = None,
-        bit: bool = True,
+        still_by: float | None = None,
     ) -> bool:
         """Block until the moving bit reads 0 in samples taken after ``since``
         (default: now) and the joints stay put; False on timeout.
 
         Does not rely on the bit alone: the joints must also have kept still
         for a few samples. Where the bit has not been seen set in this trace
-        (:attr:`moving_bit_seen`), where getState gives no sample at all (it
-        raises, or answers NG), or where the bit is not the case's to rely on
-        (``bit=False``: a paused arm, whose moving bit a Ruling lets read 1
-        while the halted motion is pending), the joints alone decide, still
-        over ``Timing.still_window_s``.
+        (:attr:`moving_bit_seen`) or getState gives no sample at all (it
+        raises, or answers NG), the joints alone decide, still over
+        ``Timing.still_window_s`` (:func:`conformance.suite.rest.kept_still`).
+
+        ``still_by``: where the bit is not the case's to rely on when it reads
+        1 (a paused arm, whose moving bit a Ruling lets read 1 while the
+        halted motion is pending), the time by which a conforming arm has
+        come to rest whatever its bit says. The bit, shown working, still
+        decides when it reads 0; the joints alone decide only in samples from
+        ``still_by`` on, never sooner (see :mod:`conformance.suite.rest`: a
+        slow deceleration's last creep keeps within the noise over a short
+        window). The timeout counts from ``still_by`` where that is later.
         """
-        since = time.monotonic() if since is None else since
-        limit = time.monotonic() + (timeout_s or self.timing.settle_s)
+        now = time.monotonic()
+        since = now if since is None else since
+        limit = max(now, still_by or now) + (timeout_s or self.timing.settle_s)
         while time.monotonic() < limit and self.running:
-            if self._at_rest_since(since, bit):
+            if self._rested(since, still_by):
                 return True
             time.sleep(self.timing.poll_interval_s)
-        return self._at_rest_since(since, bit)
+        return self._rested(since, still_by)
+
+    def _rested(self, since: float, still_by: float | None) -> bool:
+        if still_by is None:
+            return self._at_rest_since(since)
+        if self._bit_decides() and self._at_rest_since(since):
+            return True
+        return time.monotonic() >= still_by and self._at_rest_since(
+            max(since, still_by), bit=False
+        )
+
+    def _bit_decides(self) -> bool:
+        """Whether the moving bit can decide rest in this trace."""
+        return (
+            "state" in self.kinds
+            and self.moving_bit_seen
+            and not self._state_unanswered()
+        )
 
     def _at_rest_since(self, since: float, bit: bool = True) -> bool:
         with self._lock:
             states = [s for s in self.trace.states if s.t >= since]
-            joints = [s for s in self.trace.joints if s.t >= since]
-        bit_missing = "state" in self.kinds and (
-            not bit or not self.moving_bit_seen or self._state_unanswered()
-        )
+            joints = [(s.t, s.q) for s in self.trace.joints if s.t >= since]
+        bit_missing = "state" in self.kinds and not (bit and self._bit_decides())
         if "state" in self.kinds and not bit_missing:
             if len(states) < REST_CONFIRM_SAMPLES:
                 return False
             if any(s.bits & STATE_MOVING for s in states[-REST_CONFIRM_SAMPLES:]):
                 return False
         if "joint" in self.kinds:
-            if len(joints) < REST_CONFIRM_SAMPLES:
-                return False
-            last = joints[-REST_CONFIRM_SAMPLES:]
             if bit_missing:
                 # No moving bit to confirm with: the joints must keep still
-                # over the window the bit's absence calls for, from the last
-                # sample at or before its start.
-                window = self.timing.still_window_s
-                start = joints[-1].t - window
-                older = [k for k, s in enumerate(joints) if s.t <= start]
-                if not older:
-                    return False
-                last = joints[min(older[-1], len(joints) - REST_CONFIRM_SAMPLES) :]
-            ref = np.asarray(last[-1].q)
-            spread = max(float(np.max(np.abs(np.asarray(s.q) - ref))) for s in last)
-            if spread > self.still_rad:
+                # over the window the bit's absence calls for.
+                return kept_still(joints, self.timing.still_window_s, self.still_rad)
+            if len(joints) < REST_CONFIRM_SAMPLES:
                 return False
+            return spread([q for _t, q in joints[-REST_CONFIRM_SAMPLES:]]) <= (
+                self.still_rad
+            )
         return True
 
     def _state_unanswered(self) -> bool:

@@ -228,6 +228,39 @@ def test_a_malformed_manip_info_fails_ret1_and_the_run_goes_on(serve, tmp_path):
     assert "Traceback" not in done.stdout + done.stderr
 
 
+def test_a_fault_of_the_suite_putting_the_arm_back_still_writes_the_reports(
+    serve, tmp_path
+):
+    """A bug in the suite's own clean-up (here ArmState.finish raising) once
+    ended the run with pytest's INTERNALERROR and no report: the verdicts are
+    all in by then, so the reports are written and the fault is said."""
+    arm = serve()
+    inject = (
+        "import sys\n"
+        "from conformance.suite.arm_state import ArmState\n"
+        "def finish(self):\n"
+        "    raise TypeError('injected fault of the suite')\n"
+        "ArmState.finish = finish\n"
+        "from conformance.cli import main\n"
+        "sys.exit(main(sys.argv[1:]))\n"
+    )
+    command = suite_command(arm.out_file, tmp_path, "--rules", "COMMON.INFO.1", "--yes")
+    done = subprocess.run(
+        [sys.executable, "-c", inject, *command[3:]],
+        capture_output=True,
+        text=True,
+        timeout=RUN_TIMEOUT_S,
+        cwd=REPO_ROOT,
+        stdin=subprocess.DEVNULL,
+    )
+    assert_reports_complete(tmp_path)
+    report = json.loads((tmp_path / "report.json").read_text(encoding="utf-8"))
+    assert verdicts(report)["COMMON.INFO.1"] == "pass", done.stdout
+    assert "internal error while putting the arm back" in done.stderr
+    assert "injected fault of the suite" in done.stderr
+    assert "INTERNALERROR" not in done.stdout + done.stderr
+
+
 def test_a_target_killed_mid_run_stops_the_run_with_full_reports(
     serve, suite_process, tmp_path
 ):
