@@ -1,17 +1,21 @@
 """The suite against many drawn benign arms: its false-positive rate.
 
     python benchmarks/benign_sweep.py --arms N --seed S [--only I,J,...]
-                                      [--quick] [--suite-seed K] [--keep DIR]
+                                      [--quick] [--jobs J] [--suite-seed K]
+                                      [--keep DIR]
                                       [--json] [--findings FILE]
                                       [--known RULE,...]
 
 Draws N arms from ``reference_impl.benign_arms`` (Hypothesis, seed S: the
-same N arms for the same N, S and Hypothesis version), and for each one in
-turn serves it (``reference_impl.benign_harness``: the reference with the
+same N arms for the same N, S and Hypothesis version), and for each one
+(``--jobs J`` of them at once, default 1) serves it (``reference_impl.benign_harness``: the reference with the
 arm's serve options, its settings made through CORBA, the delay link in
 front), runs ``jara-conform run`` against it at strict with every rule (seed
 K, default S), and stops it by its pids. ``--only`` runs just those indices
-of the N drawn (the same arms as in the full sweep).
+of the N drawn (the same arms as in the full sweep). A run spends most of
+its time waiting on the arm's motions (about a fifth of a core with its arm
+and link), so on two cores three or four arms at once take a third of the
+time; more load the host until its timing is the suite's subject.
 
 Prints per arm its index, configuration, time and every rule the suite
 accused (``fail`` or ``error``) with its message and the rerun command of the
@@ -41,7 +45,9 @@ import shutil
 import signal
 import sys
 import tempfile
+import threading
 import time
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from pathlib import Path
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
@@ -109,6 +115,13 @@ def main() -> int:
     parser.add_argument("--suite-seed", type=int, help="jara-conform --seed")
     parser.add_argument("--only", help="run only these indices, I,J,...")
     parser.add_argument("--quick", action="store_true", help="jara-conform --quick")
+    parser.add_argument(
+        "--jobs",
+        type=int,
+        default=1,
+        help="arms judged at once (default 1): a run mostly waits on the arm's "
+        "motions, using about a fifth of a core with its arm",
+    )
     parser.add_argument("--keep", type=Path, help="keep every arm's folder here")
     parser.add_argument("--json", action="store_true", help="a JSON summary too")
     parser.add_argument(
@@ -128,6 +141,8 @@ def main() -> int:
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     if args.arms < 1:
         raise SystemExit("benign_sweep: --arms must be at least 1")
+    if args.jobs < 1:
+        raise SystemExit("benign_sweep: --jobs must be at least 1")
     if not 0 <= args.seed <= 2**32 - 1:
         raise SystemExit("benign_sweep: --seed must be 0 to 4294967295")
     suite_seed = args.seed if args.suite_seed is None else args.suite_seed
@@ -137,7 +152,7 @@ def main() -> int:
     print(
         f"benign sweep: {len(chosen)} of {len(arms)} arms drawn with seed "
         f"{args.seed}; suite seed {suite_seed}, strict"
-        f"{', quick' if args.quick else ''}; files in {base}",
+        f"{', quick' if args.quick else ''}; {args.jobs} at once; files in {base}",
         flush=True,
     )
     t_start = time.monotonic()
@@ -145,23 +160,44 @@ def main() -> int:
     ran, accused, unserved, accused_beyond = 0, [], [], []
     results = []
     interrupted = False
-    try:
-        for index in chosen:
-            arm = arms[index]
-            served = ServedBenignArm(arm, base / f"arm-{index}")
+    stopping = threading.Event()
+    active: dict[int, ServedBenignArm] = {}
+
+    def judge_arm(index: int):
+        """Serve arm ``index``, run the suite against it, stop it: its
+        ServedBenignArm and outcome, or the HarnessError that kept it from
+        being served; None where the sweep is stopping."""
+        if stopping.is_set():
+            return None
+        served = ServedBenignArm(arms[index], base / f"arm-{index}")
+        active[index] = served
+        try:
             try:
                 served.start()
             except HarnessError as exc:
+                return served, exc
+            return served, served.run_suite(suite_seed, quick=args.quick)
+        finally:
+            served.stop()
+            active.pop(index, None)
+
+    pool = ThreadPoolExecutor(max_workers=args.jobs, thread_name_prefix="arm")
+    try:
+        futures = {pool.submit(judge_arm, index): index for index in chosen}
+        for future in as_completed(futures):
+            index, done = futures[future], future.result()
+            if done is None or stopping.is_set():
+                continue
+            served, outcome = done
+            arm = served.arm
+            if isinstance(outcome, HarnessError):
                 unserved.append(index)
                 print(
-                    f"[{index}] NOT SERVED: {exc}\n  arm: {arm.describe()}", flush=True
+                    f"[{index}] NOT SERVED: {outcome}\n  arm: {arm.describe()}",
+                    flush=True,
                 )
-                results.append({"index": index, "served": False, "error": str(exc)})
+                results.append({"index": index, "served": False, "error": str(outcome)})
                 continue
-            try:
-                outcome = served.run_suite(suite_seed, quick=args.quick)
-            finally:
-                served.stop()
             ran += 1
             verdict = "ACCUSED" if outcome.accusations else "pass"
             print(
@@ -194,8 +230,14 @@ def main() -> int:
                 }
             )
     except KeyboardInterrupt:
-        # SIGTERM or Ctrl-C: the arm under test was stopped; sum up what ran.
+        # SIGTERM or Ctrl-C: the arms under test are stopped (their suite
+        # runs first) and their outcomes left out; sum up the arms that ran.
         interrupted = True
+        stopping.set()
+        for served in list(active.values()):
+            served.stop()
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
     elapsed = time.monotonic() - t_start
     upper = clopper_pearson_upper(len(accused), ran)
     rate = len(accused) / ran if ran else float("nan")

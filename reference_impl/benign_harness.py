@@ -227,7 +227,8 @@ class ServedBenignArm:
     """A drawn arm, served and set up, behind its delay link, in ``folder``.
 
     ``start()`` serves it (or raises HarnessError, having stopped what it
-    started), ``stop()`` stops both processes by their pids.
+    started), ``stop()`` stops both processes by their pids, and a suite run
+    by ``run_suite`` (from another thread) first.
     """
 
     def __init__(self, arm: BenignArm, folder: Path) -> None:
@@ -238,6 +239,8 @@ class ServedBenignArm:
         self.arm_file = folder / "arm.txt"
         self.urdf = load_model(arm.model, gripper=arm.gripper).urdf_path
         self._procs: list[subprocess.Popen[bytes]] = []
+        # The suite run against it while run_suite runs (stop() stops it too).
+        self._suite: subprocess.Popen[bytes] | None = None
 
     def serve_command(self) -> list[str]:
         """The command that serves this arm by hand, exactly as drawn."""
@@ -302,6 +305,9 @@ class ServedBenignArm:
         return path.read_text(errors="replace") if path.exists() else ""
 
     def stop(self) -> None:
+        suite = self._suite
+        if suite is not None:
+            _stop(suite)
         for proc in reversed(self._procs):
             _stop(proc)
         self._procs.clear()
@@ -352,18 +358,24 @@ class ServedBenignArm:
         command = self.suite_command(seed, report_dir, quick, rules)
         t0 = time.monotonic()
         with (self.folder / "suite.log").open("wb") as log:
+            proc = subprocess.Popen(
+                command,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                cwd=REPO_ROOT,
+            )
+            self._suite = proc
+            status: int | None
             try:
-                done = subprocess.run(
-                    command,
-                    stdout=log,
-                    stderr=subprocess.STDOUT,
-                    stdin=subprocess.DEVNULL,
-                    timeout=RUN_TIMEOUT_S,
-                    cwd=REPO_ROOT,
-                )
-                status: int | None = done.returncode
+                status = proc.wait(timeout=RUN_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 status = None
+            finally:
+                # Timed out, or interrupted (Ctrl-C here, or stop() from
+                # another thread): stopped by its pid.
+                _stop(proc)
+                self._suite = None
         seconds = time.monotonic() - t0
         accusations, counts = _accusations(report_dir / "report.json", status)
         return SuiteOutcome(status, accusations, seconds, report_dir, command, counts)
