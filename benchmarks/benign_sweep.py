@@ -8,14 +8,15 @@
 
 Draws N arms from ``reference_impl.benign_arms`` (Hypothesis, seed S: the
 same N arms for the same N, S and Hypothesis version), and for each one
-(``--jobs J`` of them at once, default 1) serves it (``reference_impl.benign_harness``: the reference with the
-arm's serve options, its settings made through CORBA, the delay link in
-front), runs ``jara-conform run`` against it at strict with every rule (seed
-K, default S), and stops it by its pids. ``--only`` runs just those indices
-of the N drawn (the same arms as in the full sweep). A run spends most of
-its time waiting on the arm's motions (about a fifth of a core with its arm
-and link), so on two cores three or four arms at once take a third of the
-time; more load the host until its timing is the suite's subject.
+(``--jobs J`` of them at once, default 1) serves it
+(``reference_impl.benign_harness``: the reference with the arm's serve
+options, its settings made through CORBA, the delay link in front), runs
+``jara-conform run`` against it at strict with every rule (seed K, default
+S), and stops it by its pids. ``--only`` runs just those indices of the N
+drawn (the same arms as in the full sweep). A run spends most of its time
+waiting on its arm's motions, so on two cores three arms at once take about
+a third of the time; many more load the host until its timing, not the
+arm's, is what the suite judges.
 
 Prints per arm its index, configuration, time and every rule the suite
 accused (``fail`` or ``error``) with its message and the rerun command of the

@@ -71,7 +71,8 @@ from conformance.spec.vocabulary import (
     VALUE_ERR,
     VENDOR_CODE_MAX,
 )
-from conformance.suite.arm_state import AlarmAttempt, ArmStateError
+from conformance.suite.alarm_provoking import AlarmAttempt
+from conformance.suite.arm_state import ArmStateError
 from conformance.suite.checks import Blocked, describe_reply
 from conformance.suite.estimators import fastest_ptp_duration_s, motion_window
 from conformance.suite.geometry import rotation_angle

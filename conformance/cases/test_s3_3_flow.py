@@ -47,7 +47,8 @@ from conformance.spec.vocabulary import (
     STATE_SERVO,
     STATUS_ERR,
 )
-from conformance.suite.arm_state import AlarmAttempt, ArmStateError
+from conformance.suite.alarm_provoking import AlarmAttempt
+from conformance.suite.arm_state import ArmStateError
 from conformance.suite.checks import Blocked, describe_reply
 from conformance.suite.link_timing import MotionTolerances
 from conformance.suite.motion_checks import (

@@ -69,7 +69,8 @@ from conformance.spec.vocabulary import (
     VALUE_ERR,
     code_name,
 )
-from conformance.suite.arm_state import AlarmAttempt, ArmStateError
+from conformance.suite.alarm_provoking import AlarmAttempt
+from conformance.suite.arm_state import ArmStateError
 from conformance.suite.checks import CaseError, describe_reply
 from conformance.suite.preconditions import JOINT_MOTION, SPEED_CARTESIAN
 

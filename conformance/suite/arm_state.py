@@ -20,31 +20,23 @@ without it: an optional getter of the baseline is then left unread, and
 ``stop``, ``clearAlarms`` and ``getActiveAlarm`` are judged by the state bits
 the arm shows instead.
 
-It also knows how to provoke an alarm the way any Middle arm allows (spec
-COMMON.ALARM.*): a small Cartesian soft-limit box and an arc whose three points
-lie inside it but whose path bulges out of it; and, where the run has one, how
-to press an emergency stop (:class:`EmergencyStop`): a person at the arm
-(``--operator``, :class:`OperatorStop`) or, for the bundled reference the run
-started itself, its simulated stop, pressed and released by signals to its
-process (:class:`SignalledStop`).
+It also provokes an alarm the way any Middle arm allows (spec COMMON.ALARM.*;
+how: conformance/suite/alarm_provoking.py) and, where the run has someone to,
+presses the emergency stop (conformance/suite/emergency_stop.py). Rest from
+the joints alone is conformance/suite/rest.py's test; the errors it raises are
+conformance/suite/arm_errors.py's.
 """
 
 from __future__ import annotations
 
 import math
-import os
-import signal
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
-from typing import Protocol
+from dataclasses import dataclass
 
 from conformance.link.client import ArmClient, Reply
 from conformance.spec.tolerances import (
-    ALARM_ARC_RADIUS_M,
-    ALARM_BOX_MARGIN_M,
-    ALARM_JOINT_STEP_RAD,
     POSE_REACHED_RAD,
     REST_CONFIRM_SAMPLES,
     REST_SAMPLES_WITH_BIT,
@@ -62,13 +54,16 @@ from conformance.spec.vocabulary import (
     STATUS_ERR,
     ReplyClass,
 )
+from conformance.suite.alarm_provoking import AlarmAttempt, AlarmProvoker
+from conformance.suite.arm_errors import ArmStateError, blocker_of
+from conformance.suite.axes_guess import AxesGuess
 from conformance.suite.checks import describe_reply
+from conformance.suite.emergency_stop import EmergencyStop
 from conformance.suite.preconditions import (
     ALL,
     AT_REST,
     AXES,
     JOINT_LIMITS,
-    NEVER_ANSWERED,
     NO_ALARM,
     PRECONDITIONS,
     RESTS_ON,
@@ -123,106 +118,6 @@ def _as_precondition(name: str, exc: ArmStateError) -> Blocker:
     return Blocker(name, exc.blocker.operation, exc.blocker.reply, exc.blocker.detail)
 
 
-class ArmStateError(Exception):
-    """The arm could not be brought to a known state; ``blocker`` says which
-    operation answered what (None where no single reply is to blame)."""
-
-    def __init__(
-        self, message: str, blocker: Blocker | None = None, link_broken: bool = False
-    ) -> None:
-        super().__init__(message)
-        self.blocker = blocker
-        # The target stopped answering (not a call that outlived its
-        # deadline): nothing more can be asked of it.
-        self.link_broken = link_broken
-
-
-def blocker_of(precondition: str, reply: Reply, detail: str = "") -> Blocker:
-    """The blocker a reply makes: its operation and what it answered (a call
-    that outlived its deadline, or was not made again after one did, is one
-    cause: "never answered")."""
-    if reply.reply_class == ReplyClass.TIMEOUT:
-        phrase = NEVER_ANSWERED
-    else:
-        phrase = describe_reply(reply)
-    return Blocker(precondition, reply.record.op, phrase + detail)
-
-
-class EmergencyStop(Protocol):
-    """Someone or something that can press the arm's emergency stop."""
-
-    who: str  # for messages: "the operator", "the reference's simulated stop"
-
-    def press(self) -> bool:
-        """Press it (and keep it pressed); False when that cannot be done."""
-
-    def release(self) -> None:
-        """Release it again."""
-
-
-@dataclass
-class OperatorStop:
-    """A person at the arm (``--operator``), asked on the terminal."""
-
-    ask: Callable[[str], bool]  # prompt -> False when the person cannot
-    who: str = "the operator"
-
-    def press(self) -> bool:
-        return self.ask(
-            "OPERATOR: press the arm's emergency stop now and keep it pressed, "
-            "then press Enter (type 'no' and Enter if you cannot)"
-        )
-
-    def release(self) -> None:
-        self.ask("OPERATOR: release the emergency stop now, then press Enter")
-
-
-@dataclass
-class SignalledStop:
-    """The bundled reference's simulated emergency stop, through its own
-    public control (``jara-conform serve``: SIGUSR1 presses it, SIGUSR2
-    releases it), sent to the process the run started. The suite never
-    imports the reference; the effect is judged through CORBA like any other.
-    """
-
-    pid: int
-    who: str = "the bundled reference's simulated emergency stop"
-
-    @classmethod
-    def of_child(cls, pid: int) -> SignalledStop:
-        """Only a child of this process is ever signalled (a pid given by
-        mistake must not receive a SIGUSR1, which would end most programs)."""
-        try:
-            with open(f"/proc/{pid}/stat", encoding="ascii") as stat:
-                # "pid (comm) state ppid ...": comm may hold spaces and ")".
-                ppid = int(stat.read().rpartition(")")[2].split()[1])
-        except (OSError, ValueError, IndexError) as exc:
-            raise ArmStateError(f"no reference process {pid}: {exc}") from exc
-        if ppid != os.getpid():
-            raise ArmStateError(
-                f"process {pid} is not a reference arm this run started"
-            )
-        return cls(pid)
-
-    def press(self) -> bool:
-        return self._send(signal.SIGUSR1)
-
-    def release(self) -> None:
-        self._send(signal.SIGUSR2)
-
-    def let_go(self) -> None:
-        """SIGTERM: the reference stops its motion and exits (serve's
-        contract); whoever started it still waits for it."""
-        self._send(signal.SIGTERM)
-
-    def _send(self, signum: int) -> bool:
-        try:
-            os.kill(self.pid, signum)
-        except ProcessLookupError:
-            return False  # gone: the calls that follow say so
-        return True
-
-
 @dataclass
 class Baseline:
     # Empty where the arm would not give them at the start (then the
@@ -238,50 +133,6 @@ class Baseline:
     base_offset: list[list[float]] | None = None
 
 
-@dataclass(frozen=True)
-class AxesGuess:
-    """What the suite takes the arm's axes to be when getManipInfo cannot say:
-    ``axis_num`` arm axes, and a gripper axis after them in the feedback."""
-
-    axis_num: int
-    is_gripper: bool
-    source: str  # for the run's note: where the count was taken from
-
-
-def guess_axes(
-    feedback_len: int, soft_limit_len: int, profile_axes: int | None
-) -> AxesGuess | str:
-    """The arm's axes from what else it shows, or why they cannot be known.
-
-    The profile's joint box (one range per arm axis) decides when it is given;
-    else getFeedbackPosJoint's length does, getSoftLimitJoint's (one range per
-    arm axis, the gripper excluded) telling a gripper axis apart: the same
-    length is no gripper, one less is a gripper. Any other combination leaves
-    the count unknown.
-    """
-    if profile_axes is not None:
-        if feedback_len in (profile_axes, profile_axes + 1):
-            return AxesGuess(
-                profile_axes,
-                feedback_len == profile_axes + 1,
-                "the profile's joint box and getFeedbackPosJoint's length",
-            )
-        return (
-            f"the profile's joint box has {profile_axes} axes but "
-            f"getFeedbackPosJoint gives {feedback_len} values"
-        )
-    if soft_limit_len >= 1 and feedback_len in (soft_limit_len, soft_limit_len + 1):
-        return AxesGuess(
-            soft_limit_len,
-            feedback_len == soft_limit_len + 1,
-            "getFeedbackPosJoint's length (and getSoftLimitJoint's)",
-        )
-    return (
-        f"getFeedbackPosJoint gives {feedback_len} values and getSoftLimitJoint "
-        f"{soft_limit_len} ranges: the axis count is not known"
-    )
-
-
 def limits_of(limit_seq) -> list[tuple[float, float]]:
     return [(float(v.lower), float(v.upper)) for v in limit_seq]
 
@@ -292,16 +143,6 @@ def _same(a, b, tol: float = 1e-9) -> bool:
             _same(x, y, tol) for x, y in zip(a, b, strict=True)
         )
     return abs(float(a) - float(b)) <= tol
-
-
-@dataclass
-class AlarmAttempt:
-    """What happened when the suite tried to provoke an alarm."""
-
-    outcome: str  # "alarm", "refused", "no_alarm", "impossible"
-    detail: str
-    reply: Reply | None = None
-    alarms: list = field(default_factory=list)
 
 
 # The setters of the settings the baseline holds (restore_settings puts
@@ -382,10 +223,8 @@ class ArmState:
         self.emergency_stop: EmergencyStop | None = None
         # True while the emergency stop is held pressed for a case.
         self.stop_pressed = False
-        # How this arm lets the suite provoke an alarm: "arc", "ptp" (then
-        # _alarm_axis), or the attempt that showed that nothing does.
-        self._alarm_way: str | AlarmAttempt | None = None
-        self._alarm_axis: tuple | None = None
+        # How this arm lets the suite provoke an alarm, found once per run.
+        self._alarm_provoker = AlarmProvoker(self)
         # The last go_to's target and where the arm came to rest for it: an
         # arm that stops short of a joint target (MID.PTP.J.2 judges that)
         # stays there when sent the same target again, and waiting for it to
@@ -1045,209 +884,10 @@ class ArmState:
             time.sleep(self.timing.poll_interval_s)
 
     def provoke_alarm(self) -> AlarmAttempt:
-        """Drive the arm into a Cartesian soft-limit alarm, if it allows it.
-
-        Two ways, the first that the arm takes: an arc whose three points lie
-        inside a small box but whose crest does not (see :meth:`_alarm_arc`),
-        then a joint move whose Cartesian path bulges out of the box around
-        its end points (:meth:`_alarm_ptp`). The arm must stop with alarm
-        0x00000005 or refuse the motion (MID.MOVE.6); only a stop gives the
-        alarm a case needs. The arc needs the Cartesian speed ratio set: where
-        setSpeedCartesian cannot set it, only the joint move is tried.
-        """
-        m = self.middle
-        if m is None:
-            return AlarmAttempt(
-                "impossible", "a Common-only target: no Middle object to move"
-            )
-        cartesian = self.establish(frozenset({SPEED_CARTESIAN}))
-        attempt = AlarmAttempt(
-            "impossible",
-            cartesian[SPEED_CARTESIAN].message if cartesian else "no arc tried",
-        )
-        # What worked once works again: the search is made once per run.
-        if self._alarm_way != "ptp" and not cartesian:
-            attempt = self._alarm_arc()
-            if attempt.outcome in ("alarm", "no_alarm") or self._alarm_way == "arc":
-                self._alarm_way = "arc"
-                return attempt
-            self.restore_settings()
-        if isinstance(self._alarm_way, AlarmAttempt):
-            return self._alarm_way  # nothing works on this arm: said once
-        fallback = self._alarm_ptp()
-        if fallback.outcome == "impossible":
-            fallback.detail = f"{attempt.detail}; {fallback.detail}"
-            self._alarm_way = fallback
-        else:
-            self._alarm_way = "ptp"
-        return fallback
-
-    def _position(self) -> tuple[list[float], object] | None:
-        reply = self._get(self.middle, "getFeedbackPosCartesian")
-        if reply.code != OK:
-            return None
-        pose = reply.outs[0]
-        return [float(pose.carPos[i][3]) for i in range(3)], pose
-
-    def _set_box(self, points: list[list[float]]) -> Reply:
-        box = [
-            (
-                min(p[i] for p in points) - ALARM_BOX_MARGIN_M,
-                max(p[i] for p in points) + ALARM_BOX_MARGIN_M,
-            )
-            for i in range(3)
-        ]
-        return self._get(
-            self.middle,
-            "setSoftLimitCartesian",
-            *(self.jara.LimitValue(upper=hi, lower=lo) for lo, hi in box),
-        )
-
-    def _await_alarm(self, move: Reply, what: str) -> AlarmAttempt:
-        # Until the arm is at rest (stopped at the box, or at the end of a
-        # motion that never left it), by the bit and the joints both.
-        try:
-            state: int | None = self.wait_at_rest(commanded=True)
-        except ArmStateError as exc:
-            if exc.link_broken:
-                raise
-            state = None
-        alarms = self._active_alarms()
-        if state is not None and state & STATE_ALARM or alarms:
-            return AlarmAttempt("alarm", f"{what} left the Cartesian box", move, alarms)
-        return AlarmAttempt(
-            "no_alarm",
-            f"{what} that leaves the Cartesian soft-limit box ran without an alarm",
-            move,
-        )
-
-    def _alarm_arc(self) -> AlarmAttempt:
-        """An arc in the robot's XY plane from the current pose.
-
-        Start at -60 deg on a circle, via +60 deg, target +120 deg: the crest
-        (+90 deg) is past the three points by radius * (1 - sin 60 deg).
-        """
-        found = self._position()
-        if found is None:
-            return AlarmAttempt("impossible", "no Cartesian feedback")
-        p0, pose = found
-        start = [[float(x) for x in row] for row in pose.carPos]
-        radius = ALARM_ARC_RADIUS_M
-        centre = [
-            p0[0] - radius * math.cos(math.radians(-60)),
-            p0[1] - radius * math.sin(math.radians(-60)),
-            p0[2],
-        ]
-
-        def point(deg: float) -> list[float]:
-            return [
-                centre[0] + radius * math.cos(math.radians(deg)),
-                centre[1] + radius * math.sin(math.radians(deg)),
-                centre[2],
-            ]
-
-        via, target = point(60), point(120)
-
-        def with_position(p: list[float]):
-            mat = [row[:3] + [p[i]] for i, row in enumerate(start)]
-            return self.jara.CarPosWithElbow(
-                carPos=mat, elbow=float(pose.elbow), structFlag=int(pose.structFlag)
-            )
-
-        box = self._set_box([p0, via, target])
-        if box.code != OK:
-            return AlarmAttempt(
-                "refused", f"setSoftLimitCartesian answered {describe_reply(box)}"
-            )
-        move = self._get(
-            self.middle,
-            "moveCircularCartesianAbs",
-            with_position(via),
-            with_position(target),
-        )
-        if move.code != OK:
-            return AlarmAttempt(
-                "refused",
-                f"moveCircularCartesianAbs answered {describe_reply(move)}",
-                move,
-            )
-        return self._await_alarm(move, "an arc")
-
-    def _alarm_ptp(self) -> AlarmAttempt:
-        """A joint move whose Cartesian path leaves the box of its end points.
-
-        For each axis in turn, the arm is moved to ``start - d`` and sampled on
-        its way to ``start + d``; the first axis whose path bulges out of the
-        end points' box by more than the margins is used: the box is set around
-        the end points and the same move is sent again.
-        """
-        assert self.baseline is not None
-        start = list(self.baseline.start_joint[: self.axis_num])
-        box = self.joint_box()
-        if self._alarm_axis is not None:
-            return self._alarm_ptp_known(*self._alarm_axis)
-        for axis in range(self.axis_num):
-            lo, hi = box[axis]
-            d = min(
-                ALARM_JOINT_STEP_RAD,
-                0.45 * (start[axis] - lo),
-                0.45 * (hi - start[axis]),
-            )
-            if d <= 0:
-                continue
-            q_a, q_b = list(start), list(start)
-            q_a[axis] -= d
-            q_b[axis] += d
-            self.go_to(q_a)
-            found_a = self._position()
-            if found_a is None:
-                return AlarmAttempt("impossible", "no Cartesian feedback")
-            self._must(self.middle, "movePTPJointAbs", q_b)
-            path = []
-            limit = time.monotonic() + self.timing.settle_s
-            while time.monotonic() < limit:
-                here = self._position()
-                if here is not None:
-                    path.append(here[0])
-                if not self.state() & STATE_MOVING:
-                    break
-                time.sleep(self.timing.poll_interval_s)
-            found_b = self._position()
-            if found_b is None or not path:
-                continue
-            ends = [found_a[0], found_b[0]]
-            bulge = max(
-                max(
-                    min(p[i] for p in ends) - q[i],
-                    q[i] - max(p[i] for p in ends),
-                )
-                for q in path
-                for i in range(3)
-            )
-            if bulge < 3 * ALARM_BOX_MARGIN_M:
-                continue
-            self._alarm_axis = (axis, q_a, q_b, ends)
-            return self._alarm_ptp_known(*self._alarm_axis)
-        return AlarmAttempt(
-            "impossible",
-            "no joint move of the arm bulges out of the box of its end points "
-            "(its Cartesian paths are straight)",
-        )
-
-    def _alarm_ptp_known(self, axis: int, q_a, q_b, ends) -> AlarmAttempt:
-        """The joint move found by :meth:`_alarm_ptp`, into its small box."""
-        self.go_to(q_a)
-        reply = self._set_box(ends)
-        if reply.code != OK:
-            return AlarmAttempt(
-                "refused", f"setSoftLimitCartesian answered {describe_reply(reply)}"
-            )
-        move = self._get(self.middle, "movePTPJointAbs", q_b)
-        if move.code != OK:
-            return AlarmAttempt(
-                "refused", f"movePTPJointAbs answered {describe_reply(move)}", move
-            )
-        return self._await_alarm(move, f"a joint move of J{axis + 1}")
+        """Drive the arm into a Cartesian soft-limit alarm, if it allows it
+        (:class:`~conformance.suite.alarm_provoking.AlarmProvoker`: what
+        worked once on this arm is tried first again)."""
+        return self._alarm_provoker.provoke()
 
     # -- where the suite may go ------------------------------------------------
     def joint_box(self, envelope_box=None) -> list[tuple[float, float]]:

@@ -50,14 +50,8 @@ from conformance.spec.vocabulary import (
     NONCONFORMING_REPLIES,
 )
 from conformance.suite import console, hooks
-from conformance.suite.arm_state import (
-    ArmState,
-    ArmStateError,
-    AxesGuess,
-    OperatorStop,
-    SignalledStop,
-    guess_axes,
-)
+from conformance.suite.arm_state import ArmState, ArmStateError
+from conformance.suite.axes_guess import AxesGuess, guess_axes
 from conformance.suite.case_verdicts import (
     NOT_APPLICABLE_PREFIX,
     CaseVerdicts,
@@ -66,6 +60,7 @@ from conformance.suite.case_verdicts import (
     judged,
 )
 from conformance.suite.checks import CaseError, Judge, describe_reply
+from conformance.suite.emergency_stop import OperatorStop, SignalledStop
 from conformance.suite.link_timing import measure_link
 from conformance.suite.preconditions import (
     ALL,

@@ -3,7 +3,7 @@
 ``jara-conform run`` with no target tests the reference like any other arm:
 through the addresses it prints, never by importing it; the run also presses
 its simulated emergency stop, through the reference's own control (SIGUSR1 and
-SIGUSR2 to its pid, see ``conformance.suite.arm_state.SignalledStop``).
+SIGUSR2 to its pid, see ``conformance.suite.emergency_stop.SignalledStop``).
 
 The reference runs in a session of its own, so that Ctrl-C (SIGINT to the
 terminal's process group) reaches the suite alone: the suite sends stop, puts

@@ -22,12 +22,8 @@ from conformance.link.client import (
 from conformance.link.records import Recorder
 from conformance.spec.tolerances import Timing
 from conformance.spec.vocabulary import NONCONFORMING_REPLIES, ReplyClass
-from conformance.suite.arm_state import (
-    ArmState,
-    ArmStateError,
-    AxesGuess,
-    guess_axes,
-)
+from conformance.suite.arm_state import ArmState, ArmStateError
+from conformance.suite.axes_guess import AxesGuess, guess_axes
 from conformance.suite.plugin import _guess_manip_info, _read_manip_info
 from conformance.suite.preconditions import AXES as PRE_AXES
 from conformance.suite.preconditions import NO_ALARM, Blocker

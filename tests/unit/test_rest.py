@@ -34,7 +34,8 @@ def readings(t0: float, until_s: float, seed: int = 3) -> list[tuple[float, tupl
     rng = np.random.default_rng(seed)
     ts = np.arange(0.0, until_s, PERIOD_S)
     noise = rng.uniform(-NOISE_RAD / 2, NOISE_RAD / 2, len(ts))
-    return [(t0 + t, (float(q),)) for t, q in zip(ts, paused_at(ts) + noise)]
+    qs = paused_at(ts) + noise
+    return [(t0 + t, (float(q),)) for t, q in zip(ts, qs, strict=True)]
 
 
 def test_spread_and_window_start():
