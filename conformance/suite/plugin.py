@@ -10,7 +10,9 @@ be used directly::
 It provides the ``@pytest.mark.rules(...)`` marker, the fixtures cases use
 (``jara``, ``common``, ``middle``, ``manip_info``, ``arm``, ``judge``,
 ``session_``), turns each case's outcome into a verdict per rule, and at the
-end writes the reports and prints the terminal summary.
+end writes the reports and prints the terminal summary. Opening the target is
+conformance/suite/opening.py's, the envelope and the stop on a signal
+conformance/suite/safety.py's.
 """
 
 from __future__ import annotations
@@ -20,38 +22,26 @@ import random
 import shlex
 import time
 import traceback
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
-from conformance.link.client import ArmClient, deadline_s
-from conformance.link.envelope import (
-    EnvelopeGuard,
-    EnvelopeLimits,
-    describe_limits,
-    narrowed_box,
-)
-from conformance.link.orb import client_orb
+from conformance.link.client import deadline_s
 from conformance.link.records import Recorder
-from conformance.link.target import TargetError, open_target
+from conformance.link.target import TargetError
 from conformance.openrtm.data_ports import (
     DataPortError,
-    DataPorts,
     PortSession,
-    describe_port,
 )
 from conformance.spec.profile import for_bundled_reference, load_profile
 from conformance.spec.rules import base_rule_id, load_catalogue
-from conformance.spec.tolerances import Timing, motion_time_s
 from conformance.spec.verdicts import LEVELS, Verdict
 from conformance.spec.vocabulary import (
     BROKEN_LINK,
     NONCONFORMING_REPLIES,
 )
 from conformance.suite import console, hooks
-from conformance.suite.arm_state import ArmState, ArmStateError
-from conformance.suite.axes_guess import AxesGuess, guess_axes
+from conformance.suite.arm_state import ArmStateError
 from conformance.suite.case_verdicts import (
     NOT_APPLICABLE_PREFIX,
     CaseVerdicts,
@@ -59,23 +49,27 @@ from conformance.suite.case_verdicts import (
     from_exception,
     judged,
 )
-from conformance.suite.checks import CaseError, Judge, describe_reply
-from conformance.suite.emergency_stop import OperatorStop, SignalledStop
-from conformance.suite.link_timing import measure_link
+from conformance.suite.checks import Judge
+from conformance.suite.emergency_stop import SignalledStop
+from conformance.suite.opening import ArmSetupError, choose_emergency_stop, open_arm
 from conformance.suite.preconditions import (
     ALL,
-    AXES,
     PRECONDITIONS,
     Blocker,
     UnknownPrecondition,
     needs_of,
 )
 from conformance.suite.results import (
-    ALLOW_INVALID_MOTIONS,
     INTERRUPTED_DURING_CASE,
-    needs_option,
     rule_results,
     summary_of,
+)
+from conformance.suite.safety import (
+    StopOnSignal,
+    confirm_motion,
+    install_guard,
+    invalid_motion_reason,
+    refuse_without_terminal,
 )
 from conformance.suite.session import CaseResult, RunOptions, Session
 
@@ -296,14 +290,15 @@ def pytest_sessionstart(session: pytest.Session) -> None:
     # Before the first call, so that the trace holds them all.
     session.config.hook.pytest_jara_run_started(config=session.config, run=run)
     try:
-        _refuse_without_terminal(run)
-        _open(run)
-        _emergency_stop(run, session.config.getoption("jara_reference_pid"))
+        refuse_without_terminal(run)
+        open_arm(run)
+        install_guard(run)
+        choose_emergency_stop(run, session.config.getoption("jara_reference_pid"))
         session.config.hook.pytest_jara_target_known(config=session.config, run=run)
-        _confirm_motion(run)
-        _StopOnSignal.install(run)
+        confirm_motion(run)
+        StopOnSignal.install(run)
         session.config.hook.pytest_jara_target_ready(config=session.config, run=run)
-    except (TargetError, _ArmSetupError) as exc:
+    except (TargetError, ArmSetupError) as exc:
         # No case can run: collection keeps none, and the end of the session
         # writes the report of what was done (pytest.exit would print more).
         run.completed = False
@@ -312,325 +307,7 @@ def pytest_sessionstart(session: pytest.Session) -> None:
         console.line(f"jara-conform run: {exc}", err=True)
 
 
-class _ArmSetupError(Exception):
-    pass
-
-
-def _emergency_stop(run: Session, reference_pid: int | None) -> None:
-    """Who presses the emergency stop for the cases that need one: the run
-    itself for the bundled reference it started (by the reference's signals),
-    else the person at the arm with --operator, else nobody (those cases are
-    then skipped: "needs --operator")."""
-    if run.options.bundled_reference and reference_pid is not None:
-        try:
-            run.arm.emergency_stop = SignalledStop.of_child(reference_pid)
-        except ArmStateError as exc:
-            raise _ArmSetupError(f"--jara-reference-pid: {exc}") from exc
-    elif run.options.operator:
-        run.arm.emergency_stop = OperatorStop(console.ask)
-
-
-def _open(run: Session) -> None:
-    import jara_idl
-
-    jara, _ = jara_idl.load()
-    options = run.options
-    run.recorder.case_id = "run:start"
-    target = open_target(options.common_ref, options.middle_ref, run.deadline_s)
-    run.target = target
-    run.common = ArmClient(target.common, "common", run.recorder, run.deadline_s)
-    if target.middle is not None:
-        run.middle = ArmClient(target.middle, "middle", run.recorder, run.deadline_s)
-    reply = run.common.call("getManipInfo")
-    info, unreadable = _read_manip_info(reply)
-    run.manip_info = info
-    cycle_ms = info["cmdCycle"] if info is not None else None
-    cycle_s = (
-        max(1, cycle_ms) * run.profile.cmd_cycle_unit_s
-        if cycle_ms is not None
-        else STAND_IN_CMD_CYCLE_S
-    )
-    run.timing = Timing(cmd_cycle_s=cycle_s, scale=options.timeout_scale)
-    run.arm = ArmState(
-        jara,
-        run.common,
-        run.middle,
-        info["axisNum"] if info is not None else 0,
-        run.timing,
-        speed_ratio_percent=run.profile.envelope.speed_ratio_cap_percent,
-        optional_operations=run.optional_operations(),
-        feedback_noise=run.profile.feedback_noise,
-    )
-    try:
-        base = run.arm.read_baseline()
-    except ArmStateError as exc:
-        raise _ArmSetupError(f"could not read the arm's settings: {exc}") from exc
-    run.timing = _timing_for_motions(run, base)
-    run.arm.timing = run.timing
-    if info is not None and info["axisNum"] < 1:
-        unreadable = f"getManipInfo answered axisNum {info['axisNum']}"
-    if unreadable:
-        _guess_manip_info(run, base, unreadable)
-    run.jara = jara
-    _open_data_ports(run)
-    _measure_link(run)
-    _install_guard(run)
-    run.recorder.case_id = None
-
-
-def _timing_for_motions(run, base) -> Timing:
-    """The run's timing with the longest motion the suite commands on this
-    arm: two of the envelope's largest steps at the slowest axis's reported
-    maximum speed and the speed ratio cap, with the longer of the minimum
-    acceleration times (the one in effect cannot be read; the suite's cases
-    set it where they depend on it). Unchanged where the speeds are unknown."""
-    speeds = base.max_speed_joint
-    if not speeds or min(speeds) <= 0:
-        return run.timing
-    envelope = run.profile.envelope
-    accel = max(base.min_accel_time_joint or 0.0, base.min_accel_time_cartesian or 0.0)
-    motion = motion_time_s(
-        2.0 * envelope.max_step_rad, speeds, envelope.speed_ratio_cap_percent, accel
-    )
-    return replace(run.timing, motion_s=motion)
-
-
-# The command cycle (s) the run's timing assumes when getManipInfo cannot say:
-# long for a controller, so that what rests on it is judged leniently.
-STAND_IN_CMD_CYCLE_S = 0.02
-
-
-def _read_manip_info(reply) -> tuple[dict | None, str]:
-    """The run's ManipInfo from getManipInfo's reply, or None and why it
-    cannot be used (not OK, a malformed reply: RET.1 and COMMON.INFO.1 judge
-    the reply itself; the run goes on without it)."""
-    if reply.code != 0:
-        return None, f"getManipInfo answered {describe_reply(reply)}"
-    try:
-        info = reply.value
-        return {
-            "manufactur": str(info.manufactur),
-            "type": str(info.type),
-            "axisNum": int(info.axisNum),
-            "cmdCycle": int(info.cmdCycle),
-            "isGripper": bool(info.isGripper),
-        }, ""
-    except (AttributeError, TypeError, ValueError, LookupError) as exc:
-        return None, f"getManipInfo answered a malformed ManipInfo ({exc})"
-
-
-def _guess_manip_info(run: Session, base, unreadable: str) -> None:
-    """Without a usable ManipInfo: the axes from the profile or the
-    feedback's length (else the cases that need them are blocked, see the
-    ``manip_info`` fixture and ArmState.reset), the timing on
-    STAND_IN_CMD_CYCLE_S if it was not read at all; said once."""
-    box = run.profile.envelope.joint_box
-    guess = guess_axes(
-        len(base.start_joint),
-        len(base.soft_limit_joint),
-        len(box) if box is not None else None,
-    )
-    if isinstance(guess, AxesGuess):
-        run.arm.axis_num = guess.axis_num
-        run.arm.axes_guess = guess
-        axes = (
-            f"{guess.axis_num} axes{' and a gripper' if guess.is_gripper else ''} "
-            f"taken from {guess.source}"
-        )
-    else:
-        run.arm.axes_blocker = Blocker(
-            AXES, "getManipInfo", unreadable.removeprefix("getManipInfo answered ")
-        )
-        axes = f"the cases that need the axis count are blocked ({guess})"
-    if run.manip_info is None:
-        axes += f"; timing assumes a {STAND_IN_CMD_CYCLE_S * 1000:.0f} ms command cycle"
-    console.line(f"jara-conform: warning: {unreadable}: {axes}", err=True)
-
-
 # -- safety on a real arm (conformance/link/envelope.py) ----------------------------
-
-
-def invalid_motion_reason(item: pytest.Item) -> str:
-    """Why a case marked ``invalid_motion`` is left out (``skipped``, and its
-    rule with it: see conformance/suite/results.py)."""
-    mark = item.get_closest_marker("invalid_motion")
-    what = "invalid motion arguments"
-    if mark is not None and mark.args:
-        what = mark.args[0]
-    return needs_option(
-        ALLOW_INVALID_MOTIONS,
-        f"the case sends {what}, which a faulty arm might act on",
-    )
-
-
-def _install_guard(run: Session) -> None:
-    """The envelope every motion of the run is checked against, from the
-    profile and the baseline just read; both clients share it."""
-
-    base = run.arm.baseline
-    env = run.profile.envelope
-    limits = EnvelopeLimits(
-        joint_box=tuple(narrowed_box(base.soft_limit_joint, env.joint_box)),
-        soft_limits=tuple(base.soft_limit_joint),
-        speed_ratio_cap_percent=env.speed_ratio_cap_percent,
-        workspace_box=env.workspace_box,
-        max_speed_joint=tuple(base.max_speed_joint) if base.max_speed_joint else None,
-        max_speed_cartesian=base.max_speed_cartesian,
-        home=tuple(base.home) if base.home else None,
-        base_offset=tuple(tuple(r) for r in base.base_offset)
-        if base.base_offset
-        else None,
-        still_window_s=run.timing.still_window_s,
-        still_rad=run.arm.still_rad,
-    )
-    run.guard = EnvelopeGuard(limits, base.start_joint)
-    for client in (run.common, run.middle):
-        if client is not None:
-            client.guard = run.guard
-
-
-def _refuse_without_terminal(run: Session) -> None:
-    """No terminal to confirm motion on, and no --yes: refused before the
-    target is called (the arm could only be refused after it was read)."""
-    import sys
-
-    options = run.options
-    if options.bundled_reference or options.assume_yes or not options.middle_ref:
-        return
-    if not sys.stdin.isatty():
-        raise _ArmSetupError(
-            "the target is not the bundled reference and there is no terminal "
-            "to confirm motion on: pass --yes to let the suite move the arm"
-        )
-
-
-def _confirm_motion(run: Session) -> None:
-    """Before the first motion of an arm that is not the bundled reference:
-    ask, unless --yes; without a terminal to ask on, refuse to move it."""
-    options = run.options
-    if options.bundled_reference or options.assume_yes or run.middle is None:
-        return
-    _refuse_without_terminal(run)
-
-    console.line("The suite is about to move the arm under test, inside:")
-    for text in describe_limits(run.guard.limits):
-        console.line(f"  {text}")
-    console.line("Type 'yes' and Enter to go on (anything else stops the run):")
-    try:
-        answer = input()
-    except EOFError:
-        answer = ""
-    if answer.strip().lower() not in ("yes", "y"):
-        raise _ArmSetupError("motion was not confirmed: nothing was moved")
-
-
-class _StopOnSignal:
-    """Ctrl-C or SIGTERM at any moment: ``stop`` goes to the arm at once,
-    from a thread of its own (the main thread may be waiting on a call); the
-    guard then refuses every motion, and the case ends with KeyboardInterrupt
-    at its next call (or the run at the next case), through pytest's
-    interruption path, with the partial report. Both signals take that one
-    path: raised from a signal handler, the interruption could land inside an
-    ORB up-call, which swallows it."""
-
-    _active: _StopOnSignal | None = None
-
-    def __init__(self, run: Session) -> None:
-        import signal
-        import socket
-        import threading
-
-        self.run = run
-        self.reader, self.writer = socket.socketpair()
-        self.writer.setblocking(False)
-        self.previous_fd = signal.set_wakeup_fd(self.writer.fileno())
-        self.previous_term = signal.signal(signal.SIGTERM, _note_signal)
-        self.previous_int = signal.signal(signal.SIGINT, _note_signal)
-        self.thread = threading.Thread(
-            target=self._watch, name="jara-stop-on-signal", daemon=True
-        )
-        self.thread.start()
-
-    @classmethod
-    def install(cls, run: Session) -> None:
-        import threading
-
-        if run.middle is None:
-            return  # nothing moves without a Middle object
-        if threading.current_thread() is not threading.main_thread():
-            return  # signals reach the main thread only
-        cls._active = cls(run)
-
-    def _watch(self) -> None:
-        import signal
-
-        while True:
-            try:
-                data = self.reader.recv(64)
-            except OSError:
-                return
-            if not data:
-                return  # closed: the run is over
-            if {signal.SIGINT, signal.SIGTERM} & set(data):
-                # No motion after this one stop, whatever the case goes on to
-                # do before the interruption reaches it.
-                self.run.interrupted = True
-                self.run.guard.halt("the run was interrupted (Ctrl-C or SIGTERM)")
-                self.run.middle.call("stop")
-
-    @classmethod
-    def uninstall(cls) -> None:
-        import signal
-
-        active, cls._active = cls._active, None
-        if active is None:
-            return
-        signal.set_wakeup_fd(active.previous_fd)
-        signal.signal(signal.SIGTERM, active.previous_term)
-        signal.signal(signal.SIGINT, active.previous_int)
-        active.writer.close()
-        active.reader.close()
-
-
-def _note_signal(signum, frame) -> None:
-    """Nothing here: the wakeup fd wakes the watcher thread, which acts."""
-
-
-def _open_data_ports(run: Session) -> None:
-    """Describe the data ports given (conformance/openrtm/data_ports.py); a target
-    without them keeps the reason, which makes their rules not applicable."""
-    import omniORB
-    from omniORB import CORBA
-
-    options = run.options
-    if not (options.command_port_ref and options.feedback_port_ref):
-        run.data_ports_absent = options.no_data_ports_reason or (
-            "no data ports were given: they are reached through a servo-level "
-            "RT component (--naming HOST:PORT --rtc PATH)"
-        )
-        return
-    try:
-        from rtctree.rtc import RTC
-
-        refs = [
-            client_orb().string_to_object(ior)._narrow(RTC.PortService)
-            for ior in (options.command_port_ref, options.feedback_port_ref)
-        ]
-        for ref in refs:
-            omniORB.setClientCallTimeout(ref, max(1, round(run.deadline_s * 1000)))
-        run.data_ports = DataPorts(*(describe_port(ref) for ref in refs))
-    except (DataPortError, CORBA.Exception, AttributeError) as exc:
-        run.data_ports_error = f"the data ports cannot be reached: {exc}"
-
-
-def _measure_link(run: Session) -> None:
-    """Round trips and sampling jitter, which widen every timing tolerance."""
-
-    run.recorder.case_id = "run:link"
-    try:
-        run.link = measure_link(run.common, run.middle, run.timing)
-    except CaseError as exc:
-        raise _ArmSetupError(f"measuring the link: {exc.message}") from exc
 
 
 # -- collection ---------------------------------------------------------------
@@ -1057,7 +734,7 @@ def pytest_sessionfinish(session: pytest.Session, exitstatus: int) -> None:
 def _put_back(session: pytest.Session, run: Session, exitstatus: int) -> None:
     """Stop the arm and put it back as it was at the start (its settings only,
     never moving it, where the run was interrupted)."""
-    _StopOnSignal.uninstall()
+    StopOnSignal.uninstall()
     interrupted = exitstatus == pytest.ExitCode.INTERRUPTED or run.interrupted
     if session.shouldfail or interrupted:
         run.completed = False

@@ -111,7 +111,7 @@ class Session:
     rules_with_cases: set[str] = field(default_factory=set)
     # Rule ids the user's selection keeps.
     selected_rules: set[str] = field(default_factory=set)
-    # Filled in once the target answers (see plugin._open): the JARA_ARM
+    # Filled in once the target answers (see opening.open_arm): the JARA_ARM
     # stubs module, the run's timing and the known-state keeper.
     jara: ModuleType | None = None
     timing: Timing | None = None

@@ -24,7 +24,7 @@ from conformance.spec.tolerances import Timing
 from conformance.spec.vocabulary import NONCONFORMING_REPLIES, ReplyClass
 from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.axes_guess import AxesGuess, guess_axes
-from conformance.suite.plugin import _guess_manip_info, _read_manip_info
+from conformance.suite.opening import guess_manip_info, read_manip_info
 from conformance.suite.preconditions import AXES as PRE_AXES
 from conformance.suite.preconditions import NO_ALARM, Blocker
 
@@ -214,7 +214,7 @@ def test_a_reset_with_no_call_since_the_last_one_sends_nothing() -> None:
 
 def test_a_malformed_manip_info_is_not_used() -> None:
     client = _client(_HangingCommon())
-    info, why = _read_manip_info(client.getManipInfo())
+    info, why = read_manip_info(client.getManipInfo())
     assert info is None
     assert why.startswith("getManipInfo answered CORBA exception INVALID")
 
@@ -275,7 +275,7 @@ def test_the_run_takes_the_axes_from_the_feedback_or_blocks(
         arm=state,
         manip_info=None,
     )
-    _guess_manip_info(run, base, "getManipInfo answered NG (-1)")
+    guess_manip_info(run, base, "getManipInfo answered NG (-1)")
     assert state.axis_num == expected_axes
     blocker = state.axes_blocker
     assert (blocker.operation if blocker else "") == blocked
