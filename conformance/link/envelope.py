@@ -43,13 +43,14 @@ frame).
 
 from __future__ import annotations
 
-import math
 import threading
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from conformance.link import envelope_geometry as geo
+from conformance.link.envelope_geometry import Box, arc_points
 from conformance.spec.tolerances import ORTHONORMAL_TOLERANCE
 from conformance.spec.vocabulary import (
     CARTESIAN_MOTION_OPERATIONS,
@@ -70,9 +71,6 @@ from conformance.spec.vocabulary import (
 # metre leaves room for arcs around such points and nothing more.
 MAX_CARTESIAN_STEP_M = 0.15
 MAX_CARTESIAN_TURN_RAD = 0.6
-# An arc is checked at this many points, plus a margin for the chord between
-# two of them (its sagitta).
-ARC_CHECK_POINTS = 64
 
 # The flow commands that change the current motion (and servoOFF, which ends it).
 FLOW_COMMANDS = (*FLOW_OPERATIONS, "servoOFF")
@@ -96,8 +94,6 @@ _DECIDED_OPERATIONS = frozenset(
 _WATCHED_GETTERS = frozenset(
     ("getState", "getFeedbackPosJoint", "getFeedbackPosCartesian")
 )
-
-Box = list[tuple[float, float]]
 
 
 class EnvelopeRefusal(Exception):
@@ -151,138 +147,6 @@ def narrowed_box(soft_limits: Sequence[tuple[float, float]], profile_box) -> Box
             for (lo, hi), (elo, ehi) in zip(box, profile_box, strict=False)
         ]
     return box
-
-
-# -- small geometry -------------------------------------------------------------
-
-
-def _finite(values: Sequence[Any]) -> bool:
-    try:
-        return all(math.isfinite(float(v)) for v in values)
-    except (TypeError, ValueError):
-        return False
-
-
-def _flat(matrix: Any) -> list[float] | None:
-    """A 3x4 HgMatrix as 12 floats, or None when it is not one."""
-    try:
-        rows = [list(row) for row in matrix]
-    except TypeError:
-        return None
-    if len(rows) != 3 or any(len(row) != 4 for row in rows):
-        return None
-    try:
-        return [float(x) for row in rows for x in row]
-    except (TypeError, ValueError):
-        return None
-
-
-def _rotation(flat: list[float]) -> list[list[float]]:
-    return [flat[0:3], flat[4:7], flat[8:11]]
-
-
-def _position(flat: list[float]) -> tuple[float, float, float]:
-    return (flat[3], flat[7], flat[11])
-
-
-def _orthonormal(rot: list[list[float]]) -> bool:
-    for i in range(3):
-        for j in range(3):
-            dot = sum(rot[k][i] * rot[k][j] for k in range(3))
-            if abs(dot - (1.0 if i == j else 0.0)) > ORTHONORMAL_TOLERANCE:
-                return False
-    det = (
-        rot[0][0] * (rot[1][1] * rot[2][2] - rot[1][2] * rot[2][1])
-        - rot[0][1] * (rot[1][0] * rot[2][2] - rot[1][2] * rot[2][0])
-        + rot[0][2] * (rot[1][0] * rot[2][1] - rot[1][1] * rot[2][0])
-    )
-    return det > 0
-
-
-def _angle_between(a: list[list[float]], b: list[list[float]]) -> float:
-    """The angle (rad) of the rotation taking ``a`` to ``b``."""
-    trace = sum(a[k][i] * b[k][i] for i in range(3) for k in range(3))
-    return math.acos(max(-1.0, min(1.0, (trace - 1.0) / 2.0)))
-
-
-def _angle_of(rot: list[list[float]]) -> float:
-    trace = rot[0][0] + rot[1][1] + rot[2][2]
-    return math.acos(max(-1.0, min(1.0, (trace - 1.0) / 2.0)))
-
-
-def _sub(a, b) -> tuple[float, float, float]:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _add(a, b) -> tuple[float, float, float]:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _norm(v) -> float:
-    return math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-
-
-def _cross(a, b) -> tuple[float, float, float]:
-    return (
-        a[1] * b[2] - a[2] * b[1],
-        a[2] * b[0] - a[0] * b[2],
-        a[0] * b[1] - a[1] * b[0],
-    )
-
-
-def _dot(a, b) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _scale(v, s: float) -> tuple[float, float, float]:
-    return (v[0] * s, v[1] * s, v[2] * s)
-
-
-def arc_points(start, via, target, count: int = ARC_CHECK_POINTS):
-    """Points along the arc from ``start`` through ``via`` to ``target``, and
-    the largest distance of the arc from them; None when the points are
-    collinear (no arc exists: the arm must refuse, MID.CIRC.2)."""
-    ab, ac = _sub(via, start), _sub(target, start)
-    normal = _cross(ab, ac)
-    n2 = _dot(normal, normal)
-    span = max(_norm(ab), _norm(ac), 1e-12)
-    if n2 <= (1e-9 * span * span) ** 2:
-        return None
-    # The circumcentre of the three points.
-    centre = _add(
-        start,
-        _scale(
-            _add(
-                _scale(_cross(normal, ab), _dot(ac, ac)),
-                _scale(_cross(ac, normal), _dot(ab, ab)),
-            ),
-            1.0 / (2.0 * n2),
-        ),
-    )
-    u = _sub(start, centre)
-    radius = _norm(u)
-    u = _scale(u, 1.0 / radius)
-    w = _scale(normal, 1.0 / math.sqrt(n2))
-    v = _cross(w, u)
-
-    def angle(p) -> float:
-        d = _sub(p, centre)
-        return math.atan2(_dot(d, v), _dot(d, u)) % (2 * math.pi)
-
-    # The normal is (via - start) x (target - start): going from start in the
-    # positive sense passes via before target.
-    sweep = angle(target) or 2 * math.pi
-    points = []
-    for i in range(count + 1):
-        t = sweep * i / count
-        points.append(
-            _add(
-                centre,
-                _add(_scale(u, radius * math.cos(t)), _scale(v, radius * math.sin(t))),
-            )
-        )
-    sagitta = radius * (1.0 - math.cos(sweep / count / 2.0))
-    return points, sagitta
 
 
 # -- the guard ------------------------------------------------------------------
@@ -442,7 +306,7 @@ class EnvelopeGuard:
     def _is_own_frame(self, op: str, matrix: Any) -> bool:
         """Whether the offset puts the arm's own frame back: the base offset
         read at the start, or (no getter) no control-point offset at all."""
-        flat = _flat(matrix)
+        flat = geo.flat(matrix)
         if flat is None:
             return False
         if op == "setBaseOffset" and self.limits.base_offset is not None:
@@ -487,7 +351,7 @@ class EnvelopeGuard:
             return self._invalid(op, "the joint values are not numbers")
         if len(target) != n:
             return self._invalid(op, f"{len(target)} joint values for {n} axes")
-        if not _finite(target):
+        if not geo.finite(target):
             return self._invalid(op, "a joint value is NaN or infinite")
         self._speed_known(op, "joint")
         if op == "movePTPJointRel":
@@ -549,13 +413,13 @@ class EnvelopeGuard:
         relative = op.endswith("Rel")
         poses = []
         for value in args:
-            flat = _flat(getattr(value, "carPos", None))
-            if flat is None or not _finite(flat) or not _finite([value.elbow]):
+            flat = geo.flat(getattr(value, "carPos", None))
+            if flat is None or not geo.finite(flat) or not geo.finite([value.elbow]):
                 return self._invalid(op, "a pose holds NaN, inf or is not 3x4")
-            rot = _rotation(flat)
-            if not _orthonormal(rot):
+            rot = geo.rotation(flat)
+            if not geo.orthonormal(rot):
                 return self._invalid(op, "a rotation is not orthonormal")
-            poses.append((_position(flat), rot))
+            poses.append((geo.position(flat), rot))
         self._speed_known(op, "cartesian")
         known = self._known_poses()
         if relative and self._cart_end is None:
@@ -585,12 +449,12 @@ class EnvelopeGuard:
             centre, radius, start_rot = start
             path.append((centre, radius))
         if relative:
-            points = [(_add(centre, p), radius) for p, _rot in poses]
+            points = [(geo.add(centre, p), radius) for p, _rot in poses]
             rots = [
-                None if start_rot is None else _matmul(rot, start_rot)
+                None if start_rot is None else geo.matmul(rot, start_rot)
                 for _p, rot in poses
             ]
-            turn = max(_angle_of(rot) for _p, rot in poses)
+            turn = max(geo.angle_of(rot) for _p, rot in poses)
         else:
             points = [(p, 0.0) for p, _rot in poses]
             rots = [rot for _p, rot in poses]
@@ -602,7 +466,7 @@ class EnvelopeGuard:
                 # No circle: an arm must refuse (MID.CIRC.2). With the via point
                 # between start and target any reading of it stays on that
                 # segment; past them, it is an invalid argument.
-                if not _between(centre, points[0][0], points[1][0]):
+                if not geo.between(centre, points[0][0], points[1][0]):
                     return self._invalid(
                         op, "the arc's points are collinear, the via point not between"
                     )
@@ -611,15 +475,17 @@ class EnvelopeGuard:
                 path += [(p, slack + sagitta) for p in samples]
         elif centre is not None:
             target, t_slack = points[-1]
-            for i in range(1, ARC_CHECK_POINTS):
-                f = i / ARC_CHECK_POINTS
-                point = _add(_scale(centre, 1.0 - f), _scale(target, f))
+            for i in range(1, geo.ARC_CHECK_POINTS):
+                f = i / geo.ARC_CHECK_POINTS
+                point = geo.add(geo.scale(centre, 1.0 - f), geo.scale(target, f))
                 path.append((point, max(radius, t_slack)))
         path += points
         self._check_path(op, path, known)
         for rot in rots:
             angle = (
-                turn if rot is None else min(_angle_between(k[1], rot) for k in known)
+                turn
+                if rot is None
+                else min(geo.angle_between(k[1], rot) for k in known)
             )
             if angle > self.limits.cartesian_turn_rad:
                 self._refuse(
@@ -644,17 +510,17 @@ class EnvelopeGuard:
             )
         origin = (0.0, 0.0, 0.0)
         points = [p for p, _rot in poses]
-        extent = max(_norm(p) for p in points)
+        extent = max(geo.norm(p) for p in points)
         if op.startswith("moveCircular"):
             arc = arc_points(origin, points[0], points[1])
             if arc is None:
-                if not _between(origin, points[0], points[1]):
+                if not geo.between(origin, points[0], points[1]):
                     return self._invalid(
                         op, "the arc's points are collinear, the via point not between"
                     )
             else:
                 samples, sagitta = arc
-                extent = max(extent, max(_norm(p) for p in samples) + sagitta)
+                extent = max(extent, max(geo.norm(p) for p in samples) + sagitta)
         if self._drift_m + extent > step + 1e-12:
             self._refuse(
                 op,
@@ -662,7 +528,7 @@ class EnvelopeGuard:
                 f"joints were last known; without the arm's kinematics Cartesian "
                 f"motions keep within {step} m of it",
             )
-        turn = max(_angle_of(rot) for _p, rot in poses)
+        turn = max(geo.angle_of(rot) for _p, rot in poses)
         if turn > self.limits.cartesian_turn_rad:
             self._refuse(
                 op,
@@ -682,7 +548,7 @@ class EnvelopeGuard:
     def _check_path(self, op: str, path, known) -> None:
         step = self.limits.cartesian_step_m
         for point, slack in path:
-            distance = min(_norm(_sub(point, k[0])) for k in known) + slack
+            distance = min(geo.norm(geo.sub(point, k[0])) for k in known) + slack
             if distance > step + 1e-12:
                 self._refuse(
                     op,
@@ -723,7 +589,7 @@ class EnvelopeGuard:
             speeds = [float(v) for v in values]
         except (TypeError, ValueError):
             return _Ticket(op, invalid=True, ratio_kind="joint")
-        valid = _finite(speeds) and all(v > 0 for v in speeds)
+        valid = geo.finite(speeds) and all(v > 0 for v in speeds)
         if valid and known is not None and len(speeds) == len(known):
             faster = [
                 i for i, (v, k) in enumerate(zip(speeds, known, strict=True)) if v > k
@@ -742,7 +608,7 @@ class EnvelopeGuard:
             speed = (float(value.translation), float(value.rotation))
         except (AttributeError, TypeError, ValueError):
             return _Ticket(op, invalid=True, ratio_kind="cartesian")
-        valid = _finite(speed) and all(v > 0 for v in speed)
+        valid = geo.finite(speed) and all(v > 0 for v in speed)
         if valid and known is not None and (speed[0] > known[0] or speed[1] > known[1]):
             self._refuse(
                 op, f"a maximum Cartesian speed {speed} above the arm's own {known}"
@@ -754,7 +620,7 @@ class EnvelopeGuard:
             home = [float(v) for v in values]
         except (TypeError, ValueError):
             return _Ticket("setHome", invalid=True)
-        valid = len(home) == self.limits.axis_num and _finite(home)
+        valid = len(home) == self.limits.axis_num and geo.finite(home)
         return _Ticket("setHome", invalid=not valid, home=home if valid else None)
 
     # -- after a call --------------------------------------------------------
@@ -786,7 +652,7 @@ class EnvelopeGuard:
                 # in still holds; the reach counts the target all the same.
                 self._rest_since = t.rest_before
                 if t.joint_end is not None and self._reach is not None:
-                    self._reach = _hull(self._reach, t.joint_end)
+                    self._reach = geo.hull(self._reach, t.joint_end)
                 return
             if t.invalid:
                 self._lose("an invalid motion was not refused")
@@ -849,10 +715,10 @@ class EnvelopeGuard:
             self._end = end
         elif unknown and self._end is not None:
             # Queued or not, the guard cannot tell: both ends are possible.
-            self._end = _hull(self._end, end)
+            self._end = geo.hull(self._end, end)
         # An unknown reach (None) stays unknown.
         if self._reach is not None:
-            self._reach = _hull(self._reach, end)
+            self._reach = geo.hull(self._reach, end)
 
     def _lose(self, why: str) -> None:
         self._drift_m = None
@@ -945,7 +811,7 @@ class EnvelopeGuard:
                 still = [float(v) for v in value][: self.limits.axis_num]
             except (TypeError, ValueError):
                 still = []
-            if still and _finite(still):
+            if still and geo.finite(still):
                 self._saw_joints_still(record, still)
         if not self._at_rest_for(record):
             return
@@ -954,19 +820,19 @@ class EnvelopeGuard:
                 joints = [float(v) for v in value][: self.limits.axis_num]
             except (TypeError, ValueError):
                 return
-            if len(joints) == self.limits.axis_num and _finite(joints):
+            if len(joints) == self.limits.axis_num and geo.finite(joints):
                 point = [(q, q) for q in joints]
                 self._end = point
                 self._reach = list(point)
                 inside = not self._outside(joints, list(self.limits.joint_box))
                 self._drift_m = 0.0 if inside else None
             return
-        flat = _flat(getattr(value, "carPos", None))
-        if flat is None or not _finite(flat):
+        flat = geo.flat(getattr(value, "carPos", None))
+        if flat is None or not geo.finite(flat):
             return
-        rot = _rotation(flat)
-        if _orthonormal(rot):
-            self._anchor = (_position(flat), rot)
+        rot = geo.rotation(flat)
+        if geo.orthonormal(rot):
+            self._anchor = (geo.position(flat), rot)
             self._cart_end = self._anchor_end()
             key = self._pose_key()
             if key is not None and self._drift_m == 0.0:
@@ -1001,26 +867,3 @@ def describe_limits(lim: EnvelopeLimits) -> list[str]:
         "Cartesian paths are not bounded by the arm's kinematics)"
     )
     return lines
-
-
-def _between(start, via, target) -> bool:
-    """Whether ``via`` lies on the segment from ``start`` to ``target``."""
-    seg = _sub(target, start)
-    length2 = _dot(seg, seg)
-    if length2 == 0.0:
-        return _norm(_sub(via, start)) == 0.0
-    t = _dot(_sub(via, start), seg) / length2
-    return 0.0 <= t <= 1.0
-
-
-def _hull(a: Box, b: Box) -> Box:
-    return [
-        (min(alo, blo), max(ahi, bhi))
-        for (alo, ahi), (blo, bhi) in zip(a, b, strict=True)
-    ]
-
-
-def _matmul(a: list[list[float]], b: list[list[float]]) -> list[list[float]]:
-    return [
-        [sum(a[i][k] * b[k][j] for k in range(3)) for j in range(3)] for i in range(3)
-    ]
