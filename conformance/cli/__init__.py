@@ -744,6 +744,19 @@ def main(argv: list[str] | None = None) -> int:
     return code
 
 
+def _start_reference_early(args: argparse.Namespace):
+    """A run with no target option tests the bundled reference: start it
+    before the run's own imports (pytest, numpy, the cases: about 0.4 s),
+    which its start-up then overlaps. ``run`` takes it over once the options
+    and the report folder are checked, or stops it by its pid."""
+    if args.dry_run or args.common or args.target_file or args.naming or args.rtc:
+        return None
+    # lazy: only a run of the bundled reference needs it
+    from conformance.suite.reference_process import serve_args_of, spawn_reference
+
+    return spawn_reference(args.reference_model, serve_args_of(args.reference_fault))
+
+
 def _dispatch(argv: list[str] | None) -> int:
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list and args_list[0] == "serve":
@@ -756,9 +769,15 @@ def _dispatch(argv: list[str] | None) -> int:
         parser.print_help()
         return EXIT_USAGE
     if args.command == "run":
-        # lazy: each command loads only its own modules
-        from conformance.cli.run import run_suite
-
+        args.early_reference = _start_reference_early(args)
+        try:
+            # lazy: each command loads only its own modules (here while the
+            # bundled reference starts)
+            from conformance.cli.run import run_suite
+        except BaseException:
+            if args.early_reference is not None:
+                args.early_reference.stop()
+            raise
         return run_suite(args)
     if args.command == "discover":
         # lazy: each command loads only its own modules

@@ -38,7 +38,11 @@ from conformance.spec.rules import base_rule_id, load_catalogue
 from conformance.suite import console
 from conformance.suite.dry_run import PlannedCase, case_source, plan_lines
 from conformance.suite.plugin import SESSION_KEY, case_id_of, case_rules
-from conformance.suite.reference_process import ReferenceError_, start_reference
+from conformance.suite.reference_process import (
+    ReferenceError_,
+    serve_args_of,
+    start_reference,
+)
 from conformance.suite.session import Session
 
 EXIT_USAGE = 2
@@ -349,6 +353,16 @@ def _import_for_the_run() -> None:
 
 def run_suite(args: argparse.Namespace) -> int:
 
+    # Started before this module was imported (conformance.cli), or None.
+    early = getattr(args, "early_reference", None)
+    try:
+        return _run_suite(args, early)
+    finally:
+        if early is not None and not early.taken:
+            early.stop()  # refused before the run took it over
+
+
+def _run_suite(args: argparse.Namespace, early) -> int:
     if getattr(args, "dry_run", False):
         return dry_run(args)
     created: list[Path] = []
@@ -377,7 +391,7 @@ def run_suite(args: argparse.Namespace) -> int:
         target_args: tuple[str, ...] = ("--reference-model", args.reference_model)
         # A faulty or benign variant of the reference (serve --fault NAME).
         fault = getattr(args, "reference_fault", None)
-        serve_args: tuple[str, ...] = ("--fault", fault) if fault else ()
+        serve_args = serve_args_of(fault)
         if fault:
             target_args += ("--reference-fault", fault)
         console.line(
@@ -390,8 +404,14 @@ def run_suite(args: argparse.Namespace) -> int:
         # A sign of life until the run's own progress takes over.
         terminal.activity("starting the bundled reference arm and the run")
         try:
+            if early is not None:
+                early.taken = True
             reference = start_reference(
-                args.reference_model, report_dir, serve_args, _import_for_the_run
+                args.reference_model,
+                report_dir,
+                serve_args,
+                _import_for_the_run,
+                spawned=early,
             )
         except ReferenceError_ as exc:
             terminal.activity_done()

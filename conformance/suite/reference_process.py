@@ -15,9 +15,11 @@ stopping it (killed, or a hang-up), so it never outlives the run.
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import ctypes.util
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -26,6 +28,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import IO
 
 START_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 10.0
@@ -41,6 +44,9 @@ class ReferenceArm:
     common_ref: str
     middle_ref: str | None
     log_path: Path
+    # Where the log is copied once the process has ended (where it could not
+    # be moved into the report folder: SpawnedReference.move_log).
+    log_copy: Path | None = None
 
     @property
     def pid(self) -> int:
@@ -48,14 +54,20 @@ class ReferenceArm:
 
     def stop(self) -> None:
         """SIGTERM, then SIGKILL if it does not exit in time; reaped."""
-        if self.process.poll() is not None:
-            return
-        self.process.send_signal(signal.SIGTERM)
-        try:
-            self.process.wait(STOP_TIMEOUT_S)
-        except subprocess.TimeoutExpired:
-            self.process.kill()
-            self.process.wait(STOP_TIMEOUT_S)
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGTERM)
+            try:
+                self.process.wait(STOP_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                self.process.kill()
+                self.process.wait(STOP_TIMEOUT_S)
+        if self.log_copy is not None:
+            with contextlib.suppress(OSError):
+                shutil.copyfile(self.log_path, self.log_copy)
+                self.log_path.unlink()
+                self.log_path.parent.rmdir()
+                self.log_path = self.log_copy
+            self.log_copy = None
 
 
 def parse_target_lines(text: str) -> tuple[str | None, str | None]:
@@ -92,22 +104,62 @@ def _die_with_parent() -> Callable[[], None] | None:
     return preexec
 
 
-def start_reference(
-    model: str,
-    log_dir: Path,
-    extra_args: tuple[str, ...] = (),
-    while_starting: Callable[[], object] | None = None,
-) -> ReferenceArm:
-    """Start the bundled reference arm and wait until it is ready.
+def serve_args_of(fault: str | None) -> tuple[str, ...]:
+    """The options of ``serve`` for a variant of the reference (none for the
+    reference itself)."""
+    return ("--fault", fault) if fault else ()
 
-    ``while_starting`` is called once the process is started and before the
-    wait: work the caller needs anyway (its imports) overlaps the arm's own
-    start-up.
+
+@dataclass
+class SpawnedReference:
+    """A reference process started, not yet known to be ready.
+
+    :func:`spawn_reference` may start it before the run has checked its
+    report folder (the imports of the run overlap the reference's own
+    start-up): its log then goes to a temporary file until
+    :func:`start_reference` moves it into that folder.
     """
-    log_dir.mkdir(parents=True, exist_ok=True)
-    log_path = log_dir / "reference-arm.log"
+
+    process: subprocess.Popen
+    out_file: Path
+    log: IO[str]
+    log_path: Path
+    # The log's final place where it could not be moved there (another file
+    # system): copied at the end (ReferenceArm.stop).
+    log_copy: Path | None = None
+    # Taken over by start_reference, which stops it from then on.
+    taken: bool = False
+
+    def move_log(self, path: Path) -> None:
+        if path == self.log_path:
+            return
+        try:
+            os.replace(self.log_path, path)  # the process keeps writing to it
+            self.log_path = path
+        except OSError:
+            self.log_copy = path
+
+    def stop(self) -> None:
+        """Stop the process (by its pid) and remove its temporary files."""
+        arm = ReferenceArm(self.process, "", None, self.log_path, self.log_copy)
+        arm.stop()
+        self.log.close()
+        self.out_file.unlink(missing_ok=True)
+        if arm.log_path.parent == self.out_file.parent:
+            arm.log_path.unlink(missing_ok=True)  # never moved out: temporary
+        with contextlib.suppress(OSError):
+            self.out_file.parent.rmdir()
+
+
+def spawn_reference(
+    model: str, extra_args: tuple[str, ...] = (), log_path: Path | None = None
+) -> SpawnedReference:
+    """Start the bundled reference arm (model ``model``, ``serve`` options
+    ``extra_args``) without waiting for it; its log goes to ``log_path``, or
+    to a temporary file."""
     out_dir = Path(tempfile.mkdtemp(prefix="jara-ref-"))
     out_file = out_dir / "target.txt"
+    log_path = log_path or out_dir / "reference-arm.log"
     log = open(log_path, "w", encoding="utf-8")  # noqa: SIM115 - lives with the process
     cmd = [
         sys.executable,
@@ -132,7 +184,31 @@ def start_reference(
         start_new_session=True,
         preexec_fn=_die_with_parent(),  # noqa: PLW1509 - prctl only, no locks
     )
-    started = ReferenceArm(process, "", None, log_path)
+    return SpawnedReference(process, out_file, log, log_path)
+
+
+def start_reference(
+    model: str,
+    log_dir: Path,
+    extra_args: tuple[str, ...] = (),
+    while_starting: Callable[[], object] | None = None,
+    spawned: SpawnedReference | None = None,
+) -> ReferenceArm:
+    """Start the bundled reference arm (or take over ``spawned``, started
+    with the same model and options) and wait until it is ready; its log is
+    ``log_dir``/reference-arm.log.
+
+    ``while_starting`` is called once the process is started and before the
+    wait: work the caller needs anyway (its imports) overlaps the arm's own
+    start-up.
+    """
+    log_dir.mkdir(parents=True, exist_ok=True)
+    final_log = log_dir / "reference-arm.log"
+    if spawned is None:
+        spawned = spawn_reference(model, extra_args, final_log)
+    else:
+        spawned.move_log(final_log)
+    process, out_file, log = spawned.process, spawned.out_file, spawned.log
     limit = time.monotonic() + START_TIMEOUT_S
     try:
         if while_starting is not None:
@@ -141,10 +217,13 @@ def start_reference(
             if out_file.exists():
                 common, middle = parse_target_lines(out_file.read_text())
                 if common:
-                    return ReferenceArm(process, common, middle, log_path)
+                    return ReferenceArm(
+                        process, common, middle, spawned.log_path, spawned.log_copy
+                    )
             if process.poll() is not None:
                 log.flush()
-                tail = log_path.read_text(errors="replace").strip().splitlines()[-3:]
+                text = spawned.log_path.read_text(errors="replace")
+                tail = text.strip().splitlines()[-3:]
                 raise ReferenceError_(
                     f"the reference arm exited ({process.returncode}) before it "
                     f"was ready: {' / '.join(tail) or 'no output'}"
@@ -159,9 +238,9 @@ def start_reference(
     except BaseException:
         # Ctrl-C while it starts (it is in a session of its own: the signal
         # did not reach it) or not ready: never left running.
-        started.stop()
+        spawned.stop()
         raise
     finally:
-        if out_file.exists():
-            os.unlink(out_file)
-        os.rmdir(out_dir)
+        out_file.unlink(missing_ok=True)
+        with contextlib.suppress(OSError):
+            out_file.parent.rmdir()
