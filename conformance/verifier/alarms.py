@@ -3,8 +3,9 @@
 COMMON.ALARM.2: every alarm listed has a code of spec 1.3 (0x1-0x5, or a
 maker's from 0x400) and a type of the IDL's AlarmType, and the list agrees
 with the alarm bit a getState read before it (no clearAlarms in between).
-COMMON.ALARM.3: during an alarm the getters still answer (the motion and
-servo families judge the commands an alarm refuses).
+COMMON.ALARM.3: during an alarm the getters that answer OK without one still
+answer OK (the motion and servo families judge the commands an alarm
+refuses).
 """
 
 from __future__ import annotations
@@ -78,18 +79,29 @@ class AlarmRules(Model):
             self._no_alarm = self._last_alarms
 
     def _judge_getter_in_alarm(self, obs: Obs, code: int) -> None:
-        """A getter (but getState and getActiveAlarm) while an alarm held."""
+        """A getter (but getState and getActiveAlarm), judged for
+        COMMON.ALARM.3 where an alarm held, as the suite judges it: a getter
+        that answers OK without an alarm must go on doing so during one. A
+        non-OK answer of a getter not yet seen answering OK without an alarm
+        waits until it is (a getter that never does is no evidence here)."""
         op = obs.op
-        if (
-            self._held(self._alarm, ("clear",), obs)
-            and code not in (OK, NOT_IMPLEMENTED)
-            and code > VENDOR_CODE_MAX
-        ):
-            self._violate(
+        in_alarm = self._held(self._alarm, ("clear",), obs)
+        if code == OK:
+            if not in_alarm and op not in self._ok_without_alarm:
+                self._ok_without_alarm.add(op)
+                for args in self._failed_in_alarm.pop(op, ()):
+                    self._violate(*args)
+            return
+        if in_alarm and code != NOT_IMPLEMENTED and code > VENDOR_CODE_MAX:
+            args = (
                 "COMMON.ALARM.3",
                 obs,
                 f"{op} during an alarm",
-                "getters still answer OK",
+                "getters still answer OK (as this one does without an alarm)",
                 code_name(code),
                 f"alarm read by call #{self._alarm.seq}",  # type: ignore[union-attr]
             )
+            if op in self._ok_without_alarm:
+                self._violate(*args)
+            else:
+                self._failed_in_alarm.setdefault(op, []).append(args)

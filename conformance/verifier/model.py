@@ -187,6 +187,12 @@ class Model:
         self._alarm_seen: Obs | None = None  # the latest reading of an alarm
         self._pause_watch: PauseWatch | None = None
         self._alarm: Obs | None = None
+        # The getters seen answering OK with no alarm held, and the non-OK
+        # answers during an alarm of the others, judged (COMMON.ALARM.3) once
+        # such a getter answers OK without one: one that never does is
+        # broken alarm or not, which is no evidence of this rule.
+        self._ok_without_alarm: set[str] = set()
+        self._failed_in_alarm: dict[str, list[tuple]] = {}
         # The latest reading that showed no alarm (getState bit 0x04 = 0, or
         # getActiveAlarm empty), None once one showed an alarm.
         self._no_alarm: Obs | None = None

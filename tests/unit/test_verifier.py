@@ -224,6 +224,41 @@ def test_alarm_bit_and_list_agree():
     assert "COMMON.ALARM.2" in t3.violated()  # a reserved alarm code
 
 
+ALARM_LIST = [{"code": 5, "type": "FAULT", "description": ""}]
+
+
+def test_a_getter_failing_during_an_alarm_fails_alarm3_if_it_answers_without_one():
+    """As the suite judges COMMON.ALARM.3: the getter answered OK before the
+    alarm (or does after it), so its NG during the alarm is the alarm's."""
+    before = Traffic()
+    before.call("getSoftLimitJoint", outs=[LIMITS])
+    before.call("getActiveAlarm", outs=[ALARM_LIST])
+    before.call("getSoftLimitJoint", code=-1)
+    assert before.verdict("COMMON.ALARM.3") is Verdict.FAIL
+    after = Traffic()
+    after.call("getActiveAlarm", outs=[ALARM_LIST])
+    after.call("getSoftLimitJoint", code=-1)
+    assert "COMMON.ALARM.3" not in after.violated()  # not yet known to work
+    after.call("clearAlarms")
+    after.call("getActiveAlarm", outs=[[]])
+    after.call("getSoftLimitJoint", outs=[LIMITS])
+    assert after.verdict("COMMON.ALARM.3") is Verdict.FAIL
+    [v] = after.verifier.tallies["COMMON.ALARM.3"].violations
+    assert v.seq == 2  # the call made during the alarm
+
+
+def test_a_getter_that_never_answers_ok_is_no_evidence_for_alarm3():
+    t = Traffic()
+    t.call("getSoftLimitJoint", code=-1)
+    t.call("getActiveAlarm", outs=[ALARM_LIST])
+    t.call("getSoftLimitJoint", code=-1)
+    t.call("clearAlarms")
+    t.call("getActiveAlarm", outs=[[]])
+    t.call("getSoftLimitJoint", code=-1)
+    assert "COMMON.ALARM.3" not in t.violated()
+    assert t.verdict("COMMON.ALARM.3") is not Verdict.FAIL
+
+
 def test_setting_read_back():
     t = Traffic()
     t.call("setSoftLimitJoint", args=[LIMITS])
