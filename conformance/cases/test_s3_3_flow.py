@@ -211,20 +211,25 @@ def _paused_rest_by(halt: Halt, session_) -> float:
 
 def _paused_rest(judge, rule: str, sampler: Sampler, arm, halt: Halt, session_):
     """Where the arm paused by ``halt`` came to rest (:func:`_paused_rest_by`)."""
-    since = halt.reply.record.t_end
     still_by = _paused_rest_by(halt, session_)
-    return _rest(judge, rule, sampler, arm, since=since, still_by=still_by)
+    return _rest(judge, rule, sampler, arm, halt.reply, still_by=still_by)
 
 
 def _rest(
-    judge, rule: str, sampler: Sampler, arm, since: float, still_by: float | None = None
+    judge, rule: str, sampler: Sampler, arm, after: Reply, still_by: float | None = None
 ) -> np.ndarray:
-    """Where the arm came to rest after ``since``.
+    """Where the arm came to rest after the command ``after`` answered.
+
+    Only readings sent the arm's lag after that reply count
+    (:attr:`Timing.arm_lag_s`): before, the bits and the joints may not show
+    the command yet (an arm whose bits lag 4 cycles of 8 ms read "not
+    moving" for 40 ms after a resume, and was taken at rest before it moved).
 
     ``still_by``: for a paused arm (:func:`_paused_rest_by`), whose moving
     bit may read 1 while the halted motion is pending (a Ruling's lenient
     alternative, STATE.MOVING's to judge): where it does, the joints alone
     decide, in readings from ``still_by`` on (:meth:`Sampler.wait_rest`)."""
+    since = after.record.t_end + arm.timing.arm_lag_s
     if not sampler.wait_rest(arm.timing.settle_s, since=since, still_by=still_by):
         judge.fail(
             rule,
@@ -467,7 +472,7 @@ def test_motion_accepted_while_paused_waits_for_resume(
         )
         resumed = middle.call("resume")
         judge.expect_code("MID.FLOW.2", resumed, OK, "resume")
-        _rest(judge, "MID.FLOW.2", sampler, arm, since=resumed.record.t_end)
+        _rest(judge, "MID.FLOW.2", sampler, arm, resumed)
     trace = sampler.trace
     after = Trace(joints=[s for s in trace.joints if s.t >= resumed.record.t_start])
     # Queued motions follow each other without a pause: the arm is at rest on
@@ -573,7 +578,7 @@ def test_pause_when_paused_is_ignored(arm, common, middle, judge, session_):
         # One resume lifts the pause: a second pause does not stack.
         resumed = middle.call("resume")
         judge.expect_code("MID.FLOW.2", resumed, OK, "resume after two pauses")
-        _rest(judge, "MID.FLOW.2", sampler, arm, since=resumed.record.t_end)
+        _rest(judge, "MID.FLOW.2", sampler, arm, resumed)
     judge_arrival(
         judge,
         "MID.FLOW.2",
@@ -679,7 +684,7 @@ def test_resume_continues_to_the_original_target(arm, common, middle, judge, ses
             "getState after resume",
             "bit 0x10 = 0",
         )
-        _rest(judge, rule, sampler, arm, since=resumed.record.t_end)
+        _rest(judge, rule, sampler, arm, resumed)
     if max_abs_diff(halted, target) <= tol.reached_rad:
         # Nothing was left to resume: the pause's own rule (MID.FLOW.1)
         # judges a pause that let the motion run on.
@@ -728,7 +733,7 @@ def test_resume_when_not_paused_is_ignored(arm, common, middle, judge, session_)
         halt = _start_and_halt(judge, rule, sampler, middle, arm, session_, "resume")
         target, reply = halt.target, halt.reply
         judge.expect_code(rule, reply, IGNORED, "resume while moving, not paused")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        _rest(judge, rule, sampler, arm, reply)
     judge.check(
         rule,
         not any(s.bits & STATE_PAUSED for s in sampler.trace.states),
@@ -764,7 +769,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
         )
         target, reply, queued = halt.target, halt.reply, halt.queued
         judge.expect_code(rule, reply, OK, f"stop while moving, {queued} queued")
-        _rest(judge, rule, sampler, arm, since=reply.record.t_end)
+        _rest(judge, rule, sampler, arm, reply)
     stopped = _check_halt_distance(
         judge, rule, sampler.trace, reply, cap, halt.accel_s, tol, arm
     )
@@ -789,7 +794,7 @@ def test_stop_discards_the_queue_and_the_next_motion_starts_there(
     with Sampler.for_session(session_, cartesian=False) as sampler:
         moved = middle.call("movePTPJointRel", delta)
         judge.expect_code(rule, moved, OK, f"movePTPJointRel({delta}) after stop")
-        _rest(judge, rule, sampler, arm, since=moved.record.t_end)
+        _rest(judge, rule, sampler, arm, moved)
     finding = reached_joint(
         sampler.trace,
         expected,
@@ -853,7 +858,7 @@ def test_stop_while_paused_discards_and_lifts_the_pause(
     with Sampler.for_session(session_, cartesian=False) as sampler:
         moved = middle.call("movePTPJointAbs", target)
         judge.expect_code(rule, moved, OK, "movePTPJointAbs after stop")
-        _rest(judge, rule, sampler, arm, since=moved.record.t_end)
+        _rest(judge, rule, sampler, arm, moved)
     judge_arrival(
         judge,
         rule,

@@ -52,6 +52,7 @@ from conformance.spec.vocabulary import (
 from conformance.suite.estimators import (
     MotionWindow,
     fastest_ptp_duration_s,
+    fit_window_s,
     motion_window,
     peak_accel_cartesian,
     peak_accel_joint,
@@ -562,7 +563,7 @@ def _accel_window_s(
     time, or half the motion when that is shorter (a triangular profile, whose
     phases a window of the acceleration time would straddle or outlast)."""
     phase_s = min(accel_s, _duration(trace, axes, tol) / 2.0)
-    return max(2.0 * tol.fit_window_s, ACCEL_WINDOW_FRACTION * phase_s)
+    return max(2.0 * fit_window_s(trace, tol), ACCEL_WINDOW_FRACTION * phase_s)
 
 
 def _accel_margin(session_, accel_s: float) -> float:

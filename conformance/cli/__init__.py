@@ -771,8 +771,8 @@ def _dispatch(argv: list[str] | None) -> int:
     if args.command == "run":
         args.early_reference = _start_reference_early(args)
         try:
-            # lazy: each command loads only its own modules (here while the
-            # bundled reference starts)
+            # (while the bundled reference starts)
+            # lazy: each command loads only its own modules
             from conformance.cli.run import run_suite
         except BaseException:
             if args.early_reference is not None:

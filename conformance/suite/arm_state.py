@@ -634,29 +634,39 @@ class ArmState:
 
     def _establish_no_alarm(self) -> None:
         clear = self._tolerant(self.common, "clearAlarms")
-        # Judge "cleared" by what the arm shows; a getActiveAlarm that does not
-        # answer is for the alarm cases to judge, not a reason to stop here.
-        alarms = self._tolerant(self.common, "getActiveAlarm")
-        listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
-        reply = self._tolerant(self.common, "getState")
-        state = _single_int(reply)
-        if state is None and alarms.code != OK:
-            # Neither instrument answers: whether an alarm is active is unknown.
-            raise ArmStateError(
-                f"getState: {describe_reply(reply)}", blocker_of("", reply)
-            )
-        if listed or (state or 0) & STATE_ALARM:
-            codes = ", ".join(f"0x{a.code:08x}" for a in listed)
-            names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)
-            raise ArmStateError(
-                f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}",
-                Blocker(
-                    "",
-                    "clearAlarms",
-                    f"{describe_reply(clear)}, yet alarms persist "
-                    f"({codes or 'state bit 0x04 set'})",
-                ),
-            )
+        # Judge "cleared" by what the arm shows, for as long as its bits may
+        # lag the clearing (the state lag: an arm whose bits lag 4 cycles of
+        # 8 ms showed bit 0x04 10 ms after an OK clearAlarms that had emptied
+        # its list); a getActiveAlarm that does not answer is for the alarm
+        # cases to judge, not a reason to stop here.
+        limit = time.monotonic() + self.timing.state_lag_s
+        while True:
+            alarms = self._tolerant(self.common, "getActiveAlarm")
+            listed = list(alarms.outs[0]) if alarms.code == OK and alarms.outs else []
+            reply = self._tolerant(self.common, "getState")
+            state = _single_int(reply)
+            if state is None and alarms.code != OK:
+                # Neither instrument answers: whether an alarm is active is
+                # unknown.
+                raise ArmStateError(
+                    f"getState: {describe_reply(reply)}", blocker_of("", reply)
+                )
+            if not (listed or (state or 0) & STATE_ALARM):
+                return
+            if time.monotonic() > limit:
+                break
+            time.sleep(self.timing.poll_interval_s)
+        codes = ", ".join(f"0x{a.code:08x}" for a in listed)
+        names = ", ".join(f"0x{a.code:08x} {a.description!r}" for a in listed)
+        raise ArmStateError(
+            f"alarms persist after clearAlarms: {names or 'state bit 0x04 set'}",
+            Blocker(
+                "",
+                "clearAlarms",
+                f"{describe_reply(clear)}, yet alarms persist "
+                f"({codes or 'state bit 0x04 set'})",
+            ),
+        )
 
     def _speed(self, setter: str) -> None:
         if self.middle is not None:

@@ -265,12 +265,24 @@ def _time_bounds(samples, tol: MotionTolerances) -> np.ndarray:
     return np.array([tol.sample_time_bound_s(s.half_s) for s in samples], float)
 
 
+def fit_window_s(trace: Trace, tol: MotionTolerances) -> float:
+    """The span of one fit window over ``trace``: the run's
+    (:attr:`MotionTolerances.fit_window_s`, from the sampling measured at the
+    start of the run), or FIT_MIN_SAMPLES periods of the sampling this trace
+    achieved, where that was slower. A loaded host samples a case more slowly
+    than it sampled the link at the start: windows of the run's span then
+    held too few samples to fit, and an estimate that rests on the fits saw
+    nothing (a drawn arm's arrival lag came out 0, and its correct moving bit
+    was failed)."""
+    return max(tol.fit_window_s, FIT_MIN_SAMPLES * trace.sample_period_s())
+
+
 def peak_speed_joint(
     trace: Trace, axes: int, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak |speed| per arm axis (rad/s or m/s) from windowed linear fits."""
+    window = window_s or fit_window_s(trace, tol)
     trace = trace.timely()
-    window = window_s or tol.fit_window_s
     t, q = trace.joint_array(axes)
     bounds = _time_bounds(trace.joints, tol)
     fits = windowed_fits(t, q, window, False, bounds, tol.staleness_s)
@@ -308,8 +320,8 @@ def peak_speed_cartesian(
     trace: Trace, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak tool speed: channel 0 translation (m/s), 1 rotation (rad/s)."""
+    window = window_s or fit_window_s(trace, tol)
     trace = trace.timely()
-    window = window_s or tol.fit_window_s
     pos_fits, rot_fits = _cartesian_fits(trace, window, False, tol)
     return _combine(_norm_peak(pos_fits, False), _norm_peak(rot_fits, False))
 
@@ -337,8 +349,8 @@ def peak_accel_joint(
     trace: Trace, axes: int, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak |acceleration| per arm axis from windowed quadratic fits."""
+    window = window_s or 2.0 * fit_window_s(trace, tol)
     trace = trace.timely()
-    window = window_s or 2.0 * tol.fit_window_s
     t, q = trace.joint_array(axes)
     bounds = _time_bounds(trace.joints, tol)
     fits = windowed_fits(t, q, window, True, bounds, tol.staleness_s)
@@ -349,8 +361,8 @@ def peak_accel_cartesian(
     trace: Trace, tol: MotionTolerances, window_s: float | None = None
 ) -> Estimate:
     """Peak tool acceleration: 0 translation (m/s²), 1 rotation (rad/s²)."""
+    window = window_s or 2.0 * fit_window_s(trace, tol)
     trace = trace.timely()
-    window = window_s or 2.0 * tol.fit_window_s
     pos_fits, rot_fits = _cartesian_fits(trace, window, True, tol)
     return _combine(_norm_peak(pos_fits, True), _norm_peak(rot_fits, True))
 
@@ -366,20 +378,35 @@ def arrival_lag_s(trace: Trace, axes: int, tol: MotionTolerances) -> float:
     Decelerating at a to rest, an axis is ½ a τ² from its end τ before it
     stops, so it covers the last ``tol.departure`` in √(2 threshold / a). The
     axis that decides the arrival is the one farthest from its end, the one
-    decelerating hardest for a synchronised motion, so a is the largest
-    per-axis peak acceleration the fits allow at least (peak less its
-    allowance, :func:`peak_accel_joint`). Where no acceleration can be told
-    from the samples (too short to fit, or lost in the noise), 0: nothing is
-    allowed that the measurement does not show.
+    decelerating hardest for a synchronised motion, so a is a lower bound of
+    that axis's deceleration, the larger of two:
+
+    - the largest per-axis peak acceleration the fits allow at least (peak
+      less its allowance, :func:`peak_accel_joint`);
+    - the largest per-axis peak speed the fits allow at least, over the
+      longest the motion can have lasted (:attr:`MotionWindow.duration_bounds_s`):
+      its deceleration, from that speed to rest, took no longer than the
+      whole motion.
+
+    Where neither can be told (too few samples to fit, or a motion lost in
+    the noise), the whole motion's duration: at a constant deceleration the
+    last stretch takes no longer than the deceleration, which takes no longer
+    than the motion. A measurement that cannot tell the deceleration never
+    allows nothing: an arm slow to stop then has its correct bit failed.
     """
-    estimate = peak_accel_joint(trace, axes, tol)
-    if estimate.windows == 0:
-        return 0.0
-    low = estimate.peak - estimate.uncertainty
-    a = float(np.max(low)) if len(low) else 0.0
-    if not (math.isfinite(a) and a > 0.0):
-        return 0.0
-    return math.sqrt(2.0 * (tol.departure + 2.0 * tol.noise) / a)
+    window = motion_window(trace, axes, tol.departure)
+    longest_s = window.duration_bounds_s[1]
+    bounds = [0.0]
+    accel = peak_accel_joint(trace, axes, tol)
+    if accel.windows:
+        bounds.append(float(np.max(accel.peak - accel.uncertainty)))
+    speed = peak_speed_joint(trace, axes, tol)
+    if speed.windows and longest_s > 0.0:
+        bounds.append(float(np.max(speed.peak - speed.uncertainty)) / longest_s)
+    a = max(b for b in bounds if math.isfinite(b))
+    if a <= 0.0:
+        return longest_s
+    return min(longest_s, math.sqrt(2.0 * (tol.departure + 2.0 * tol.noise) / a))
 
 
 # -- when a share of the peak speed was reached --------------------------------
@@ -454,7 +481,10 @@ class SpeedReached:
 
 
 def reach_window_s(
-    tol: MotionTolerances, fraction: float, accel_time_s: float
+    tol: MotionTolerances,
+    fraction: float,
+    accel_time_s: float,
+    floor_s: float | None = None,
 ) -> float:
     """The fit window that measures the time to ``fraction`` of the peak speed
     of a motion accelerating over ``accel_time_s`` most finely.
@@ -469,13 +499,14 @@ def reach_window_s(
     :class:`Fit`), which at the share and at the peak widens the bound by
     about 2 × fraction × (3u + c)/w × T. Their sum 3w/4 + 2 fraction (3u +
     c) T / w is least at w = √(8 fraction (u + c/3) T); never narrower than
-    the run's fit window.
+    ``floor_s``, by default the run's fit window (:func:`fit_window_s` of the
+    trace where there is one).
     """
     u_s = tol.sample_time_bound_s(tol.link.rtt_median_s / 2.0)
     best = math.sqrt(
         8.0 * fraction * (u_s + tol.staleness_s / 3.0) * max(accel_time_s, 0.0)
     )
-    return max(tol.fit_window_s, best)
+    return max(tol.fit_window_s if floor_s is None else floor_s, best)
 
 
 def speed_reached(
@@ -488,7 +519,7 @@ def speed_reached(
     """When the joints first showed ``fraction`` of their peak speed, fitted
     over :func:`reach_window_s` for the ``accel_time_s`` being judged (None:
     no motion, or too few samples to fit)."""
-    window = reach_window_s(tol, fraction, accel_time_s)
+    window = reach_window_s(tol, fraction, accel_time_s, fit_window_s(trace, tol))
     timely = trace.timely()
     t, q = timely.joint_array(axes)
     bounds = _time_bounds(timely.joints, tol)

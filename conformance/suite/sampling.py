@@ -116,6 +116,14 @@ class Trace:
             link_error=self.link_error,
         )
 
+    def sample_period_s(self) -> float:
+        """The median period of the joint samples (of the poses where there
+        are none): the sampling this trace achieved, 0 with fewer than two."""
+        samples = self.joints if len(self.joints) >= 2 else self.poses
+        if len(samples) < 2:
+            return 0.0
+        return float(np.median(np.diff([s.t for s in samples])))
+
     def joint_array(self, axes: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Times (n,) and joint values (n, axes)."""
         t = np.array([s.t for s in self.joints], dtype=float)

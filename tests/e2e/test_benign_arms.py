@@ -41,6 +41,22 @@ DEFAULT_TIER = (
     (12, "MID.FLOW.*,MID.SPEED.*,MID.ACCEL.*,MID.FRAME.*,MID.LIMIT.*"),
 )
 SLOW_TIER_SEED = 20
+# The arms of benign_sweep.py --arms 200 --seed 2027 the suite once accused,
+# each with the rules it was accused of (slow tier: their accelerations take
+# 1-2 s): 17 (MID.FLOW.1/3: a paused arm taken at rest while it crept), 32 and
+# 174 (bit 0x04 read before its lag after the OK clearAlarms that followed
+# an alarm case, which the rules include; 174 also
+# MID.FLOW.2: taken at rest before a resume showed in bits 4 cycles late),
+# 177 (MID.MOVE.4: an arrival lag of 0 where a loaded host sampled too
+# sparsely for the run's fit windows).
+SWEEP_SEED = 2027
+SWEEP_COUNT = 200
+SWEEP_ACCUSED = (
+    (17, "MID.FLOW.*"),
+    (32, "COMMON.ALARM.*,COMMON.LIMIT.5,MID.MOVE.8,MID.FLOW.2"),
+    (174, "COMMON.ALARM.*,COMMON.LIMIT.5,STATE.SERVO,COMMON.SERVO.2,MID.FLOW.2"),
+    (177, "MID.MOVE.4,MID.PTP.J.*"),
+)
 SUITE_SEED = 1
 # Accusations of drawn arms already written up as suite findings (issue 19,
 # /tmp/benign_findings.md of the session that found them): rule -> finding.
@@ -91,6 +107,12 @@ def _run(
 @pytest.mark.parametrize(("index", "rules"), DEFAULT_TIER)
 def test_drawn_arm_passes_quick_strict(tmp_path, index, rules):
     _run(tmp_path, DEFAULT_SEED, DEFAULT_COUNT, index, True, True, rules)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("index", "rules"), SWEEP_ACCUSED)
+def test_drawn_arm_once_accused_passes(tmp_path, index, rules):
+    _run(tmp_path, SWEEP_SEED, SWEEP_COUNT, index, False, False, rules)
 
 
 @pytest.mark.slow

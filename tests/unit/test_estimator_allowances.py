@@ -231,6 +231,55 @@ def test_the_arrival_lag_follows_the_deceleration_and_the_threshold():
     assert moving_bit_over_motion(trace, 1, tol, "bit").ok
 
 
+def slowly_sampled(period_s: float, v: float, ramp_s: float, noise: float) -> Trace:
+    """A slow, noisy two-axis trapezoid sampled every ``period_s`` (a loaded
+    host), its bit set until the true rest plus one cycle."""
+    rng = np.random.default_rng(11)
+    total = 2 * ramp_s
+    mids = np.arange(-0.05, total + 0.4, period_s)
+    q = trapezoid_at(mids, v, ramp_s, 0.0)
+    trace = Trace(t_start=float(mids[0]), t_end=float(mids[-1]))
+    trace.joints = [
+        JointSample(
+            float(t), tuple(float(x + rng.uniform(-noise, noise) / 2) for _ in "ab")
+        )
+        for t, x in zip(mids, q, strict=True)
+    ]
+    trace.states = [
+        StateSample(float(t), 0x3 if 0.0 < t < total + 0.002 else 0x1) for t in mids
+    ]
+    return trace
+
+
+def test_a_case_sampled_slower_than_the_run_measured_still_fits_its_deceleration():
+    """Drawn arm 177 (issue 19): a 1.34 s deceleration to rest at 0.042 rad/s²,
+    sampled every 13 ms by a loaded host where the run's start had measured 5
+    ms. Windows of the run's span held fewer samples than a fit needs, the
+    arrival lag came out 0, and the moving bit, clear 0.12 s after the joints
+    came within the threshold of their end, was failed. The windows follow
+    the sampling the trace achieved, and the bit passes."""
+    noise = 2.55e-5
+    link = LinkStats(0.001, 0.002, sample_period_s=0.005, sample_jitter_s=0.002)
+    tol = MotionTolerances(Timing(cmd_cycle_s=0.002), link, noise)
+    ramp_s, v = 1.34, 0.056
+    trace = slowly_sampled(0.013, v, ramp_s, noise)
+    true_lag = math.sqrt(2 * (tol.departure + 2 * noise) / (v / ramp_s))
+    lag = arrival_lag_s(trace, 2, tol)
+    assert true_lag <= lag <= 2.5 * true_lag
+    assert moving_bit_over_motion(trace, 2, tol, "bit").ok
+
+
+def test_an_arrival_lag_the_fits_cannot_tell_is_the_whole_motion():
+    """Too few samples to fit anything: the arm may have taken its whole
+    deceleration over the last stretch, never no time at all."""
+    tol = tolerances(0.002)
+    trace = sampled(0.002, 0.2, 0.1, 0.0)
+    trace.joints = trace.joints[::40]  # a few samples only
+    window = motion_window(trace, 1, tol.departure)
+    assert peak_accel_joint(trace, 1, tol).windows == 0
+    assert arrival_lag_s(trace, 1, tol) == window.duration_bounds_s[1] > 0.0
+
+
 def test_the_sampler_judges_rest_within_the_feedback_noise():
     """Readings of a noisy arm at rest spread by its noise: still for the
     sampler, as for the known-state reset (issue 19's benign finding F4)."""

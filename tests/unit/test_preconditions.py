@@ -14,7 +14,7 @@ from omniORB import CORBA
 from conformance.link.client import ArmClient
 from conformance.link.records import Recorder
 from conformance.spec.rules import load_catalogue
-from conformance.spec.tolerances import Timing
+from conformance.spec.tolerances import STATE_LAG_CYCLES, Timing
 from conformance.spec.verdicts import Verdict
 from conformance.spec.vocabulary import ALL_OPERATIONS
 from conformance.suite.arm_state import ArmState, ArmStateError
@@ -163,6 +163,44 @@ def test_an_alarm_that_stays_blocks_the_servo_and_the_settings() -> None:
     assert "yet alarms persist (state bit 0x04 set)" in caught.value.blocker.cause
     assert state.unmet[SERVO_ON] == state.unmet[SETTINGS] == state.unmet[NO_ALARM]
     assert "servoON" not in arm.calls[-10:]
+
+
+class _LaggingAlarmBit(_Arm):
+    """An arm whose alarm bit clears ``lag_s`` after clearAlarms answers (its
+    list at once), as the spec's state lag allows."""
+
+    def __init__(self, lag_s: float) -> None:
+        super().__init__()
+        self.alarm = True
+        self.lag_s = lag_s
+        self.cleared_at: float | None = None
+
+    def clearAlarms(self):
+        self.cleared_at = time.monotonic()
+        return self._reply("clearAlarms")
+
+    def getState(self):
+        if self.cleared_at is not None and time.monotonic() >= self.cleared_at + (
+            self.lag_s
+        ):
+            self.alarm = False
+        return super().getState()
+
+
+def test_an_alarm_bit_that_lags_the_clear_is_waited_for() -> None:
+    """Issue 19's drawn arm 174 (bits 4 cycles of 8 ms late) showed bit 0x04
+    10 ms after an OK clearAlarms had emptied its list: the reset reported
+    the alarm as persisting, and blocked ten rules."""
+    timing = Timing(cmd_cycle_s=0.01)
+    lag_s = (STATE_LAG_CYCLES - 1) * timing.cmd_cycle_s
+    arm = _LaggingAlarmBit(lag_s)
+    state = _state(arm)
+    state.reset(ALL)
+    assert not arm.alarm and "servoON" in arm.calls
+    # An alarm that outlasts the state lag still blocks.
+    stuck = _LaggingAlarmBit(10 * timing.state_lag_s)
+    with pytest.raises(ArmStateError, match="yet alarms persist"):
+        _state(stuck).reset(ALL)
 
 
 def test_unreadable_start_readings_block_the_motion_cases_not_the_others() -> None:
