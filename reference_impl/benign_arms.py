@@ -39,8 +39,10 @@ The suite never imports this module; the harness that serves a drawn arm is
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -386,18 +388,47 @@ def stratum(index: int) -> tuple[str, bool]:
 
 def draw_arms(seed: int, count: int, fast: bool = False) -> list[BenignArm]:
     """``count`` arms drawn by Hypothesis from ``seed``: the same list for
-    the same (seed, count) and Hypothesis version. The model and gripper go
+    the same (seed, count) and Hypothesis version, whatever else the process
+    imported (:func:`_without_local_constants`). The model and gripper go
     in turn (:func:`stratum`), so that every pair comes within 14 arms
     (Hypothesis alone favours some); each pair's arms are one Hypothesis run
     of their own, seeded by ``seed`` and the pair. ``fast``: see
     :func:`benign_arms`."""
     strata = 2 * len(MODEL_NAMES)
     per_stratum = -(-count // strata)
-    drawn = [
-        _draw_stratum(seed * strata + index, *stratum(index), per_stratum, fast)
-        for index in range(min(count, strata))
-    ]
+    with _without_local_constants():
+        drawn = [
+            _draw_stratum(seed * strata + index, *stratum(index), per_stratum, fast)
+            for index in range(min(count, strata))
+        ]
     return [drawn[i % strata][i // strata] for i in range(count)]
+
+
+@contextlib.contextmanager
+def _without_local_constants() -> Iterator[None]:
+    """Hypothesis (since 6.131) mixes into its draws, now and then, constants
+    it finds in the source of every local module imported so far: the same
+    seed drew another arm 32 in the sweep's process than in pytest's, and
+    another again after an unrelated edit of the suite. This pins that pool
+    empty while drawing (Hypothesis's own constants stay). It is an internal
+    of Hypothesis, so it is guarded: where it is missing, nothing is pinned,
+    and ``test_benign_arm_draws`` says so."""
+    try:
+        from hypothesis.internal.conjecture import providers
+
+        original = providers._get_local_constants
+        empty = providers.Constants()
+        cache = providers.CONSTANTS_CACHE.cache
+    except (ImportError, AttributeError):
+        yield
+        return
+    providers._get_local_constants = lambda: empty
+    cache.clear()
+    try:
+        yield
+    finally:
+        providers._get_local_constants = original
+        cache.clear()
 
 
 def _draw_stratum(

@@ -18,12 +18,13 @@ sweep over many arms is ``benchmarks/benign_sweep.py``.
 
 from __future__ import annotations
 
+import json
 import warnings
 from pathlib import Path
 
 import pytest
 
-from reference_impl.benign_arms import MODEL_NAMES, draw_arms
+from reference_impl.benign_arms import MODEL_NAMES, BenignArm, draw_arms
 from reference_impl.benign_harness import ServedBenignArm, render_outcome
 
 # The arms of the default tier: (index of draw_arms(DEFAULT_SEED,
@@ -41,23 +42,14 @@ DEFAULT_TIER = (
     (12, "MID.FLOW.*,MID.SPEED.*,MID.ACCEL.*,MID.FRAME.*,MID.LIMIT.*"),
 )
 SLOW_TIER_SEED = 20
-# The arms of benign_sweep.py --arms 200 --seed 2027 the suite once accused,
-# each with the rules it was accused of (slow tier: their accelerations take
-# 1-2 s): 17 (MID.FLOW.1/3: a paused arm taken at rest while it crept), 32 and
-# 174 (bit 0x04 read before its lag after the OK clearAlarms that followed
-# an alarm case, which the rules include; 174 also
-# MID.FLOW.2: taken at rest before a resume showed in bits 4 cycles late),
-# 177 (MID.MOVE.4: an arrival lag of 0 where a loaded host sampled too
-# sparsely for the run's fit windows).
-SWEEP_SEED = 2027
-SWEEP_COUNT = 200
-SWEEP_ACCUSED = (
-    (17, "MID.FLOW.*"),
-    (32, "COMMON.ALARM.*,COMMON.LIMIT.5,MID.MOVE.8,MID.FLOW.2"),
-    (174, "COMMON.ALARM.*,COMMON.LIMIT.5,STATE.SERVO,COMMON.SERVO.2,MID.FLOW.2"),
-    (177, "MID.MOVE.4,MID.PTP.J.*"),
-)
 SUITE_SEED = 1
+# The drawn arms a sweep once accused, by configuration (an index drew
+# another arm in another process before draw_arms pinned Hypothesis's local
+# constants), each with the rules it was accused of and the finding; slow
+# tier: their accelerations take 1-2 s.
+ACCUSED_ARMS = json.loads(
+    (Path(__file__).with_name("benign_accused_arms.json")).read_text("utf-8")
+)["arms"]
 # Accusations of drawn arms already written up as suite findings (issue 19,
 # /tmp/benign_findings.md of the session that found them): rule -> finding.
 # Such an accusation is reported as a warning, not a failure; any other fails
@@ -75,12 +67,16 @@ def _run(
     quick: bool,
     fast: bool,
     rules: str | None = None,
+    arm: BenignArm | None = None,
+    suite_seed: int = SUITE_SEED,
 ) -> None:
-    arm = draw_arms(seed, count, fast=fast)[index]
+    """Serve arm ``index`` of ``draw_arms(seed, count, fast)`` (or ``arm``)
+    and run the suite against it; fail on any accusation."""
+    arm = arm or draw_arms(seed, count, fast=fast)[index]
     served = ServedBenignArm(arm, tmp_path / "arm")
     served.start()
     try:
-        outcome = served.run_suite(SUITE_SEED, quick=quick, rules=rules)
+        outcome = served.run_suite(suite_seed, quick=quick, rules=rules)
     finally:
         served.stop()
     known = [a for a in outcome.accusations if a.rule in KNOWN_ACCUSATIONS]
@@ -110,9 +106,14 @@ def test_drawn_arm_passes_quick_strict(tmp_path, index, rules):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("index", "rules"), SWEEP_ACCUSED)
-def test_drawn_arm_once_accused_passes(tmp_path, index, rules):
-    _run(tmp_path, SWEEP_SEED, SWEEP_COUNT, index, False, False, rules)
+@pytest.mark.parametrize(
+    "entry", ACCUSED_ARMS, ids=[f"sweep-{e['sweep_index']}" for e in ACCUSED_ARMS]
+)
+def test_drawn_arm_once_accused_passes(tmp_path, entry):
+    arm = BenignArm.from_json(json.dumps(entry["arm"]))
+    index, rules = entry["sweep_index"], entry["rules"]
+    # The sweep's suite seed (its --seed), as when it accused the arm.
+    _run(tmp_path, 0, 0, index, False, False, rules, arm, suite_seed=2027)
 
 
 @pytest.mark.slow

@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import math
+import subprocess
 import sys
 
 import numpy as np
@@ -70,6 +71,44 @@ def test_every_model_is_drawn_with_and_without_gripper() -> None:
 def test_the_same_seed_draws_the_same_arms() -> None:
     assert ba.draw_arms(3, 6) == ba.draw_arms(3, 6)
     assert ba.draw_arms(3, 6) != ba.draw_arms(4, 6)
+
+
+_DRAW = (
+    "import json, sys\n"
+    "{imports}\n"
+    "from reference_impl.benign_arms import draw_arms\n"
+    "print(json.dumps([a.to_json() for a in draw_arms(2027, 40)]))\n"
+)
+
+
+def _drawn_in_a_process(imports: str) -> list[str]:
+    done = subprocess.run(
+        [sys.executable, "-c", _DRAW.format(imports=imports)],
+        capture_output=True,
+        text=True,
+        cwd=REPO_ROOT,
+        timeout=300,
+        check=True,
+    )
+    return json.loads(done.stdout)
+
+
+def test_the_arms_drawn_do_not_depend_on_what_else_the_process_imported() -> None:
+    """Hypothesis mixes constants from the source of the local modules
+    imported so far into its draws: the sweep's process and pytest's drew
+    different arms for one index until draw_arms pinned that pool
+    (benign_arms._without_local_constants). The Hypothesis internal it pins
+    must exist, or the pin does nothing."""
+    from hypothesis.internal.conjecture import providers
+
+    assert callable(providers._get_local_constants)
+    assert hasattr(providers, "CONSTANTS_CACHE")
+    bare = _drawn_in_a_process("pass")
+    loaded = _drawn_in_a_process(
+        "import conformance.suite.plugin, conformance.cases, "
+        "reference_impl.benign_harness"
+    )
+    assert bare == loaded
 
 
 @pytest.mark.parametrize(
