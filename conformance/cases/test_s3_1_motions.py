@@ -208,7 +208,7 @@ def test_ptp_joint_rel_after_a_queued_motion(arm, common, middle, judge, session
         if r2.code == FULL_MOTION_QUEUE_ERR:
             # A queue of depth 1 (the spec leaves the depth to the arm): send
             # the relative motion once the first has ended.
-            arm.wait_at_rest()
+            arm.wait_at_rest(commanded=True)
             r2 = middle.call("movePTPJointRel", delta)
         return r2
 
@@ -866,7 +866,7 @@ def test_motion_reply_does_not_wait(arm, common, middle, judge, session_):
         )
     short = middle.call("movePTPJointAbs", step(arm, session_, factor=0.1))
     judge.expect_code(rule, short, OK, "a short movePTPJointAbs")
-    arm.wait_at_rest()
+    arm.wait_at_rest(commanded=True)
     arm.go_to(start)
     long = middle.call("movePTPJointAbs", target)
     middle.call("stop")

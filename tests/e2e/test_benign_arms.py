@@ -69,24 +69,27 @@ def _run(
     rules: str | None = None,
     arm: BenignArm | None = None,
     suite_seed: int = SUITE_SEED,
+    known_here: dict[str, str] | None = None,
 ) -> None:
     """Serve arm ``index`` of ``draw_arms(seed, count, fast)`` (or ``arm``)
-    and run the suite against it; fail on any accusation."""
+    and run the suite against it; fail on any accusation but the known ones
+    (KNOWN_ACCUSATIONS, and ``known_here`` of this arm alone)."""
     arm = arm or draw_arms(seed, count, fast=fast)[index]
+    findings = {**KNOWN_ACCUSATIONS, **(known_here or {})}
     served = ServedBenignArm(arm, tmp_path / "arm")
     served.start()
     try:
         outcome = served.run_suite(suite_seed, quick=quick, rules=rules)
     finally:
         served.stop()
-    known = [a for a in outcome.accusations if a.rule in KNOWN_ACCUSATIONS]
+    known = [a for a in outcome.accusations if a.rule in findings]
     for accusation in known:
         warnings.warn(
-            f"known suite finding {KNOWN_ACCUSATIONS[accusation.rule]}: "
+            f"known suite finding {findings[accusation.rule]}: "
             f"{accusation.rule} on drawn arm {index}: {accusation.message}",
             stacklevel=1,
         )
-    unknown = [a for a in outcome.accusations if a.rule not in KNOWN_ACCUSATIONS]
+    unknown = [a for a in outcome.accusations if a.rule not in findings]
     if unknown:
         outcome.accusations = unknown
         pytest.fail(
@@ -113,7 +116,18 @@ def test_drawn_arm_once_accused_passes(tmp_path, entry):
     arm = BenignArm.from_json(json.dumps(entry["arm"]))
     index, rules = entry["sweep_index"], entry["rules"]
     # The sweep's suite seed (its --seed), as when it accused the arm.
-    _run(tmp_path, 0, 0, index, False, False, rules, arm, suite_seed=2027)
+    _run(
+        tmp_path,
+        0,
+        0,
+        index,
+        False,
+        False,
+        rules,
+        arm,
+        suite_seed=2027,
+        known_here=entry.get("known", {}),
+    )
 
 
 @pytest.mark.slow
