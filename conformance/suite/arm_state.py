@@ -620,17 +620,31 @@ class ArmState:
                     f"{describe_reply(stop)}, yet the arm kept {blocker.reply}",
                 )
             raise
-        if _held(state):
+        if _held(state) and self._still_held():
             # stop neither lifted the pause nor discarded the queue (MID.FLOW.3
             # judges that): resume lets the stored motions run out, the
             # suite's own small ones, and the arm comes to rest with none.
             self._tolerant(self.middle, "resume")
-            held = _held(self.wait_at_rest())
+            self.wait_at_rest(commanded=True)
+            held = self._still_held()
             if held:
                 raise ArmStateError(
                     f"{held} after stop and resume",
                     Blocker("", "stop", f"{describe_reply(stop)}, yet {held}"),
                 )
+
+    def _still_held(self) -> str:
+        """What keeps motions stored once the state lag has passed (""
+        when nothing does): bits 0x10 and 0x08 may follow a stop or a resume
+        that late (an arm whose bits lag 2 cycles of 9 ms still read paused
+        just after an OK stop)."""
+        limit = time.monotonic() + self.timing.state_lag_s
+        while True:
+            state = _single_int(self._tolerant(self.common, "getState"))
+            held = _held(state or 0)
+            if not held or time.monotonic() > limit:
+                return held
+            time.sleep(self.timing.poll_interval_s)
 
     def _establish_no_alarm(self) -> None:
         clear = self._tolerant(self.common, "clearAlarms")

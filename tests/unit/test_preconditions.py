@@ -203,6 +203,37 @@ def test_an_alarm_bit_that_lags_the_clear_is_waited_for() -> None:
         _state(stuck).reset(ALL)
 
 
+class _LaggingPauseBit(_Arm):
+    """A paused arm whose bit 0x10 clears ``lag_s`` after stop answers."""
+
+    def __init__(self, lag_s: float) -> None:
+        super().__init__()
+        self.lag_s = lag_s
+        self.stopped_at: float | None = None
+
+    def stop(self):
+        self.stopped_at = time.monotonic()
+        return self._reply("stop")
+
+    def getState(self):
+        paused = self.stopped_at is None or (
+            time.monotonic() < self.stopped_at + self.lag_s
+        )
+        return self._reply("getState"), 0x01 | (0x10 if paused else 0)
+
+
+def test_a_pause_bit_that_lags_the_stop_is_waited_for() -> None:
+    """Issue 19's drawn arm 46 (bits 2 cycles of 9 ms late) still read paused
+    just after an OK stop: the reset said the arm stayed paused, and blocked
+    STATE.PAUSE."""
+    timing = Timing(cmd_cycle_s=0.01)
+    arm = _LaggingPauseBit((STATE_LAG_CYCLES - 1) * timing.cmd_cycle_s)
+    state = _state(arm)
+    state.moving_bit_seen = True  # the rest is then confirmed at once
+    state.reset(ALL)
+    assert "resume" not in arm.calls
+
+
 def test_unreadable_start_readings_block_the_motion_cases_not_the_others() -> None:
     arm = _Arm(getFeedbackPosJoint=JARA_ARM.NG, getSoftLimitJoint=JARA_ARM.NG)
     state = _state(arm)  # no abort: the run goes on
