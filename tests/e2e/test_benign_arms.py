@@ -61,20 +61,16 @@ KNOWN_ACCUSATIONS: dict[str, str] = {}
 
 def _run(
     tmp_path: Path,
-    seed: int,
-    count: int,
-    index: int,
+    arm: BenignArm,
+    what: str,
     quick: bool,
-    fast: bool,
     rules: str | None = None,
-    arm: BenignArm | None = None,
     suite_seed: int = SUITE_SEED,
     known_here: dict[str, str] | None = None,
 ) -> None:
-    """Serve arm ``index`` of ``draw_arms(seed, count, fast)`` (or ``arm``)
-    and run the suite against it; fail on any accusation but the known ones
+    """Serve ``arm`` (``what`` says where it comes from) and run the suite
+    against it; fail on any accusation but the known ones
     (KNOWN_ACCUSATIONS, and ``known_here`` of this arm alone)."""
-    arm = arm or draw_arms(seed, count, fast=fast)[index]
     findings = {**KNOWN_ACCUSATIONS, **(known_here or {})}
     served = ServedBenignArm(arm, tmp_path / "arm")
     served.start()
@@ -86,15 +82,14 @@ def _run(
     for accusation in known:
         warnings.warn(
             f"known suite finding {findings[accusation.rule]}: "
-            f"{accusation.rule} on drawn arm {index}: {accusation.message}",
+            f"{accusation.rule} on {what}: {accusation.message}",
             stacklevel=1,
         )
     unknown = [a for a in outcome.accusations if a.rule not in findings]
     if unknown:
         outcome.accusations = unknown
         pytest.fail(
-            f"the suite accused drawn arm {index} of draw_arms({seed}, {count}, "
-            f"fast={fast}):\n{render_outcome(served, outcome)}\n"
+            f"the suite accused {what}:\n{render_outcome(served, outcome)}\n"
             f"(suite log: {served.folder / 'suite.log'})",
             pytrace=False,
         )
@@ -105,7 +100,9 @@ def _run(
 
 @pytest.mark.parametrize(("index", "rules"), DEFAULT_TIER)
 def test_drawn_arm_passes_quick_strict(tmp_path, index, rules):
-    _run(tmp_path, DEFAULT_SEED, DEFAULT_COUNT, index, True, True, rules)
+    arm = draw_arms(DEFAULT_SEED, DEFAULT_COUNT, fast=True)[index]
+    what = f"drawn arm {index} of draw_arms({DEFAULT_SEED}, {DEFAULT_COUNT}, fast=True)"
+    _run(tmp_path, arm, what, True, rules)
 
 
 @pytest.mark.slow
@@ -114,17 +111,14 @@ def test_drawn_arm_passes_quick_strict(tmp_path, index, rules):
 )
 def test_drawn_arm_once_accused_passes(tmp_path, entry):
     arm = BenignArm.from_json(json.dumps(entry["arm"]))
-    index, rules = entry["sweep_index"], entry["rules"]
+    what = f"the arm the sweep once accused as its arm {entry['sweep_index']}"
     # The sweep's suite seed (its --seed), as when it accused the arm.
     _run(
         tmp_path,
-        0,
-        0,
-        index,
-        False,
-        False,
-        rules,
         arm,
+        what,
+        False,
+        entry["rules"],
         suite_seed=2027,
         known_here=entry.get("known", {}),
     )
@@ -133,4 +127,7 @@ def test_drawn_arm_once_accused_passes(tmp_path, entry):
 @pytest.mark.slow
 @pytest.mark.parametrize("index", range(2 * len(MODEL_NAMES)))
 def test_drawn_arm_passes_full_strict(tmp_path, index):
-    _run(tmp_path, SLOW_TIER_SEED, 2 * len(MODEL_NAMES), index, False, False)
+    count = 2 * len(MODEL_NAMES)
+    arm = draw_arms(SLOW_TIER_SEED, count, fast=False)[index]
+    what = f"drawn arm {index} of draw_arms({SLOW_TIER_SEED}, {count})"
+    _run(tmp_path, arm, what, False)
