@@ -373,10 +373,13 @@ class ArmState:
 
         Until the bit has been seen set in the run, it is not relied on: the
         joints must keep still over :attr:`Timing.still_window_s`. After a
-        motion was just ``commanded`` they must have left, or kept still for
-        the state lag (a motion may start late), bit or no bit. The bit's own rules
-        (STATE.MOVING, MID.MOVE.4) judge the bit. Returns the last state read
-        (0 where getState does not answer)."""
+        motion was just ``commanded``, no reading sent within the state lag
+        of the command's reply says rest: the bit may not show the motion
+        yet, and a long acceleration moves the joints less than the noise at
+        first (seen: a clear bit and two still readings 4 ms into a motion,
+        whose arm lags 3 cycles). The bit's own rules (STATE.MOVING,
+        MID.MOVE.4) judge the bit. Returns the last state read (0 where
+        getState does not answer)."""
         wait_s = timeout_s or self.timing.settle_s
         t0 = time.monotonic()
         limit = t0 + wait_s
@@ -384,6 +387,7 @@ class ArmState:
         first: list[float] | None = None
         departed = False
         while True:
+            sent = time.monotonic()
             reply = self._tolerant(self.common, "getState")
             state = _single_int(reply)
             feedback = self._tolerant(self.common, "getFeedbackPosJoint")
@@ -400,9 +404,11 @@ class ArmState:
                 first = first or q
                 departed = departed or _spread([first, q]) > self.still_rad
                 readings.append((now, q))
+            shows_command = not commanded or sent - t0 >= self.timing.state_lag_s
             if (
                 not moving
-                and self._still(readings, now - t0, departed, commanded)
+                and shows_command
+                and self._still(readings)
                 and (
                     target is None
                     or q is None
@@ -412,7 +418,7 @@ class ArmState:
             ):
                 return state or 0
             if now > limit:
-                if not moving and self._still(readings, wait_s, True, False):
+                if not moving and self._still(readings):
                     return state or 0  # where it stopped: the cases judge it
                 raise ArmStateError(
                     f"the arm is still moving after {wait_s:.1f} s "
@@ -423,23 +429,11 @@ class ArmState:
                 continue  # the bit, shown working, says rest: confirm it at once
             time.sleep(self.timing.poll_interval_s)
 
-    def _still(
-        self,
-        readings: deque[tuple[float, list[float]]],
-        waited_s: float,
-        departed: bool,
-        commanded: bool,
-    ) -> bool:
+    def _still(self, readings: deque[tuple[float, list[float]]]) -> bool:
         """Whether the joint readings show an arm at rest (see wait_at_rest);
         True where there are none to go by (the bit decides)."""
         if not readings:
             return True
-        # A motion just commanded may show late, in the bit (its lag) as in
-        # the joints (a long acceleration moves less than the noise at first):
-        # whatever the bit says, joints that have not left are not at rest
-        # until the state lag has passed.
-        if commanded and not departed and waited_s < self.timing.state_lag_s:
-            return False
         if self.moving_bit_seen:
             last = [q for _t, q in list(readings)[-REST_SAMPLES_WITH_BIT:]]
             return (

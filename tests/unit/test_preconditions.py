@@ -591,3 +591,59 @@ def test_a_motion_that_shows_late_is_not_taken_for_rest_once_the_bit_is_known():
     state.middle.call("movePTPJointAbs", [0.1] * AXES)  # the case's own motion
     state.wait_at_rest(commanded=True)  # as the cases' wait_rest asks
     assert arm.steps_left == 0 and arm.q == pytest.approx([0.1] * AXES)
+
+
+class _CreepingStartArm(_NoMovingBitArm):
+    """Its moving bit works but lags the arm's own lag (Timing.arm_lag_s)
+    behind a motion command; meanwhile its joints creep once, a little more
+    than the suite's stillness, and then keep within it (a long acceleration):
+    drawn arm 158's start (finding F6)."""
+
+    def __init__(self, creep_rad: float, lag_s: float) -> None:
+        super().__init__(steps=4)
+        self.creep_rad = creep_rad
+        self.lag_s = lag_s
+        self.commanded_at: float | None = None
+        self.crept = 0
+
+    def _creeping(self) -> bool:
+        """For the lag, and for at least the readings that show the creep."""
+        if self.commanded_at is None:
+            return False
+        return self.crept < 3 or time.monotonic() - self.commanded_at < self.lag_s
+
+    def movePTPJointAbs(self, target):
+        self.commanded_at = time.monotonic()
+        self.crept = 0
+        reply = super().movePTPJointAbs(target)
+        self.steps_left = 0  # the motion shows once the lag has passed
+        return reply
+
+    def getState(self):
+        if self.commanded_at is not None and not self._creeping():
+            if self.steps_left == 0 and self.q != self.target:
+                self.steps_left = self.steps  # the motion proper begins
+        moving = self.steps_left > 0
+        return self._reply("getState"), 0x01 | (0x02 if moving else 0)
+
+    def getFeedbackPosJoint(self):
+        if self._creeping():
+            self.calls.append("getFeedbackPosJoint")
+            self.crept += 1
+            if self.crept == 2:  # the first reading is where it stood
+                self.q = [a + self.creep_rad for a in self.q]
+            return _ok(), list(self.q)
+        return super().getFeedbackPosJoint()
+
+
+def test_a_clear_bit_within_the_state_lag_of_a_command_is_not_rest() -> None:
+    """The joints leave by a hair and then keep still while the lagging bit
+    still reads clear: that is a motion starting, not its end."""
+    state = _state(_Arm())
+    arm = _CreepingStartArm(2 * state.still_rad, state.timing.arm_lag_s)
+    state = _state(arm)
+    state.moving_bit_seen = True  # the bit has been seen working earlier
+    target = [0.1] * AXES
+    state.middle.call("movePTPJointAbs", target)  # the case's own motion
+    state.wait_at_rest(target=target, commanded=True)
+    assert arm.q == pytest.approx(target)
