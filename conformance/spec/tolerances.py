@@ -34,6 +34,12 @@ ALARM_ARC_RADIUS_M = 0.05
 ALARM_BOX_MARGIN_M = 0.002
 # Half the joint move the suite uses to look for a path that leaves its box.
 ALARM_JOINT_STEP_RAD = 0.2
+# Joint steps kept inside the Cartesian soft-limit box by the URDF's FK
+# (conformance.suite.cartesian_fit): this far inside it (m), judged at this
+# many points along the PTP path, with at most this many halvings of an axis.
+BOX_FIT_MARGIN_M = 0.005
+BOX_FIT_PATH_SAMPLES = 25
+BOX_FIT_ROUNDS = 8
 
 # Spec 3: a rotation counts as orthonormal when RᵀR = I and det R = 1 within
 # this (strategies, the envelope, the cases and the verifier all judge by it).

@@ -57,6 +57,7 @@ from conformance.spec.vocabulary import (
 from conformance.suite.alarm_provoking import AlarmAttempt, AlarmProvoker
 from conformance.suite.arm_errors import ArmStateError, blocker_of
 from conformance.suite.axes_guess import AxesGuess
+from conformance.suite.cartesian_fit import BoxFit
 from conformance.suite.checks import describe_reply
 from conformance.suite.emergency_stop import EmergencyStop
 from conformance.suite.preconditions import (
@@ -188,6 +189,9 @@ class ArmState:
         # has, rest is judged by the joints alone (see wait_at_rest).
         self.moving_bit_seen = False
         self.baseline: Baseline | None = None
+        # Keeps step_target's paths inside the Cartesian soft-limit box, where
+        # the arm's URDF is given (set at the opening; None: steps as sized).
+        self.box_fit: BoxFit | None = None
         # The baseline settings' setters called (by anyone: a case, the
         # machine) since each was last put back: those are set back whatever
         # their getter reads, which may be the very thing that is broken
@@ -929,7 +933,9 @@ class ArmState:
         """A joint target ``step`` away from ``start`` on each of ``axes``.
 
         Each axis goes toward the side with more room inside the box, and no
-        further than the room there is (less a margin of a tenth of it).
+        further than the room there is (less a margin of a tenth of it);
+        where the arm's URDF is given, shortened until its path keeps inside
+        the Cartesian soft-limit box (:attr:`box_fit`).
         """
         assert self.baseline is not None
         start = list(start or self.baseline.start_joint[: self.axis_num])
@@ -942,4 +948,6 @@ class ArmState:
             room = max(up, down)
             delta = min(step, 0.9 * room)
             target[i] = start[i] + (delta if up >= down else -delta)
+        if self.box_fit is not None:
+            return self.box_fit.fit(start, target)
         return target

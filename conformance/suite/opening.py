@@ -8,18 +8,23 @@ from __future__ import annotations
 
 from dataclasses import replace
 
+import numpy as np
+
 from conformance.link.client import ArmClient
 from conformance.link.orb import client_orb
 from conformance.link.target import open_target
+from conformance.link.urdf_model import UrdfError, UrdfModel
 from conformance.openrtm.data_ports import DataPortError, DataPorts, describe_port
 from conformance.spec.tolerances import Timing, motion_time_s
 from conformance.suite import console
 from conformance.suite.arm_state import ArmState, ArmStateError
 from conformance.suite.axes_guess import AxesGuess, guess_axes
+from conformance.suite.cartesian_fit import BoxFit
 from conformance.suite.checks import CaseError, describe_reply
 from conformance.suite.emergency_stop import OperatorStop, SignalledStop
 from conformance.suite.link_timing import measure_link
 from conformance.suite.preconditions import AXES, Blocker
+from conformance.suite.sampling import pose_matrix
 from conformance.suite.session import Session
 
 
@@ -78,6 +83,7 @@ def open_arm(run: Session) -> None:
         raise ArmSetupError(f"could not read the arm's settings: {exc}") from exc
     run.timing = timing_for_motions(run, base)
     run.arm.timing = run.timing
+    run.arm.box_fit = box_fit_for(run, base)
     if info is not None and info["axisNum"] < 1:
         unreadable = f"getManipInfo answered axisNum {info['axisNum']}"
     if unreadable:
@@ -103,6 +109,38 @@ def timing_for_motions(run, base) -> Timing:
         2.0 * envelope.max_step_rad, speeds, envelope.speed_ratio_cap_percent, accel
     )
     return replace(run.timing, motion_s=motion)
+
+
+def box_fit_for(run: Session, base) -> BoxFit | None:
+    """What keeps the suite's joint steps inside the arm's Cartesian
+    soft-limit box (:mod:`conformance.suite.cartesian_fit`): only with
+    ``--urdf``, and where the box, the start's joints and its Cartesian
+    feedback could be read (else None: the steps as sized, and an arm that
+    stops at its box blocks the cases with that named cause)."""
+    if run.options.urdf is None or run.middle is None:
+        return None
+    axes = run.arm.axis_num
+    if axes < 1 or not base.soft_limit_cartesian or len(base.start_joint) < axes:
+        return None
+    reply = run.middle.call("getFeedbackPosCartesian")
+    if reply.code != 0:
+        return None
+    try:
+        pose = pose_matrix(reply.value.carPos)
+        model = UrdfModel(run.options.urdf, axes)
+        return BoxFit(
+            model.fk,
+            base.base_offset if base.base_offset is not None else np.eye(4)[:3],
+            base.start_joint[:axes],
+            pose,
+            base.soft_limit_cartesian,
+        )
+    except (UrdfError, AttributeError, TypeError, ValueError, LookupError):
+        # A malformed pose (MID.FB.1's to judge) or a URDF the run's checks
+        # let through but that does not fit the arm: no fit, steps as sized.
+        return None
+    except np.linalg.LinAlgError:
+        return None  # a singular base offset or pose: no frame to predict in
 
 
 # The command cycle (s) the run's timing assumes when getManipInfo cannot say:
