@@ -297,7 +297,8 @@ def _add_run(sub) -> None:
         type=_text("the arm's URDF file"),
         metavar="FILE",
         help="the arm's own URDF: Cartesian feedback checked against its "
-        "forward kinematics",
+        "forward kinematics, and the suite's joint steps kept inside the arm's "
+        "Cartesian soft-limit box",
     )
     run.add_argument(
         "--expect",
