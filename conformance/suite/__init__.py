@@ -3,7 +3,8 @@
 Owns the pytest plugin (:mod:`.plugin`: options, fixtures, collecting each
 case's verdicts), the run's :class:`.session.Session`, what a case needs of
 the arm and what blocked it (:mod:`.preconditions`), the known-state reset
-(:mod:`.arm_state`), a case's verdicts from how it ended
+(:mod:`.arm_state`; its joint steps kept inside the Cartesian soft-limit
+box, :mod:`.cartesian_fit`), a case's verdicts from how it ended
 (:mod:`.case_verdicts`), watching the arm move (sampling it, :mod:`.sampling`;
 the link and the motion tolerances it widens, :mod:`.link_timing`; path
 geometry, :mod:`.geometry`; estimates of when and how fast,
