@@ -23,6 +23,7 @@ import re
 from dataclasses import dataclass, field
 
 import pytest
+from hypothesis.errors import FlakyFailure
 
 from conformance.spec.verdicts import Verdict
 from conformance.suite.arm_state import ArmStateError
@@ -79,14 +80,56 @@ def hypothesis_notes(exc: BaseException) -> str:
     return _FAILING_CALL.sub("", notes).strip()
 
 
+# Said of a failure Hypothesis could not reproduce when it replayed the example.
+NOT_REPRODUCED_NOTE = (
+    "(Hypothesis replayed this example and the failure did not recur: a live "
+    "arm need not repeat itself, and what was observed stands)"
+)
+
+
 def from_exception(rules, outcomes, excinfo, phase: str) -> CaseVerdicts:
     """The verdicts of a case that ended with ``excinfo`` in ``phase``, the
     outcomes it had judged before (``outcomes``) kept where they stand."""
-    exc = excinfo.value
+    return _from(rules, outcomes, excinfo.value, phase)
+
+
+def _observed(exc: FlakyFailure) -> BaseException:
+    """What a FlakyFailure's first run raised: its first stop of a check,
+    else its first exception."""
+    leaves = list(_leaves(exc))
+    stops = [e for e in leaves if isinstance(e, CaseStop)]
+    return (stops or leaves or [exc])[0]
+
+
+def _leaves(group: BaseException):
+    """The exceptions of an exception group, nested groups flattened (by
+    their ``exceptions``: Python 3.10 has no built-in BaseExceptionGroup)."""
+    for inner in getattr(group, "exceptions", ()):
+        if getattr(inner, "exceptions", None):
+            yield from _leaves(inner)
+        else:
+            yield inner
+
+
+def _from(rules, outcomes, exc: BaseException, phase: str) -> CaseVerdicts:
+    if isinstance(exc, FlakyFailure):
+        # An example failed, and passed when replayed: the verdict is the
+        # first run's (its stop, with the note), never a harness error whose
+        # text repeats every fixture of the case.
+        observed = _observed(exc)
+        if observed is not exc:
+            result = _from(rules, outcomes, observed, phase)
+            result.outcomes = {
+                r: (v, f"{m}\n{NOT_REPRODUCED_NOTE}")
+                if v in (Verdict.FAIL, Verdict.ERROR) and outcomes.get(r) != (v, m)
+                else (v, m)
+                for r, (v, m) in result.outcomes.items()
+            }
+            return result
     notes = hypothesis_notes(exc)
     if isinstance(exc, CaseStop):
         return _stopped(rules, outcomes, exc, notes)
-    if excinfo.errisinstance(pytest.skip.Exception):
+    if isinstance(exc, pytest.skip.Exception):
         reason = str(exc.msg if hasattr(exc, "msg") else exc)
         if reason.startswith(NOT_APPLICABLE_PREFIX):
             text = reason[len(NOT_APPLICABLE_PREFIX) :]

@@ -647,3 +647,31 @@ def test_a_clear_bit_within_the_state_lag_of_a_command_is_not_rest() -> None:
     state.middle.call("movePTPJointAbs", target)  # the case's own motion
     state.wait_at_rest(target=target, commanded=True)
     assert arm.q == pytest.approx(target)
+
+
+def test_a_failure_hypothesis_cannot_reproduce_is_the_failure_observed() -> None:
+    """An example failed on a live arm and passed when Hypothesis replayed it
+    (FlakyFailure): the verdict is the first run's fail, with a note, and not
+    a harness error whose text repeats every fixture (drawn arm 41)."""
+    from hypothesis import given, settings
+    from hypothesis import strategies as st
+
+    calls = []
+
+    @settings(database=None, derandomize=True, max_examples=5)
+    @given(st.integers(0, 3))
+    def case(_x: int) -> None:
+        calls.append(_x)
+        if len(calls) == 1:
+            Judge(rule_ids=("MID.FRAME.1",)).check(
+                "MID.FRAME.1", False, "the pose", "within 1e-4", "off by 2e-4"
+            )
+
+    with pytest.raises(Exception) as caught:
+        case()
+    assert type(caught.value).__name__ == "FlakyFailure"  # what is tested
+    verdicts = from_exception(("MID.FRAME.1",), {}, _Info(caught.value), "call")
+    verdict, message = verdicts.outcomes["MID.FRAME.1"]
+    assert verdict is Verdict.FAIL
+    assert "off by 2e-4" in message and "did not recur" in message
+    assert "harness error" not in message and "FlakyFailure" not in message
