@@ -36,10 +36,9 @@ from conformance.cases._helpers import (
 from conformance.spec import strategies as gen
 from conformance.spec.tolerances import (
     CARTESIAN_REACHED_M,
-    FRAME_NOISE_LEVER_M,
-    FRAME_TOLERANCE_M,
     ORTHONORMAL_TOLERANCE,
     READBACK_RELATIVE,
+    frame_tolerance_m,
     unmoved_rad,
 )
 from conformance.spec.vocabulary import (
@@ -113,8 +112,8 @@ def _hg_list(t: np.ndarray) -> list[list[float]]:
     return [[float(x) for x in row] for row in t[:3, :]]
 
 
-def _frame_tolerance(session_) -> float:
-    return FRAME_TOLERANCE_M + session_.profile.feedback_noise * FRAME_NOISE_LEVER_M
+def _frame_tolerance(session_, arm) -> float:
+    return frame_tolerance_m(session_.profile.feedback_noise, arm.axis_num)
 
 
 def _pose_gap(a: np.ndarray, b: np.ndarray) -> float:
@@ -1266,7 +1265,7 @@ def test_base_offset_changes_feedback_exactly(arm, middle, judge, data, session_
     )
     after, _, _ = _pose(judge, rule, middle)
     gap = _pose_gap(after, predicted)
-    tolerance = _frame_tolerance(session_)
+    tolerance = _frame_tolerance(session_, arm)
     judge.check(
         rule,
         gap <= tolerance,
@@ -1376,7 +1375,7 @@ def test_control_point_offset_changes_feedback(
     the flange times X. The offset found (C0 = T_I⁻¹·T_0) is put back."""
     arm.reset()
     rule = "MID.FRAME.2"
-    tolerance = _frame_tolerance(session_)
+    tolerance = _frame_tolerance(session_, arm)
     first = middle.call("getFeedbackPosCartesian")
     if first.code != OK:
         # Without the feedback the rule has no evidence and the offset found

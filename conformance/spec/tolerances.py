@@ -46,9 +46,23 @@ BOX_FIT_ROUNDS = 8
 ORTHONORMAL_TOLERANCE = 1e-6
 # Cartesian feedback agrees with what a frame change predicts within this (m,
 # and rad for rotation entries), plus what the joint noise moves the tool by
-# over a lever this long (m): the suite's MID.FRAME.* cases and the verifier.
+# (frame_tolerance_m): each axis over a lever this long (m per rad; at least
+# 1, which bounds the rotation entries too). The suite's MID.FRAME.* cases
+# and the verifier.
 FRAME_TOLERANCE_M = 1e-6
 FRAME_NOISE_LEVER_M = 2.0
+
+
+def frame_tolerance_m(feedback_noise: float, axis_num: int) -> float:
+    """How far two poses read at rest may differ with nothing moved (m, and
+    rad for rotation entries). Two readings of one axis differ by up to the
+    feedback noise (peak to peak); an axis turned by that moves each rotation
+    entry by at most as much and the position by at most as much times its
+    lever, and the axes' effects add (a seven-axis arm with noise 7e-5 rad
+    read 1.5e-4 apart, past a bound of one lever's worth)."""
+    return FRAME_TOLERANCE_M + feedback_noise * max(1, axis_num) * FRAME_NOISE_LEVER_M
+
+
 # -- watching motions (suite/sampling.py, link_timing.py, motion_checks.py) ---
 # Getter calls the run makes to measure its round trip, and samples to measure
 # the sampler's period jitter, at the start of the run.

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from conformance.spec.tolerances import FRAME_NOISE_LEVER_M, FRAME_TOLERANCE_M
+from conformance.spec.tolerances import frame_tolerance_m
 from conformance.spec.vocabulary import FRAME_OPERATIONS, OK
 from conformance.verifier.model import Model, Obs
 from conformance.verifier.values import hg4, hg_text, is_zero_matrix, rotation_problem
@@ -107,7 +107,15 @@ class FrameRules(Model):
         anchor = change.anchor
         predicted = np.linalg.inv(change.new) @ change.old @ anchor.pose
         gap = float(np.max(np.abs(pose[:3, :] - predicted[:3, :])))
-        tolerance = FRAME_TOLERANCE_M + self.feedback_noise * FRAME_NOISE_LEVER_M
+        axes = (self.manip_info or {}).get("axisNum")
+        if not isinstance(axes, int) or axes < 1:
+            if self.feedback_noise > 0:
+                # How far the noise moves the tool depends on the axes: with
+                # no ManipInfo seen, the change cannot be bounded.
+                self.not_judged += 1
+                return
+            axes = 1
+        tolerance = frame_tolerance_m(self.feedback_noise, axes)
         self._check(
             "MID.FRAME.1",
             gap <= tolerance,

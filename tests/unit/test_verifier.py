@@ -13,6 +13,7 @@ import pytest
 from conformance.report.json_report import VERIFIER_KIND
 from conformance.report.verifier_report import verifier_report
 from conformance.spec.rules import load_catalogue
+from conformance.spec.tolerances import frame_tolerance_m
 from conformance.spec.verdicts import Verdict
 from conformance.verifier import (
     JUDGED_RULES,
@@ -775,11 +776,12 @@ def _cartesian(t: Traffic, pose, **kw) -> None:
 
 
 def _offset_changed(
-    after_pose, known=IDENTITY_HG, before=(), between=(), **kw
+    after_pose, known=IDENTITY_HG, before=(), between=(), traffic=None, **kw
 ) -> Traffic:
     """At rest: the offset read, a Cartesian reading, ``before`` (op names),
-    setBaseOffset(SHIFT_HG), ``between`` and another Cartesian reading."""
-    t = Traffic()
+    setBaseOffset(SHIFT_HG), ``between`` and another Cartesian reading (in
+    ``traffic``, else a new Traffic)."""
+    t = traffic or Traffic()
     if known is not None:
         t.call("getBaseOffset", outs=[known])
     t.state(SERVO_ON)
@@ -804,6 +806,34 @@ def test_base_offset_ignored_by_the_feedback_fails():
         [[-1.0, 0.0, 0.0, 0.52 + OFFSET_SHIFT_M], POSE_HG[1], POSE_HG[2]]
     )
     assert inverted.violated() == {"MID.FRAME.1"}
+
+
+def test_base_offset_feedback_allows_every_axis_s_noise():
+    """With feedback noise, the reading after the set may differ from the
+    prediction by each axis's noise (frame_tolerance_m): a seven-axis arm's
+    reading 1.5e-4 off at 7e-5 rad of noise passes; past the bound fails;
+    with no ManipInfo the bound is unknown and nothing is judged."""
+    noise = 7e-5
+    seven = {**INFO, "axisNum": 7}
+    bound = frame_tolerance_m(noise, 7)
+
+    def reading(off: float):
+        pose = [list(row) for row in SHIFTED_POSE_HG]
+        pose[1][3] += off  # the position (a rotation entry would not be one)
+        return pose
+
+    near = _offset_changed(
+        reading(1.5e-4), traffic=Traffic(seven, feedback_noise=noise)
+    )
+    assert near.verdict("MID.FRAME.1") is Verdict.PASS
+    far = _offset_changed(
+        reading(bound * 1.1), traffic=Traffic(seven, feedback_noise=noise)
+    )
+    assert far.violated() == {"MID.FRAME.1"}
+    unknown = _offset_changed(
+        reading(bound * 1.1), traffic=Traffic(None, feedback_noise=noise)
+    )
+    assert "MID.FRAME.1" not in unknown.violated()  # as far fails with axes known
 
 
 def test_base_offset_feedback_not_judged_when_unsure():
