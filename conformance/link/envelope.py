@@ -43,6 +43,7 @@ frame).
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Sequence
@@ -71,6 +72,10 @@ from conformance.spec.vocabulary import (
 # metre leaves room for arcs around such points and nothing more.
 MAX_CARTESIAN_STEP_M = 0.15
 MAX_CARTESIAN_TURN_RAD = 0.6
+# The longest Cartesian path (m) those let through: an arc whose every point
+# lies within MAX_CARTESIAN_STEP_M of its start is at most a whole circle of
+# that diameter (a line, at most the step itself).
+MAX_CARTESIAN_PATH_M = math.pi * MAX_CARTESIAN_STEP_M
 
 # The flow commands that change the current motion (and servoOFF, which ends it).
 FLOW_COMMANDS = (*FLOW_OPERATIONS, "servoOFF")

@@ -11,6 +11,7 @@ from dataclasses import replace
 import numpy as np
 
 from conformance.link.client import ArmClient
+from conformance.link.envelope import MAX_CARTESIAN_PATH_M, MAX_CARTESIAN_TURN_RAD
 from conformance.link.orb import client_orb
 from conformance.link.target import open_target
 from conformance.link.urdf_model import UrdfError, UrdfModel
@@ -96,19 +97,27 @@ def open_arm(run: Session) -> None:
 
 def timing_for_motions(run, base) -> Timing:
     """The run's timing with the longest motion the suite commands on this
-    arm: two of the envelope's largest steps at the slowest axis's reported
-    maximum speed and the speed ratio cap, with the longer of the minimum
-    acceleration times (the one in effect cannot be read; the suite's cases
-    set it where they depend on it). Unchanged where the speeds are unknown."""
-    speeds = base.max_speed_joint
-    if not speeds or min(speeds) <= 0:
-        return run.timing
+    arm, at the speed ratio cap and the longer of the minimum acceleration
+    times (the one in effect cannot be read; the suite's cases set it where
+    they depend on it): two of the envelope's largest joint steps at the
+    slowest axis's reported maximum speed, or the longest Cartesian path and
+    turn the envelope lets through at the reported maximum Cartesian speeds
+    (drawn arm 54: 0.08 m/s, whose linear motion outlasted a watch sized by
+    its joints), whichever is longer. Unchanged where no speed is known."""
     envelope = run.profile.envelope
+    ratio = envelope.speed_ratio_cap_percent
     accel = max(base.min_accel_time_joint or 0.0, base.min_accel_time_cartesian or 0.0)
-    motion = motion_time_s(
-        2.0 * envelope.max_step_rad, speeds, envelope.speed_ratio_cap_percent, accel
-    )
-    return replace(run.timing, motion_s=motion)
+    motions = []
+    speeds = base.max_speed_joint
+    if speeds and min(speeds) > 0:
+        motions.append(motion_time_s(2.0 * envelope.max_step_rad, speeds, ratio, accel))
+    if base.max_speed_cartesian and min(base.max_speed_cartesian) > 0:
+        translation, rotation = base.max_speed_cartesian
+        motions.append(motion_time_s(MAX_CARTESIAN_PATH_M, [translation], ratio, accel))
+        motions.append(motion_time_s(MAX_CARTESIAN_TURN_RAD, [rotation], ratio, accel))
+    if not motions:
+        return run.timing
+    return replace(run.timing, motion_s=max(motions))
 
 
 def box_fit_for(run: Session, base) -> BoxFit | None:
